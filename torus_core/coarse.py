@@ -27,11 +27,11 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
-from .graph import neighbour_table, tangent_frames
+from .graph import neighbour_table, tangent_planes
 from .orientation import half_edge_pairs
 
 __all__ = ["SUBSAMPLE", "subsample", "extend_parameterization", "wrapped_differences",
-           "graph_loop"]
+           "loop_region", "graph_loop"]
 
 #: Points in the subsample meshed by the exact method.
 SUBSAMPLE = 1500
@@ -53,18 +53,16 @@ def extend_parameterization(points, sub_index, sub_faces, sub_uv):
     sub_faces : (F, 3) int64 the subsample's mesh (indices into the subsample)
     sub_uv : (s, 2) float64 its parameterization in [0, 1)
 
-    Returns (n, 2) float64 in [0, 1); subsample points keep their own (u, v).
+    Returns (uv (n, 2) float64 in [0, 1), nearest (n,) int64 index into the subsample of each
+    point's nearest subsample point); subsample points keep their own (u, v).
     """
     sp_pts = points[sub_index]
     edges, _, _ = half_edge_pairs(sub_faces)
     nbr, _, _ = neighbour_table(len(sub_index), edges)
-    frames, _ = tangent_frames(sp_pts, nbr)  # (s, D, 2)
+    frames, _, t = tangent_planes(sp_pts, nbr)  # (s, D, 2), (s, m, 2)
     valid = nbr >= 0
-    safe = np.where(valid, nbr, 0)
-    t = np.einsum("ski,sij->skj", sp_pts[safe] - sp_pts[:, None, :], frames)
-    du = sub_uv[safe] - sub_uv[:, None, :]
+    du = sub_uv[np.where(valid, nbr, 0)] - sub_uv[:, None, :]
     du -= np.round(du)
-    t[~valid] = 0.0
     du[~valid] = 0.0
     # Jacobian J_s (2 x 2) with du ~ t @ J_s, least squares over the mesh neighbours
     jac = np.linalg.solve(np.einsum("ski,skj->sij", t, t) + 1e-15 * np.eye(2),
@@ -73,7 +71,8 @@ def extend_parameterization(points, sub_index, sub_faces, sub_uv):
     off = np.einsum("ni,nij->nj", points - sp_pts[near], frames[near])
     uv = sub_uv[near] + np.einsum("ni,nij->nj", off, jac[near])
     uv[sub_index] = sub_uv
-    return np.mod(uv, 1.0)
+    near[sub_index] = np.arange(len(sub_index))
+    return np.mod(uv, 1.0), near.astype(np.int64)
 
 
 def wrapped_differences(uv, edges):
@@ -82,23 +81,49 @@ def wrapped_differences(uv, edges):
     return d - np.round(d)
 
 
-def graph_loop(points, edges, lengths, waypoints):
+def loop_region(sub_faces, sub_loop, nearest, rings=2):
+    """Points of the full cloud near a loop of the subsample's mesh.
+
+    Parameters
+    ----------
+    sub_faces : (F, 3) int64 the subsample's mesh; sub_loop : (L,) int64 subsample vertices
+    nearest : (n,) int64 nearest subsample point of every point (from
+        :func:`extend_parameterization`)
+    rings : how many rings of the subsample mesh around the loop to include
+
+    Returns (r,) int64 sorted indices of the points whose nearest subsample point lies within
+    ``rings`` rings of the loop.
+    """
+    edges, _, _ = half_edge_pairs(sub_faces)
+    s = int(max(sub_faces.max(), nearest.max())) + 1
+    adj = sp.csr_matrix((np.ones(2 * len(edges)), (np.r_[edges[:, 0], edges[:, 1]],
+                                                   np.r_[edges[:, 1], edges[:, 0]])), shape=(s, s))
+    inside = np.zeros(s, bool)
+    inside[sub_loop] = True
+    for _ in range(rings):
+        inside |= (adj @ inside.astype(np.float64)) > 0
+    return np.flatnonzero(inside[nearest])
+
+
+def graph_loop(points, edges, lengths, waypoints, region=None):
     """A closed walk in the graph through ``waypoints`` (consecutive ones joined by shortest
     paths), with back-and-forth detours removed so every vertex appears once.
 
-    The search runs on the part of the graph near the waypoints only (balls around them of
-    twice the largest gap between consecutive waypoints), so the cost does not grow with n.
+    The search runs on the subgraph induced by ``region`` (e.g. :func:`loop_region`), so its
+    cost does not grow with n; if the region does not connect the waypoints, the whole graph is
+    searched.
 
     Returns (L,) int64 vertex indices.
     """
+    n = len(points)
     w = np.asarray(waypoints, dtype=np.int64)
-    gap = np.linalg.norm(points[w] - points[np.roll(w, -1)], axis=1).max()
-    near = cKDTree(points).query_ball_point(points[w], r=2 * gap + 2 * float(lengths.max()),
-                                            workers=2)
-    keep = np.unique(np.concatenate([np.asarray(b, dtype=np.int64) for b in near]))
-    walk = _walk(points, edges, lengths, w, keep)
-    if walk is None:  # the neighbourhood does not connect them: search the whole graph
-        walk = _walk(points, edges, lengths, w, np.arange(len(points)))
+    hop = np.linalg.norm(points[w] - points[np.roll(w, -1)], axis=1).max()
+    # a shortest path between neighbouring waypoints is short: cap the search radius
+    limit = 3 * hop + 2 * float(lengths.max())
+    keep = np.arange(n) if region is None else np.union1d(region, w)
+    walk = _walk(n, edges, lengths, w, keep, limit)
+    if walk is None:
+        walk = _walk(n, edges, lengths, w, np.arange(n), np.inf)
     out, pos = [], {}
     for v in walk:  # cut out every sub-loop that returns to a vertex already on the walk
         if v in pos:
@@ -111,24 +136,26 @@ def graph_loop(points, edges, lengths, waypoints):
     return np.array(out, dtype=np.int64)
 
 
-def _walk(points, edges, lengths, w, keep):
+def _walk(n, edges, lengths, w, keep, limit):
     """Concatenated shortest paths between consecutive waypoints within the vertex set
     ``keep`` (global indices), or None if some pair is not connected there."""
-    local = np.full(len(points), -1, np.int64)
+    local = np.full(n, -1, np.int64)
     local[keep] = np.arange(len(keep))
     inside = (local[edges[:, 0]] >= 0) & (local[edges[:, 1]] >= 0)
     le = local[edges[inside]]
     m = len(keep)
     g = sp.csr_matrix((lengths[inside], (le[:, 0], le[:, 1])), shape=(m, m))
     g = g + g.T
-    walk = []
     lw = local[w]
-    for a, b in zip(lw, np.roll(lw, -1)):
-        _, pred = dijkstra(g, directed=False, indices=int(a), return_predecessors=True)
-        if pred[b] < 0 and a != b:
+    sources, row = np.unique(lw, return_inverse=True)
+    _, pred = dijkstra(g, directed=False, indices=sources, return_predecessors=True, limit=limit)
+    walk = []
+    for i, (a, b) in enumerate(zip(lw, np.roll(lw, -1))):
+        p = pred[row[i]]
+        if p[b] < 0 and a != b:
             return None
         path = [int(b)]
         while path[-1] != a:
-            path.append(int(pred[path[-1]]))
+            path.append(int(p[path[-1]]))
         walk += path[::-1][:-1]  # a ... (without b)
     return keep[np.array(walk, dtype=np.int64)].tolist()

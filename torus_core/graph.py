@@ -13,10 +13,11 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from ._chunks import for_row_chunks
 from .errors import DisconnectedGraphError, InputError
 
 __all__ = ["MIN_POINTS", "check_points", "merge_duplicates", "scale_points", "knn_graph",
-           "graph_components", "neighbour_table", "tangent_frames"]
+           "graph_components", "neighbour_table", "tangent_planes"]
 
 #: Fewest points a cloud may have; below this a kNN graph cannot resolve a surface with two loops.
 MIN_POINTS = 50
@@ -101,30 +102,32 @@ def scale_points(points, scale="none") -> tuple[np.ndarray, np.ndarray]:
 
 
 def neighbour_table(n, edges):
-    """Padded neighbour lists of an undirected graph.
+    """Padded neighbour lists of an undirected graph, neighbours in increasing order.
 
     Returns (nbr (n, m) int64 padded with -1, edge_id (n, m) int64, sign (n, m) int8) where
     ``sign`` is +1 when the edge is stored as (i, nbr), -1 when as (nbr, i).
     """
     e = np.asarray(edges, dtype=np.int64)
-    src = np.r_[e[:, 0], e[:, 1]]
-    dst = np.r_[e[:, 1], e[:, 0]]
-    eid = np.r_[np.arange(len(e)), np.arange(len(e))]
-    sgn = np.r_[np.ones(len(e), np.int8), -np.ones(len(e), np.int8)]
-    order = np.lexsort((dst, src))
-    src, dst, eid, sgn = src[order], dst[order], eid[order], sgn[order]
-    deg = np.bincount(src, minlength=n)
+    ne = len(e)
+    # CSR conversion is a counting sort (linear), unlike a comparison sort of all half-edges
+    ids = np.arange(1, ne + 1, dtype=np.int64)
+    g = sp.csr_matrix((np.r_[ids, -ids], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
+                      shape=(n, n))
+    g.sort_indices()
+    deg = np.diff(g.indptr)
     m = max(int(deg.max()) if len(deg) else 0, 1)
-    start = np.r_[0, np.cumsum(deg)[:-1]]
-    col = np.arange(len(src)) - start[src]
+    src = np.repeat(np.arange(n), deg)
+    col = np.arange(len(src)) - g.indptr[src]
     nbr = np.full((n, m), -1, np.int64)
     edge_id = np.full((n, m), -1, np.int64)
     sign = np.zeros((n, m), np.int8)
-    nbr[src, col], edge_id[src, col], sign[src, col] = dst, eid, sgn
+    nbr[src, col] = g.indices
+    edge_id[src, col] = np.abs(g.data) - 1
+    sign[src, col] = np.sign(g.data)
     return nbr, edge_id, sign
 
 
-def tangent_frames(points, nbr):
+def tangent_planes(points, nbr):
     """Local tangent planes from the neighbours of each point (PCA of neighbour offsets).
 
     Parameters
@@ -136,13 +139,34 @@ def tangent_frames(points, nbr):
     -------
     basis : (n, D, 2) float64, orthonormal tangent-plane basis at every point
     eigenvalues : (n, min(D, 3)) float64, descending eigenvalues of the local covariance
+    offsets2d : (n, m, 2) float64, the neighbour offsets ``points[nbr] - points`` in the
+        tangent plane (zero at padding)
     """
-    valid = nbr >= 0
-    x = points[np.where(valid, nbr, 0)] - points[:, None, :]
+    n, m = nbr.shape
+    d = points.shape[1]
+    basis = np.empty((n, d, 2))
+    eig = np.empty((n, min(d, 3)))
+    off = np.empty((n, m, 2))
+
+    def work(rows):
+        x = neighbour_offsets(points, nbr, rows)
+        cov = np.matmul(x.transpose(0, 2, 1), x)  # batched BLAS, much faster than einsum
+        vals, vecs = np.linalg.eigh(cov)
+        basis[rows] = vecs[:, :, ::-1][:, :, :2]
+        eig[rows] = vals[:, ::-1][:, :eig.shape[1]]
+        off[rows] = np.matmul(x, basis[rows])
+
+    for_row_chunks(work, n)
+    return basis, eig, off
+
+
+def neighbour_offsets(points, nbr, rows=slice(None)):
+    """(r, m, D) float64 offsets ``points[nbr[rows]] - points[rows]``, zero at padding."""
+    t = nbr[rows]
+    valid = t >= 0
+    x = points[np.where(valid, t, 0)] - points[rows][:, None, :]
     x[~valid] = 0.0
-    cov = np.einsum("nki,nkj->nij", x, x)
-    vals, vecs = np.linalg.eigh(cov)
-    return vecs[:, :, ::-1][:, :, :2].copy(), vals[:, ::-1][:, :3]
+    return x
 
 
 def graph_components(n, edges) -> tuple[int, np.ndarray]:
@@ -151,13 +175,16 @@ def graph_components(n, edges) -> tuple[int, np.ndarray]:
 
 
 def _knn_edges(tree, points, k):
-    dist, idx = tree.query(points, k=k + 1, workers=min(2, os.cpu_count() or 1))
+    _, idx = tree.query(points, k=k + 1, workers=min(2, os.cpu_count() or 1))
     n = len(points)
     rows = np.repeat(np.arange(n), k)
     cols = idx[:, 1:].reshape(-1)
-    lo, hi = np.minimum(rows, cols), np.maximum(rows, cols)
-    key = np.unique(lo * n + hi)
-    return np.stack([key // n, key % n], axis=1).astype(np.int64)
+    # symmetrise and deduplicate through a CSR matrix (counting sort, linear in n)
+    g = sp.csr_matrix((np.ones(len(rows), np.int8), (np.minimum(rows, cols),
+                                                     np.maximum(rows, cols))), shape=(n, n))
+    g.sum_duplicates()
+    src = np.repeat(np.arange(n, dtype=np.int64), np.diff(g.indptr))
+    return np.stack([src, g.indices.astype(np.int64)], axis=1)
 
 
 def knn_graph(points, k) -> tuple[np.ndarray, np.ndarray]:

@@ -37,8 +37,8 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order
 from scipy.sparse.linalg import splu
 
+from ._chunks import for_row_chunks
 from .errors import NotATorusError, TorusMeshError
-from .graph import neighbour_table
 
 __all__ = ["mean_value_weights", "spanning_tree", "graph_laplacian", "solve_laplacian",
            "closed_form_with_periods", "symmetric_edge_weights", "coclosed_representative",
@@ -47,27 +47,31 @@ __all__ = ["mean_value_weights", "spanning_tree", "graph_laplacian", "solve_lapl
 _MAX_GAP = 0.95 * np.pi
 
 
-def mean_value_weights(points, nbr, frames):
+def mean_value_weights(offsets2d, nbr):
     """Normalised mean value coordinates of every vertex w.r.t. its neighbours.
 
     Parameters
     ----------
-    points : (n, D) float64
+    offsets2d : (n, m, 2) float64 neighbour offsets in the tangent planes
+        (:func:`torus_core.graph.tangent_planes`)
     nbr : (n, m) int64 neighbour table padded with -1
-    frames : (n, D, 2) float64 tangent-plane bases (:func:`torus_core.graph.tangent_frames`)
 
     Returns (n, m) float64 weights aligned with ``nbr``, rows summing to 1, 0 at padding.
     """
+    out = np.empty(nbr.shape)
+    for_row_chunks(lambda rows: out.__setitem__(rows, _mvc_rows(offsets2d[rows], nbr[rows])),
+                   len(nbr))
+    return out
+
+
+def _mvc_rows(offsets2d, nbr):
     valid = nbr >= 0
-    x = points[np.where(valid, nbr, 0)] - points[:, None, :]
-    offsets2d = np.einsum("nki,nij->nkj", x, frames)
-    offsets2d[~valid] = 0.0
     n, m, _ = offsets2d.shape
     theta = np.arctan2(offsets2d[..., 1], offsets2d[..., 0])
     theta = np.where(valid, theta, np.inf)
     order = np.argsort(theta, axis=1)
     th = np.take_along_axis(theta, order, axis=1)
-    r = np.linalg.norm(offsets2d, axis=2)
+    r = np.sqrt(np.einsum("nkj,nkj->nk", offsets2d, offsets2d))
     r = np.take_along_axis(r, order, axis=1)
     deg = valid.sum(axis=1)
     j = np.arange(m)[None, :]
@@ -90,23 +94,28 @@ def spanning_tree(n, edges, root=0):
     """BFS spanning tree. Returns (parent (n,) int64 with parent[root] == root, order (n,)
     int64 BFS order, tree_edge (n,) int64 edge id of x -> parent[x], -1 at the root)."""
     e = np.asarray(edges, dtype=np.int64)
-    g = sp.csr_matrix((np.arange(1, len(e) + 1, dtype=np.float64), (e[:, 0], e[:, 1])), shape=(n, n))
-    g = g + g.T
+    g = sp.csr_matrix((np.ones(len(e), np.int8), (e[:, 0], e[:, 1])), shape=(n, n))
     order, pred = breadth_first_order(g, root, directed=False, return_predecessors=True)
     parent = pred.astype(np.int64)
     parent[root] = root
-    tree_edge = np.full(n, -1, np.int64)
+    # edge id of (x, parent[x]) by binary search in the sorted undirected edge keys
+    key = np.minimum(e[:, 0], e[:, 1]) * n + np.maximum(e[:, 0], e[:, 1])
+    by_key = np.argsort(key, kind="stable")
     nz = np.arange(n) != root
-    tree_edge[nz] = np.asarray(g[np.arange(n)[nz], parent[nz]]).reshape(-1).astype(np.int64) - 1
+    want = np.minimum(np.arange(n), parent) * n + np.maximum(np.arange(n), parent)
+    tree_edge = np.full(n, -1, np.int64)
+    tree_edge[nz] = by_key[np.searchsorted(key[by_key], want[nz])]
     return parent, order.astype(np.int64), tree_edge
 
 
 def graph_laplacian(n, edges, weights):
     """Weighted graph Laplacian ``L = D - W`` (n x n CSR, symmetric positive semi-definite)."""
     e = np.asarray(edges, dtype=np.int64)
-    w = sp.csr_matrix((np.r_[weights, weights], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
-                      shape=(n, n))
-    return (sp.diags(np.asarray(w.sum(axis=1)).reshape(-1)) - w).tocsr()
+    w = np.asarray(weights, dtype=np.float64)
+    deg = np.bincount(e[:, 0], w, minlength=n) + np.bincount(e[:, 1], w, minlength=n)
+    diag = np.arange(n)
+    return sp.csr_matrix((np.r_[-w, -w, deg], (np.r_[e[:, 0], e[:, 1], diag],
+                                               np.r_[e[:, 1], e[:, 0], diag])), shape=(n, n))
 
 
 def solve_laplacian(lap, rhs):
@@ -119,15 +128,40 @@ def solve_laplacian(lap, rhs):
     n = lap.shape[0]
     f = np.zeros((n, rhs.shape[1]))
     a = lap[1:, 1:]
-    try:
-        import pypardiso
-    except ImportError:
-        pypardiso = None
-    if pypardiso is not None and n > 20000:
-        f[1:] = pypardiso.spsolve(a.tocsr(), np.ascontiguousarray(rhs[1:])).reshape(n - 1, -1)
-    else:
-        f[1:] = splu(a.tocsc()).solve(rhs[1:])
+    solver = _pardiso() if n > 20000 else None
+    if solver is not None:
+        upper = sp.triu(a, format="csr")
+        upper.sort_indices()
+        try:
+            f[1:] = solver.solve(upper, np.asfortranarray(rhs[1:])).reshape(n - 1, -1)
+            return f
+        except Exception:  # pypardiso.PyPardisoError (e.g. a tiny pivot): use SuperLU
+            pass
+        finally:
+            solver.free_memory(everything=True)
+    f[1:] = splu(a.tocsc()).solve(rhs[1:])
     return f
+
+
+_PARDISO = []
+
+
+def _pardiso():
+    """One PARDISO solver for symmetric positive definite systems (mtype 2: Cholesky on the
+    upper triangle, about 20% faster than pypardiso's default LU), or None without pypardiso.
+    Made once: creating one searches the installation for MKL (0.3 s)."""
+    if not _PARDISO:
+        try:
+            import pypardiso
+            solver = pypardiso.PyPardisoSolver(mtype=2)
+            # MKL's defaults for mtype 2, but the OpenMP nested dissection ordering (iparm 2 = 3)
+            # and two-level parallel factorization (iparm 24 = 1): 20% faster at 10^6 points
+            for i, v in {1: 1, 2: 3, 10: 8, 18: -1, 21: 1, 24: 1}.items():
+                solver.set_iparm(i, v)
+            _PARDISO.append(solver)
+        except ImportError:
+            _PARDISO.append(None)
+    return _PARDISO[0]
 
 
 def closed_form_with_periods(n, edges, constraint_cycles, nontrivial_cycles, tree=None):
@@ -168,18 +202,24 @@ def closed_form_with_periods(n, edges, constraint_cycles, nontrivial_cycles, tre
     return omega0
 
 
-def symmetric_edge_weights(n, edges, weights):
+def symmetric_edge_weights(edge_id, weights, n_edges):
     """Symmetrised co-closedness weights ``s_e = (w_ij + w_ji) / 2`` per edge (E,) float64.
 
-    ``weights`` (n, m) is aligned with ``neighbour_table(n, edges)``, where every edge appears
-    once from each end.
+    ``weights`` (n, m) and ``edge_id`` (n, m) are aligned with the neighbour table
+    (:func:`torus_core.graph.neighbour_table`), where every edge appears once from each end.
     """
-    e = np.asarray(edges, dtype=np.int64)
-    _, eid, _ = neighbour_table(n, e)
-    valid = eid >= 0
-    s = np.zeros(len(e))
-    np.add.at(s, eid[valid], 0.5 * weights[valid])
-    return s
+    valid = edge_id >= 0
+    return 0.5 * np.bincount(edge_id[valid], weights[valid], minlength=n_edges)
+
+
+def _divergence(n, edges, edge_weights, omega):
+    """(n, k) ``sum_j s_ij omega(i -> j)`` at every vertex i, for (E, k) forms ``omega``."""
+    out = np.empty((n, omega.shape[1]))
+    for c in range(omega.shape[1]):
+        f = edge_weights * omega[:, c]
+        out[:, c] = np.bincount(edges[:, 0], f, minlength=n) - np.bincount(edges[:, 1], f,
+                                                                            minlength=n)
+    return out
 
 
 def coclosed_representative(n, edges, edge_weights, omega0):
@@ -193,28 +233,25 @@ def coclosed_representative(n, edges, edge_weights, omega0):
     Returns (omega (E, 2) float64, relative co-closedness residual).
     """
     e = np.asarray(edges, dtype=np.int64)
-    r0 = np.zeros((n, omega0.shape[1]))
-    np.add.at(r0, e[:, 0], edge_weights[:, None] * omega0)
-    np.add.at(r0, e[:, 1], -edge_weights[:, None] * omega0)
-    f = solve_laplacian(graph_laplacian(n, e, edge_weights), r0)
+    f = solve_laplacian(graph_laplacian(n, e, edge_weights),
+                        _divergence(n, e, edge_weights, omega0))
     omega = omega0 + (f[e[:, 1]] - f[e[:, 0]])
-    div = np.zeros_like(r0)
-    np.add.at(div, e[:, 0], edge_weights[:, None] * omega)
-    np.add.at(div, e[:, 1], -edge_weights[:, None] * omega)
-    flow = np.zeros_like(r0)
-    np.add.at(flow, e[:, 0], np.abs(edge_weights[:, None] * omega))
-    np.add.at(flow, e[:, 1], np.abs(edge_weights[:, None] * omega))
+    div = _divergence(n, e, edge_weights, omega)
+    flow = np.zeros_like(div)
+    for c in range(omega.shape[1]):
+        a = np.abs(edge_weights * omega[:, c])
+        flow[:, c] = np.bincount(e[:, 0], a, minlength=n) + np.bincount(e[:, 1], a, minlength=n)
     return omega, float(np.abs(div).max() / max(np.abs(flow).max(), 1e-300))
 
 
-def harmonic_one_forms(n, edges, weights, constraint_cycles, nontrivial_cycles, tree=None):
+def harmonic_one_forms(n, edges, edge_weights, constraint_cycles, nontrivial_cycles, tree=None):
     """Two harmonic one-forms with unit periods on the two non-trivial cycles.
 
     Parameters
     ----------
     n : number of vertices
     edges : (E, 2) int64 graph edges (a < b)
-    weights : (n, m) float64 co-closedness weights aligned with ``neighbour_table(n, edges)``
+    edge_weights : (E,) float64 symmetric co-closedness weights (:func:`symmetric_edge_weights`)
     constraint_cycles : (C0, E) sparse signed cycle-edge incidence of the null-homologous cycles
     nontrivial_cycles : (2, E) sparse signed incidence of the two non-trivial cycles
     tree : optional output of :func:`spanning_tree`
@@ -226,8 +263,7 @@ def harmonic_one_forms(n, edges, weights, constraint_cycles, nontrivial_cycles, 
         residual relative to the largest weighted flow through a vertex
     """
     omega0 = closed_form_with_periods(n, edges, constraint_cycles, nontrivial_cycles, tree)
-    omega, co_res = coclosed_representative(n, edges, symmetric_edge_weights(n, edges, weights),
-                                            omega0)
+    omega, co_res = coclosed_representative(n, edges, edge_weights, omega0)
     c0 = constraint_cycles.shape[0]
     closed_res = np.abs(sp.csr_matrix(constraint_cycles) @ omega).max() if c0 else 0.0
     period_res = np.abs(sp.csr_matrix(nontrivial_cycles) @ omega - np.eye(2)).max()
@@ -247,6 +283,7 @@ def cotangent_weights(points, faces):
     f = np.asarray(faces, dtype=np.int64)
     edges, e_of_h, _ = half_edge_pairs(f)
     w = np.zeros(len(edges))
+    e_of_h = e_of_h.reshape(-1, 3)
     for c in range(3):  # the angle at corner c is opposite the half-edge (c+1 -> c+2)
         o, a, b = f[:, c], f[:, (c + 1) % 3], f[:, (c + 2) % 3]
         u = points[a] - points[o]
@@ -254,7 +291,7 @@ def cotangent_weights(points, faces):
         dot = np.einsum("ij,ij->i", u, v)
         cross = np.sqrt(np.maximum(np.einsum("ij,ij->i", u, u) * np.einsum("ij,ij->i", v, v) - dot ** 2,
                                    1e-300))
-        np.add.at(w, e_of_h.reshape(-1, 3)[:, (c + 1) % 3], 0.5 * dot / cross)
+        w += np.bincount(e_of_h[:, (c + 1) % 3], 0.5 * dot / cross, minlength=len(edges))
     scale = np.median(np.abs(w))
     return edges, np.maximum(w, 1e-3 * scale)
 
@@ -279,8 +316,5 @@ def harmonic_on_mesh(points, faces, uv):
     edges, w = cotangent_weights(points, faces)
     du = uv[edges[:, 1]] - uv[edges[:, 0]]
     du -= np.round(du)
-    div = np.zeros((n, 2))
-    np.add.at(div, edges[:, 0], w[:, None] * du)
-    np.add.at(div, edges[:, 1], -w[:, None] * du)
-    g = solve_laplacian(graph_laplacian(n, edges, w), div)
+    g = solve_laplacian(graph_laplacian(n, edges, w), _divergence(n, edges, w, du))
     return np.mod(uv + g, 1.0), g

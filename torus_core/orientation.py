@@ -32,6 +32,28 @@ def _check_faces(faces) -> np.ndarray:
     return f
 
 
+def _half_edges(f):
+    """One stable sort of the half-edges by undirected edge.
+
+    Returns (edges (E, 2), edge_of_halfedge (3F,), counts (E,), order (3F,) the sorting
+    permutation, start (E,) position in ``order`` where each edge's half-edges begin)."""
+    a = f.reshape(-1)
+    b = np.roll(f, -1, axis=1).reshape(-1)
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    n = max(int(f.max()) + 1 if f.size else 0, 1)
+    key = lo * n + hi
+    order = np.argsort(key, kind="stable")
+    sk = key[order]
+    new = np.r_[True, sk[1:] != sk[:-1]] if len(sk) else np.zeros(0, bool)
+    start = np.flatnonzero(new)
+    uniq = sk[start]
+    counts = np.diff(np.r_[start, len(sk)])
+    e_of_h = np.empty(len(sk), np.int64)
+    e_of_h[order] = np.cumsum(new) - 1
+    edges = np.stack([uniq // n, uniq % n], axis=1)
+    return edges, e_of_h, counts, order, start
+
+
 def half_edge_pairs(faces):
     """Group the directed edges of a triangle list by undirected edge.
 
@@ -41,20 +63,13 @@ def half_edge_pairs(faces):
 
     Returns
     -------
-    edges : (E, 2) int64, undirected edges with ``edges[:, 0] < edges[:, 1]``
+    edges : (E, 2) int64, undirected edges with ``edges[:, 0] < edges[:, 1]``, sorted
     edge_of_halfedge : (3F,) int64, index into ``edges`` of half-edge ``3 f + c`` (edge from
         corner c to corner c+1 of face f)
     counts : (E,) int64, number of faces using each edge (2 everywhere on a closed manifold)
     """
-    f = _check_faces(faces)
-    a = f.reshape(-1)
-    b = np.roll(f, -1, axis=1).reshape(-1)
-    lo, hi = np.minimum(a, b), np.maximum(a, b)
-    n = int(f.max()) + 1 if f.size else 0
-    key = lo * max(n, 1) + hi
-    uniq, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
-    edges = np.stack([uniq // max(n, 1), uniq % max(n, 1)], axis=1)
-    return edges, inverse.reshape(-1), counts
+    edges, e_of_h, counts, _, _ = _half_edges(_check_faces(faces))
+    return edges, e_of_h, counts
 
 
 def _face_pairs(faces):
@@ -68,15 +83,11 @@ def _face_pairs(faces):
 
 
 def _face_pairs_full(faces):
-    """:func:`_face_pairs` plus the two half-edge ids (3 f + corner) of each pair and the sorted
-    undirected edge list of the mesh."""
+    """:func:`_face_pairs` plus the two half-edge ids (3 f + corner) of each pair (h1 < h2) and
+    the sorted undirected edge list of the mesh."""
     f = _check_faces(faces)
-    edges, e_of_h, counts = half_edge_pairs(f)
-    order = np.argsort(e_of_h, kind="stable")
-    sorted_e = e_of_h[order]
-    # positions where an edge with exactly two half-edges starts
-    two = counts[sorted_e] == 2
-    first = np.flatnonzero(two & np.r_[True, sorted_e[1:] != sorted_e[:-1]])
+    edges, _, counts, order, start = _half_edges(f)
+    first = start[counts == 2]
     h1, h2 = order[first], order[first + 1]
     src = f.reshape(-1)
     same = src[h1] == src[h2]

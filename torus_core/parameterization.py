@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._chunks import for_row_chunks
 from ._tree import path_to_root_reduce
 from .errors import ParameterizationFoldError
 
@@ -39,12 +40,23 @@ def integrate_one_forms(parent, tree_edge, edges, omega):
 def parameter_metric(omega, lengths):
     """Least-squares 2x2 metric G with ``lengths_e^2 ~ omega_e^T G omega_e`` (relative errors).
 
+    Robust to the few edges where a noisy map is locally folded (their relative residuals are
+    orders of magnitude larger than the rest and would dominate a plain fit, at 10^6 points
+    enough to make G nearly singular): two refits on the edges whose residual is within
+    ``4 x`` the median absolute residual.
+
     Returns G (2, 2) float64, symmetric positive definite.
     """
     o = np.asarray(omega, dtype=np.float64)
     a = np.column_stack([o[:, 0] ** 2, 2 * o[:, 0] * o[:, 1], o[:, 1] ** 2])
     wt = 1.0 / np.maximum(lengths, 1e-300) ** 2
-    sol, *_ = np.linalg.lstsq(a * wt[:, None], lengths ** 2 * wt, rcond=None)
+    a = a * wt[:, None]
+    target = lengths ** 2 * wt  # = 1
+    keep = np.ones(len(o), bool)
+    for _ in range(3):
+        sol, *_ = np.linalg.lstsq(a[keep], target[keep], rcond=None)
+        res = np.abs(a @ sol - target)
+        keep = res <= 4 * np.median(res) + 1e-12
     g = np.array([[sol[0], sol[1]], [sol[1], sol[2]]])
     if np.linalg.eigvalsh(g).min() <= 0:
         raise ParameterizationFoldError(
@@ -159,7 +171,7 @@ def relocate_folded(uv, points, faces, folded_pairs, face_pairs):
     return out, moved
 
 
-def local_affine_smoothing(uv, points, nbr, frames, sweeps=3):
+def local_affine_smoothing(uv, nbr, offsets2d, sweeps=3):
     """Remove the point-spacing-scale noise of a graph harmonic map, keeping its periods.
 
     On a random kNN graph the harmonic map is right at large scales but noisy from edge to
@@ -173,25 +185,47 @@ def local_affine_smoothing(uv, points, nbr, frames, sweeps=3):
 
     Parameters
     ----------
-    uv : (n, 2) float64 in [0, 1); points : (n, D); nbr : (n, m) neighbour table;
-    frames : (n, D, 2) tangent bases
+    uv : (n, 2) float64 in [0, 1); nbr : (n, m) neighbour table padded with -1;
+    offsets2d : (n, m, 2) float64 tangent-plane offsets (:func:`torus_core.graph.tangent_planes`)
 
     Returns (uv (n, 2) in [0, 1), largest total displacement of a vertex).
     """
-    valid = nbr >= 0
-    safe = np.where(valid, nbr, 0)
-    t = np.einsum("nki,nij->nkj", points[safe] - points[:, None, :], frames)
-    design = np.concatenate([t, np.ones(t.shape[:2] + (1,))], axis=2) * valid[..., None]
-    normal = np.einsum("nki,nkj->nij", design, design) + 1e-12 * np.eye(3)
-    # only the offset b_i of each fit is needed: b_i = sum_k P_ik du_ik, P = e3^T N^-1 X^T
-    offset_row = np.einsum("nj,nkj->nk", np.linalg.solve(normal, np.broadcast_to(
-        np.array([0.0, 0.0, 1.0]), (len(uv), 3))[..., None])[..., 0], design)
+    n = len(uv)
+    offset_row = np.empty(nbr.shape)
+    for_row_chunks(lambda rows: offset_row.__setitem__(rows, _offset_rows(offsets2d[rows],
+                                                                          nbr[rows] >= 0)), n)
     start = uv.copy()
     for _ in range(sweeps):
-        du = uv[safe] - uv[:, None, :]
-        du -= np.round(du)
-        du[~valid] = 0.0
-        uv = uv + np.einsum("nk,nkj->nj", offset_row, du)
+        new = np.empty_like(uv)
+
+        def sweep(rows, uv=uv, new=new):
+            t = nbr[rows]
+            du = uv[np.where(t >= 0, t, 0)] - uv[rows][:, None, :]
+            du -= np.round(du)
+            # padding has offset_row 0
+            new[rows] = uv[rows] + np.einsum("nk,nkj->nj", offset_row[rows], du)
+
+        for_row_chunks(sweep, n)
+        uv = new
     moved = uv - start
     moved -= np.round(moved)
     return np.mod(uv, 1.0), float(np.abs(moved).max())
+
+
+def _offset_rows(offsets2d, valid):
+    """Weights P (r, m) with b_i = sum_k P_ik du_ik, the intercept of the affine fit
+    ``du_ik ~ M_i t_ik + b_i``: P_ik = 1/c_i - (t_ik - tbar_i)^T S_i^-1 tbar_i, with S_i the
+    centred 2x2 scatter matrix of the tangent offsets."""
+    cnt = np.maximum(valid.sum(axis=1), 1).astype(np.float64)
+    tbar = offsets2d.sum(axis=1) / cnt[:, None]
+    dt = np.where(valid[..., None], offsets2d - tbar[:, None, :], 0.0)
+    sxx = np.einsum("nk,nk->n", dt[..., 0], dt[..., 0])
+    sxy = np.einsum("nk,nk->n", dt[..., 0], dt[..., 1])
+    syy = np.einsum("nk,nk->n", dt[..., 1], dt[..., 1])
+    eps = 1e-12 * (sxx + syy) + 1e-300
+    sxx, syy = sxx + eps, syy + eps
+    det = sxx * syy - sxy ** 2
+    g0 = (syy * tbar[:, 0] - sxy * tbar[:, 1]) / det  # S^-1 tbar, closed-form 2x2 inverse
+    g1 = (sxx * tbar[:, 1] - sxy * tbar[:, 0]) / det
+    return np.where(valid, 1.0 / cnt[:, None] - dt[..., 0] * g0[:, None]
+                    - dt[..., 1] * g1[:, None], 0.0)

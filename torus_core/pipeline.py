@@ -14,9 +14,10 @@ import scipy.sparse as sp
 from .cycles import cycle_incidence, minimum_cycle_basis
 from .errors import InputError, NonManifoldError, NotATorusError, ParameterizationFoldError
 from .graph import (check_points, knn_graph, merge_duplicates, neighbour_table, scale_points,
-                    tangent_frames)
+                    tangent_planes)
 from .homology import check_surface_dimension, loop_candidates, not_a_torus_after_tries
-from .coarse import extend_parameterization, graph_loop, subsample, wrapped_differences
+from .coarse import (extend_parameterization, graph_loop, loop_region, subsample,
+                     wrapped_differences)
 from .one_forms import (coclosed_representative, harmonic_on_mesh, harmonic_one_forms,
                         mean_value_weights, spanning_tree, symmetric_edge_weights)
 from .orientation import orient_faces
@@ -24,8 +25,8 @@ from .parameterization import (integrate_one_forms, lattice_frame, local_affine_
                                parameter_metric, relocate_folded)
 from .result import TorusMesh
 from .triangulation import ambient_delaunay_flips, patch_delaunay, periodic_delaunay
-from .orientation import _face_pairs
-from .validation import folded_edges, validate
+from .orientation import _face_pairs_full
+from .validation import _folded_across, validate
 
 __all__ = ["DEFAULT_K", "TRIANGULATIONS", "CYCLE_MODES", "EXACT_MAX_POINTS", "mesh_torus"]
 
@@ -43,7 +44,7 @@ HARMONIC_ROUNDS = 5
 class _Stages:
     """Per-stage wall times and progress reporting."""
 
-    STAGES = ["graph", "cycles", "one_forms", "parameterization", "triangulation", "orientation",
+    STAGES = ["graph", "tangent_planes", "cycles", "one_forms", "parameterization", "triangulation", "orientation",
               "validation"]
 
     def __init__(self, progress):
@@ -116,31 +117,32 @@ def mesh_torus(points, *, k=None, scale="none", columns=None, triangulation="per
     with stage("graph"):
         edges, lengths = knn_graph(x, int(k))
         nbr, eid, sgn = neighbour_table(n, edges)
-        frames, eig = tangent_frames(x, nbr)
+        tree = spanning_tree(n, edges)
+    with stage("tangent_planes"):
+        _, eig, offsets2d = tangent_planes(x, nbr)
         aspect = check_surface_dimension(eig)
-        weights = mean_value_weights(x, nbr, frames)
+        edge_weights = symmetric_edge_weights(eid, mean_value_weights(offsets2d, nbr), len(edges))
     diag.update(n_edges=int(len(edges)), median_edge_length=float(np.median(lengths)),
                 local_aspect=aspect)
+    geometry = (x, edges, lengths, nbr, eid, sgn, offsets2d, tree)
 
     mode = cycles if cycles != "auto" else ("exact" if n <= EXACT_MAX_POINTS else "fast")
     diag["cycles"] = mode
-    tree = spanning_tree(n, edges)
     if mode == "fast":
         with stage("cycles"):
             sub = subsample(n, seed=seed)
             coarse = mesh_torus(x[sub], k=k, cycles="exact", seed=seed)
-            omega0 = wrapped_differences(
-                extend_parameterization(x, sub, coarse.faces, coarse.uv), edges)
-            loop_vertices = [graph_loop(x, edges, lengths, sub[c])
+            uv0, nearest = extend_parameterization(x, sub, coarse.faces, coarse.uv)
+            omega0 = wrapped_differences(uv0, edges)
+            loop_vertices = [graph_loop(x, edges, lengths, sub[c],
+                                        loop_region(coarse.faces, c, nearest))
                              for c in (coarse.toroidal_cycle, coarse.poloidal_cycle)]
         diag.update(subsample_size=int(len(sub)),
                     subsample_stage_seconds=coarse.diagnostics["stage_seconds"])
         with stage("one_forms"):
-            omega, co_res = coclosed_representative(
-                n, edges, symmetric_edge_weights(n, edges, weights), omega0)
+            omega, co_res = coclosed_representative(n, edges, edge_weights, omega0)
         diag["residuals"] = {"coclosedness_max_relative": co_res}
-        faces, uv, extra = _mesh_from_forms(x, edges, lengths, omega, nbr, eid, sgn, frames,
-                                            tree, triangulation, seed, stage)
+        faces, uv, extra = _mesh_from_forms(geometry, omega, triangulation, seed, stage)
         diag.update(extra)
         lens = [float(lengths_of_loop(x, c)) for c in loop_vertices]
         order = np.argsort(lens)[::-1]
@@ -165,10 +167,9 @@ def mesh_torus(points, *, k=None, scale="none", columns=None, triangulation="per
         try:
             with stage("one_forms"):
                 omega, residuals = harmonic_one_forms(
-                    n, edges, weights, cycle_incidence(short, len(edges)),
+                    n, edges, edge_weights, cycle_incidence(short, len(edges)),
                     cycle_incidence(loops, len(edges)), tree=tree)
-            faces, uv, extra = _mesh_from_forms(x, edges, lengths, omega, nbr, eid, sgn, frames,
-                                                tree, triangulation, seed, stage)
+            faces, uv, extra = _mesh_from_forms(geometry, omega, triangulation, seed, stage)
         except (ParameterizationFoldError, NotATorusError, NonManifoldError) as e:
             reasons.append(str(e))
             continue
@@ -193,15 +194,15 @@ def lengths_of_loop(x, loop):
     return np.sqrt(np.einsum("ij,ij->i", d, d)).sum()
 
 
-def _mesh_from_forms(x, edges, lengths, omega, nbr, eid, sgn, frames, tree, triangulation, seed,
-                     stage):
+def _mesh_from_forms(geometry, omega, triangulation, seed, stage):
     """(u, v) from the one-forms -> triangulation -> orientation -> validation.
     Raises ParameterizationFoldError / NotATorusError if it fails."""
+    x, edges, lengths, nbr, eid, sgn, offsets2d, tree = geometry
     n = len(x)
     diag = {}
     with stage("parameterization"):
         uv = np.mod(integrate_one_forms(tree[0], tree[2], edges, omega), 1.0)
-        uv, smoothed = local_affine_smoothing(uv, x, nbr, frames)
+        uv, smoothed = local_affine_smoothing(uv, nbr, offsets2d)
     diag["local_smoothing_max_shift"] = smoothed
 
     def triangulate(uv):
@@ -218,22 +219,28 @@ def _mesh_from_forms(x, edges, lengths, omega, nbr, eid, sgn, frames, tree, tria
         faces, n_flips = ambient_delaunay_flips(x, faces)
         return faces, q, lattice, metric, n_delaunay, n_flips
 
+    # first mesh from the kNN-graph one-forms, then the harmonic map on that mesh (cotangent
+    # weights, a one-form solve) and the triangulation of its parameterization
     with stage("triangulation"):
-        # first mesh from the kNN-graph one-forms, then the harmonic map on that mesh
-        # (cotangent weights) and the final triangulation of its parameterization
         faces, *_ = triangulate(uv)
-        moved = 0
-        for rnd in range(HARMONIC_ROUNDS):
+    moved = 0
+    for rnd in range(HARMONIC_ROUNDS):
+        with stage("one_forms"):
             uv, _ = harmonic_on_mesh(x, faces, uv)
+        with stage("triangulation"):
             faces, q, lattice, metric, n_delaunay, n_flips = triangulate(uv)
-            pairs = _face_pairs(faces)[:2]
-            folded = folded_edges(x, faces, *pairs)
+            _, _, _, _, h1, h2, _ = _face_pairs_full(faces)
+            folded = _folded_across(x, faces, h1, h2)
             if not folded.any():
                 break
-            # swapped close pairs: re-place them by their surroundings, then smooth again
-            uv, m = relocate_folded(uv, x, faces, folded, pairs)
+            # swapped close pairs: re-place them by their surroundings; if that leaves folds,
+            # smooth again (next round)
+            uv, m = relocate_folded(uv, x, faces, folded, (h1 // 3, h2 // 3))
             moved += m
             faces, q, lattice, metric, n_delaunay, n_flips = triangulate(uv)
+            _, _, _, _, h1, h2, _ = _face_pairs_full(faces)
+            if not _folded_across(x, faces, h1, h2).any():
+                break
     diag["fold_repair_vertices_moved"] = int(moved)
     diag.update(parameter_metric=metric.tolist(), lattice=lattice.tolist(),
                 n_faces_delaunay=int(n_delaunay), ambient_flips=int(n_flips))

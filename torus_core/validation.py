@@ -15,7 +15,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from .errors import InputError, NonManifoldError, NonOrientableError
-from .orientation import _check_faces, _face_pairs, half_edge_pairs, orient_faces
+from .orientation import _check_faces, _face_pairs_full, orient_faces
 
 __all__ = ["ValidationReport", "validate", "folded_edges", "count_parameter_folds"]
 
@@ -101,19 +101,35 @@ def folded_edges(vertices, faces, f1=None, f2=None) -> np.ndarray:
     v = np.asarray(vertices, dtype=np.float64)
     f = _check_faces(faces)
     if f1 is None:
-        f1, f2, _, _ = _face_pairs(f)
+        _, _, _, _, h1, h2, _ = _face_pairs_full(f)
+        return _folded_across(v, f, h1, h2)
     if len(f1) == 0:
         return np.zeros(0, bool)
-    sd = v.std(axis=0)
-    v = v / np.where(sd > 0, sd, 1.0)
     t1, t2 = f[f1], f[f2]
     r = np.arange(len(t1))
+    # the corner of each face that is not on the shared edge
     k1 = np.argmin((t1[:, :, None] == t2[:, None, :]).any(axis=2), axis=1)
     k2 = np.argmin((t2[:, :, None] == t1[:, None, :]).any(axis=2), axis=1)
-    c, a, b = t1[r, k1], t1[r, (k1 + 1) % 3], t1[r, (k1 + 2) % 3]
-    d = t2[r, k2]
+    return _fold_test(_unit_variance(v), t1[r, (k1 + 1) % 3], t1[r, (k1 + 2) % 3], t1[r, k1],
+                      t2[r, k2])
+
+
+def _unit_variance(v):
+    sd = v.std(axis=0)
+    return v / np.where(sd > 0, sd, 1.0)
+
+
+def _folded_across(v, f, h1, h2):
+    """:func:`folded_edges` for the face pairs of half-edges h1, h2 (3 face + corner)."""
+    f1, c1, f2, c2 = h1 // 3, h1 % 3, h2 // 3, h2 % 3
+    return _fold_test(_unit_variance(v), f[f1, c1], f[f1, (c1 + 1) % 3], f[f1, (c1 + 2) % 3],
+                      f[f2, (c2 + 2) % 3])
+
+
+def _fold_test(v, a, b, c, d):
+    """True where c and d lie on the same side of the edge (a, b) in R^D."""
     e = v[b] - v[a]
-    e /= np.maximum(np.linalg.norm(e, axis=1, keepdims=True), 1e-300)
+    e /= np.maximum(np.sqrt(np.einsum("ij,ij->i", e, e)), 1e-300)[:, None]
     pc = v[c] - v[a]
     pd = v[d] - v[a]
     pc -= np.einsum("ij,ij->i", pc, e)[:, None] * e
@@ -139,27 +155,28 @@ def count_parameter_folds(faces, angles, period=2 * np.pi) -> int:
     return int(np.sum(s != majority))
 
 
-def _vertex_manifold(f: np.ndarray, n: int) -> bool:
-    """Every vertex's link (opposite edges of its faces) is one connected fan."""
+def _vertex_manifold(f, n, h1, h2) -> bool:
+    """Every vertex's faces form one fan (edge-manifold mesh; h1, h2 the half-edge pairs).
+
+    Corners of one vertex are linked when their faces share an edge at that vertex; the vertex
+    is manifold when its corners form one connected piece."""
     if len(f) == 0:
         return True
-    # nodes are (vertex, neighbour) pairs; each face corner links two such nodes
-    a, b, c = f[:, 0], f[:, 1], f[:, 2]
-    centre = np.r_[a, b, c]
-    left = np.r_[b, c, a]
-    right = np.r_[c, a, b]
-    keys_l = centre * n + left
-    keys_r = centre * n + right
-    uniq, inv = np.unique(np.r_[keys_l, keys_r], return_inverse=True)
-    k = len(centre)
-    g = sp.csr_matrix((np.ones(k), (inv[:k], inv[k:])), shape=(len(uniq), len(uniq)))
+    # half-edge h = 3 face + c runs from corner c to corner c + 1; the shared edge links the
+    # corners of its two end vertices in the two faces
+    src = f.reshape(-1)
+    nxt = 3 * (h1 // 3) + (h1 % 3 + 1) % 3  # corner (flat index) of the edge's far end in face 1
+    nxt2 = 3 * (h2 // 3) + (h2 % 3 + 1) % 3
+    same = src[h1] == src[h2]
+    # corner of vertex src[h1] in face 2, and of vertex src[nxt] in face 2
+    a2 = np.where(same, h2, nxt2)
+    b2 = np.where(same, nxt2, h2)
+    k = len(src)
+    g = sp.csr_matrix((np.ones(2 * len(h1)), (np.r_[h1, nxt], np.r_[a2, b2])), shape=(k, k))
     ncomp, lab = connected_components(g, directed=False)
-    owner = uniq // n
-    # number of distinct link components per vertex
     comp_owner = np.full(ncomp, -1)
-    comp_owner[lab] = owner
-    per_vertex = np.bincount(comp_owner, minlength=n)
-    return bool(np.all(per_vertex <= 1))
+    comp_owner[lab] = src
+    return bool(np.all(np.bincount(comp_owner, minlength=n) <= 1))
 
 
 def validate(vertices, faces) -> ValidationReport:
@@ -183,8 +200,15 @@ def validate(vertices, faces) -> ValidationReport:
         raise InputError(f"faces index vertex {int(f.max())} but there are only {n} vertices")
     degenerate = int(np.sum((f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])))
     sorted_f = np.sort(f, axis=1)
-    duplicate = len(f) - len(np.unique(sorted_f, axis=0)) if len(f) else 0
-    edges, _, counts = half_edge_pairs(f) if len(f) else (np.zeros((0, 2), int), None, np.zeros(0, int))
+    duplicate = 0
+    if len(f):
+        o = np.lexsort(sorted_f.T[::-1])
+        sf = sorted_f[o]
+        duplicate = int(np.sum(np.all(sf[1:] == sf[:-1], axis=1)))
+    if len(f):
+        f1, f2, same, counts, h1, h2, edges = _face_pairs_full(f)
+    else:
+        edges, counts = np.zeros((0, 2), np.int64), np.zeros(0, np.int64)
     n_edges = len(edges)
     used = np.zeros(n, bool)
     used[f.reshape(-1)] = True
@@ -192,29 +216,28 @@ def validate(vertices, faces) -> ValidationReport:
     chi = int(used.sum()) - n_edges + len(f)
     closed = bool(len(f) > 0 and np.all(counts == 2))
     edge_manifold = bool(np.all(counts <= 2))
-    vertex_manifold = _vertex_manifold(f, n) if edge_manifold else False
+    vertex_manifold = _vertex_manifold(f, n, h1, h2) if edge_manifold and len(f) else False
     orientable = consistent = False
     n_components = 0
     folds = 0
     if len(f):
-        g = sp.csr_matrix((np.ones(len(f) * 3), (np.repeat(np.arange(len(f)), 3), f.reshape(-1))),
-                          shape=(len(f), n))
-        vv = (g.T @ g).tocsr()
-        n_components = connected_components(vv[used][:, used], directed=False)[0]
+        # every used vertex lies on an edge, so components of the edge graph minus the
+        # unused (isolated) vertices are the mesh's connected pieces
+        g = sp.csr_matrix((np.ones(n_edges), (edges[:, 0], edges[:, 1])), shape=(n, n))
+        n_components = connected_components(g, directed=False)[0] - unreferenced
     if edge_manifold and len(f):
-        f1, f2, same, _ = _face_pairs(f)
         consistent = not bool(np.any(same))
-        oriented = f
         if consistent:
             orientable = True  # a consistent orientation is one
         else:
             try:
-                oriented, _, _ = orient_faces(f)
+                orient_faces(f)
                 orientable = True
             except (NonOrientableError, NonManifoldError):
                 orientable = False
         if orientable:
-            folds = int(np.sum(folded_edges(v, oriented, f1, f2)))
+            # the fold test only needs the two faces of each edge, not their orientation
+            folds = int(np.sum(_folded_across(v, f, h1, h2)))
     genus = None
     if closed and orientable and n_components == 1:
         genus = (2 - chi) // 2
