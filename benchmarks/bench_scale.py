@@ -54,6 +54,11 @@ print(json.dumps({"total": total, "stages": mesh.diagnostics["stage_seconds"], "
 """
 
 
+STAGES = ("graph", "tangent_planes", "cycles", "one_forms", "parameterization", "triangulation",
+          "orientation", "validation")
+HEADS = ("graph", "tangent", "cycles", "1-forms", "param", "triang", "orient", "valid")
+
+
 def median(xs):
     xs = sorted(xs)
     return xs[len(xs) // 2]
@@ -66,9 +71,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     rows = []
     print(f"{'n':>8} {'total s':>8} {'us/pt':>6} {'peak MiB':>9} {'folds':>5} torus | "
-          f"{'graph':>6} {'cycles':>6} {'1-forms':>7} {'param':>6} {'triang':>6} {'orient':>6} "
-          f"{'valid':>6} | {'kNN':>5} {'solve':>6} {'Delaun':>6} | graph/kNN 1form/solve "
-          f"tri/Delaunay")
+          + " ".join(f"{h:>7}" for h in HEADS) + f" | {'kNN':>5} {'solve':>6} {'Delaun':>6} | "
+          f"graph/kNN 1form/solve tri/Delaunay")
     for n in args.sizes:
         runs = []
         for r in range(args.repeat):
@@ -80,17 +84,13 @@ def main(argv=None):
             runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
         if not runs:
             continue
-        st = {k: median([r["stages"].get(k, 0.0) for r in runs]) for k in
-              ("graph", "cycles", "one_forms", "parameterization", "triangulation", "orientation",
-               "validation")}
+        st = {k: median([r["stages"].get(k, 0.0) for r in runs]) for k in STAGES}
         tot = median([r["total"] for r in runs])
         knn, solve, dela = (median([r[k] for r in runs]) for k in ("knn", "solve", "delaunay"))
         rows.append((n, tot))
         print(f"{n:>8} {tot:>8.2f} {1e6 * tot / n:>6.1f} {max(r['peak_mib'] for r in runs):>9.0f} "
               f"{max(r['folds'] for r in runs):>5} {str(all(r['is_torus'] for r in runs)):>5} | "
-              + " ".join(f"{st[k]:>6.2f}" for k in ("graph", "cycles")) + f" {st['one_forms']:>7.2f} "
-              + " ".join(f"{st[k]:>6.2f}" for k in ("parameterization", "triangulation",
-                                                     "orientation", "validation"))
+              + " ".join(f"{st[k]:>7.2f}" for k in STAGES)
               + f" | {knn:>5.2f} {solve:>6.2f} {dela:>6.2f} | {st['graph'] / knn:>9.1f} "
                 f"{st['one_forms'] / solve:>10.1f} {st['triangulation'] / dela:>12.1f}", flush=True)
     if len(rows) >= 2:

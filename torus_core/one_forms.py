@@ -133,35 +133,52 @@ def solve_laplacian(lap, rhs):
         upper = sp.triu(a, format="csr")
         upper.sort_indices()
         try:
-            f[1:] = solver.solve(upper, np.asfortranarray(rhs[1:])).reshape(n - 1, -1)
+            f[1:] = _pardiso_solve(solver, upper, rhs[1:]).reshape(n - 1, -1)
             return f
         except Exception:  # pypardiso.PyPardisoError (e.g. a tiny pivot): use SuperLU
             pass
-        finally:
-            solver.free_memory(everything=True)
     f[1:] = splu(a.tocsc()).solve(rhs[1:])
     return f
 
 
 _PARDISO = []
+#: MKL's defaults for symmetric positive definite systems (mtype 2: Cholesky on the upper
+#: triangle, about 20% faster than pypardiso's default LU), with the OpenMP nested dissection
+#: ordering (iparm 2 = 3) and two-level parallel factorization (iparm 24 = 1): another 20%.
+_PARDISO_IPARM = {1: 1, 2: 3, 10: 8, 18: -1, 21: 1, 24: 1}
 
 
 def _pardiso():
-    """One PARDISO solver for symmetric positive definite systems (mtype 2: Cholesky on the
-    upper triangle, about 20% faster than pypardiso's default LU), or None without pypardiso.
-    Made once: creating one searches the installation for MKL (0.3 s)."""
+    """pypardiso's own solver instance (its docs: one instance per process), or None."""
     if not _PARDISO:
+        import glob
+        import os
+        import sys
+        # pypardiso finds MKL by a recursive search of the environment (0.3 s per solver);
+        # the MKL wheel puts it in <prefix>/lib, so point it there first
+        if "PYPARDISO_MKL_RT" not in os.environ:
+            found = sorted(glob.glob(os.path.join(sys.prefix, "lib", "libmkl_rt.so*")))
+            if found:
+                os.environ["PYPARDISO_MKL_RT"] = found[0]
         try:
-            import pypardiso
-            solver = pypardiso.PyPardisoSolver(mtype=2)
-            # MKL's defaults for mtype 2, but the OpenMP nested dissection ordering (iparm 2 = 3)
-            # and two-level parallel factorization (iparm 24 = 1): 20% faster at 10^6 points
-            for i, v in {1: 1, 2: 3, 10: 8, 18: -1, 21: 1, 24: 1}.items():
-                solver.set_iparm(i, v)
-            _PARDISO.append(solver)
-        except ImportError:
-            _PARDISO.append(None)
+            from pypardiso.scipy_aliases import pypardiso_solver
+        except (ImportError, OSError):
+            pypardiso_solver = None
+        _PARDISO.append(pypardiso_solver)
     return _PARDISO[0]
+
+
+def _pardiso_solve(solver, upper, rhs):
+    """Solve with the shared solver set up for SPD systems, restoring its settings after."""
+    saved = solver.mtype, solver.iparm.copy()
+    solver.set_matrix_type(2)
+    for i, v in _PARDISO_IPARM.items():
+        solver.set_iparm(i, v)
+    try:
+        return solver.solve(upper, np.asfortranarray(rhs))
+    finally:
+        solver.free_memory(everything=True)
+        solver.mtype, solver.iparm[:] = saved[0], saved[1]
 
 
 def closed_form_with_periods(n, edges, constraint_cycles, nontrivial_cycles, tree=None):

@@ -53,8 +53,14 @@ def parameter_metric(omega, lengths):
     a = a * wt[:, None]
     target = lengths ** 2 * wt  # = 1
     keep = np.ones(len(o), bool)
+    sol = np.zeros(3)
     for _ in range(3):
-        sol, *_ = np.linalg.lstsq(a[keep], target[keep], rcond=None)
+        ak = a[keep]  # 3 unknowns: the normal equations are fast
+        normal = ak.T @ ak
+        if not np.isfinite(normal).all() or np.linalg.cond(normal) > 1e12:
+            sol = np.zeros(3)
+            break
+        sol = np.linalg.solve(normal, ak.T @ target[keep])
         res = np.abs(a @ sol - target)
         keep = res <= 4 * np.median(res) + 1e-12
     g = np.array([[sol[0], sol[1]], [sol[1], sol[2]]])

@@ -6,6 +6,7 @@ Stages (one module each): graph -> cycles -> homology (which cycles are the loop
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 
 import numpy as np
@@ -24,8 +25,8 @@ from .orientation import orient_faces
 from .parameterization import (integrate_one_forms, lattice_frame, local_affine_smoothing,
                                parameter_metric, relocate_folded)
 from .result import TorusMesh
-from .triangulation import ambient_delaunay_flips, patch_delaunay, periodic_delaunay
-from .orientation import _face_pairs_full
+from .triangulation import (Adjacency, ambient_delaunay_flips, embedded_orientation, patch_delaunay,
+                            periodic_delaunay, planar_delaunay_flips, retriangulate_around)
 from .validation import _folded_across, validate
 
 __all__ = ["DEFAULT_K", "TRIANGULATIONS", "CYCLE_MODES", "EXACT_MAX_POINTS", "mesh_torus"]
@@ -114,6 +115,14 @@ def mesh_torus(points, *, k=None, scale="none", columns=None, triangulation="per
             "merged_duplicates": int(merged), "k": int(k), "scale_factors": factors.tolist(),
             "triangulation": triangulation}
 
+    mode = cycles if cycles != "auto" else ("exact" if n <= EXACT_MAX_POINTS else "fast")
+    diag["cycles"] = mode
+    if mode == "fast":
+        # the subsample's exact run needs nothing from the full graph: run it alongside
+        sub = subsample(n, seed=seed)
+        pool = ThreadPoolExecutor(1)
+        coarse_run = pool.submit(mesh_torus, x[sub], k=k, cycles="exact", seed=seed)
+        pool.shutdown(wait=False)
     with stage("graph"):
         edges, lengths = knn_graph(x, int(k))
         nbr, eid, sgn = neighbour_table(n, edges)
@@ -126,12 +135,9 @@ def mesh_torus(points, *, k=None, scale="none", columns=None, triangulation="per
                 local_aspect=aspect)
     geometry = (x, edges, lengths, nbr, eid, sgn, offsets2d, tree)
 
-    mode = cycles if cycles != "auto" else ("exact" if n <= EXACT_MAX_POINTS else "fast")
-    diag["cycles"] = mode
     if mode == "fast":
         with stage("cycles"):
-            sub = subsample(n, seed=seed)
-            coarse = mesh_torus(x[sub], k=k, cycles="exact", seed=seed)
+            coarse = coarse_run.result()
             uv0, nearest = extend_parameterization(x, sub, coarse.faces, coarse.uv)
             omega0 = wrapped_differences(uv0, edges)
             loop_vertices = [graph_loop(x, edges, lengths, sub[c],
@@ -205,45 +211,60 @@ def _mesh_from_forms(geometry, omega, triangulation, seed, stage):
         uv, smoothed = local_affine_smoothing(uv, nbr, offsets2d)
     diag["local_smoothing_max_shift"] = smoothed
 
-    def triangulate(uv):
+    def triangulate(uv, previous=None, adj=None, moved=None):
+        """Mesh of uv: flips of the previous mesh when it is still embedded (or can be mended
+        around the ``moved`` vertices), else a new Delaunay triangulation; then flips in R^D.
+        Returns (faces, adjacency, q, lattice, metric, flips in R^D)."""
         du = uv[edges[:, 1]] - uv[edges[:, 0]]
         du -= np.round(du)  # the one-form of uv on the graph edges
         metric = parameter_metric(du, lengths)
         q, lattice, _ = lattice_frame(uv, metric)
-        if triangulation == "periodic":
-            faces = periodic_delaunay(q, lattice)
+        if triangulation == "periodic" and previous is not None and moved is not None \
+                and not embedded_orientation(q, lattice, previous):
+            previous, adj = retriangulate_around(q, lattice, previous, moved), None
+        if triangulation == "periodic" and previous is not None and \
+                embedded_orientation(q, lattice, previous):
+            # the points moved a little and the last mesh is still embedded: flipping it to
+            # Delaunay gives the same triangulation as Qhull at a fraction of the cost
+            adj = Adjacency(previous, n) if adj is None else adj
+            faces, _ = planar_delaunay_flips(q, lattice, previous, adjacency=adj)
         else:
-            faces = patch_delaunay(n, edges, du, np.linalg.cholesky(metric), nbr, eid, sgn,
-                                   seed=seed)
-        n_delaunay = len(faces)
-        faces, n_flips = ambient_delaunay_flips(x, faces)
-        return faces, q, lattice, metric, n_delaunay, n_flips
+            if triangulation == "periodic":
+                faces = periodic_delaunay(q, lattice)
+            else:
+                faces = patch_delaunay(n, edges, du, np.linalg.cholesky(metric), nbr, eid, sgn,
+                                       seed=seed)
+            adj = Adjacency(faces, n)
+        faces, n_flips = ambient_delaunay_flips(x, faces, adjacency=adj)
+        return faces, adj, q, lattice, metric, n_flips
 
     # first mesh from the kNN-graph one-forms, then the harmonic map on that mesh (cotangent
     # weights, a one-form solve) and the triangulation of its parameterization
     with stage("triangulation"):
-        faces, *_ = triangulate(uv)
+        faces, adj, *_ = triangulate(uv)
     moved = 0
     for rnd in range(HARMONIC_ROUNDS):
         with stage("one_forms"):
             uv, _ = harmonic_on_mesh(x, faces, uv)
         with stage("triangulation"):
-            faces, q, lattice, metric, n_delaunay, n_flips = triangulate(uv)
-            _, _, _, _, h1, h2, _ = _face_pairs_full(faces)
+            faces, adj, q, lattice, metric, n_flips = triangulate(uv, faces, adj)
+            h1, h2 = adj.pairs()
             folded = _folded_across(x, faces, h1, h2)
             if not folded.any():
                 break
             # swapped close pairs: re-place them by their surroundings; if that leaves folds,
             # smooth again (next round)
+            uv_before = uv
             uv, m = relocate_folded(uv, x, faces, folded, (h1 // 3, h2 // 3))
             moved += m
-            faces, q, lattice, metric, n_delaunay, n_flips = triangulate(uv)
-            _, _, _, _, h1, h2, _ = _face_pairs_full(faces)
+            faces, adj, q, lattice, metric, n_flips = triangulate(
+                uv, faces, adj, moved=np.flatnonzero(np.any(uv != uv_before, axis=1)))
+            h1, h2 = adj.pairs()
             if not _folded_across(x, faces, h1, h2).any():
                 break
     diag["fold_repair_vertices_moved"] = int(moved)
     diag.update(parameter_metric=metric.tolist(), lattice=lattice.tolist(),
-                n_faces_delaunay=int(n_delaunay), ambient_flips=int(n_flips))
+                ambient_flips=int(n_flips))
 
     with stage("orientation"):
         faces, _, _ = orient_faces(faces)  # the paper's sidedness propagation

@@ -23,7 +23,8 @@ from scipy.spatial import Delaunay, QhullError
 from .errors import ParameterizationFoldError
 from .orientation import _face_pairs_full, half_edge_pairs
 
-__all__ = ["periodic_delaunay", "patch_delaunay", "ambient_delaunay_flips", "signed_areas"]
+__all__ = ["periodic_delaunay", "patch_delaunay", "ambient_delaunay_flips", "planar_delaunay_flips",
+           "embedded_orientation", "retriangulate_around", "signed_areas"]
 
 
 def signed_areas(y, faces):
@@ -242,7 +243,7 @@ def _cos_sin(points, o, a, b):
     return dot, np.sqrt(np.maximum(norms ** 2 - dot ** 2, 0.0)), norms
 
 
-def ambient_delaunay_flips(points, faces, max_rounds=12):
+def ambient_delaunay_flips(points, faces, max_rounds=12, adjacency=None):
     """Lawson flips with angles measured on the D-dimensional triangles.
 
     An edge (a, b) between faces (a, b, c) and (b, a, d) is flipped to (c, d) when the angles at
@@ -252,21 +253,207 @@ def ambient_delaunay_flips(points, faces, max_rounds=12):
     the faces that changed are looked at again (a flip can only make its quad's edges
     non-Delaunay), so later rounds cost what they flip, not the size of the mesh.
 
+    ``adjacency`` : optional :class:`Adjacency` of ``faces`` (from an earlier flip pass), which
+    is then updated in place.
+
     Returns (faces (F, 3) int64, number of flips).
     """
     from .validation import folded_edges
 
+    def violation(a, b, c, d):
+        # angle(c) + angle(d) > pi  <=>  sin(angle(c) + angle(d)) < 0
+        cos_c, sin_c, nc = _cos_sin(points, c, a, b)
+        cos_d, sin_d, nd = _cos_sin(points, d, a, b)
+        s = (sin_c * cos_d + cos_c * sin_d) / np.maximum(nc * nd, 1e-300)
+        bad = s < -1e-9
+        prio = np.full(len(a), -np.inf)
+        prio[bad] = (np.arctan2(sin_c[bad], cos_c[bad]) + np.arctan2(sin_d[bad], cos_d[bad]))
+        return bad, prio
+
+    def acceptable(new1, new2):
+        k = len(new1)
+        return ~folded_edges(points, np.r_[new1, new2], np.arange(k), np.arange(k) + k)
+
+    return _lawson(len(points), faces, violation, acceptable, max_rounds, adjacency)
+
+
+def planar_delaunay_flips(q, basis, faces, max_rounds=200, adjacency=None):
+    """Lawson flips to the Delaunay triangulation of the flat torus, from a triangulation of the
+    same points that is already embedded (no inverted triangle).
+
+    Parameters
+    ----------
+    q : (n, 2) float64 lattice coordinates in [0, 1)^2; basis : (2, 2) lattice vectors (rows)
+    faces : (F, 3) int64 consistently oriented torus triangulation, embedded in the plane
+        ``y = q @ basis`` (check with :func:`embedded_orientation`)
+
+    Lawson's algorithm from an embedded triangulation ends at the Delaunay triangulation, the
+    one :func:`periodic_delaunay` computes; when the points moved only a little since the
+    triangulation was made, it needs a handful of flips instead of a new Qhull run.
+
+    ``adjacency`` : optional :class:`Adjacency` of ``faces``, updated in place.
+
+    Returns (faces (F, 3) int64, number of flips).
+    """
+    sign = embedded_orientation(q, basis, faces)
+    if sign == 0:
+        raise ParameterizationFoldError("internal: planar flips need an embedded triangulation")
+
+    def rel(i, j):
+        d = q[j] - q[i]
+        return (d - np.round(d)) @ basis
+
+    def violation(a, b, c, d):
+        pb, pc, pd = rel(a, b), rel(a, c), rel(a, d)
+        lb, lc, ld = (np.einsum("ij,ij->i", p, p) for p in (pb, pc, pd))
+        det = (pb[:, 0] * (pc[:, 1] * ld - lc * pd[:, 1])
+               - pb[:, 1] * (pc[:, 0] * ld - lc * pd[:, 0])
+               + lb * (pc[:, 0] * pd[:, 1] - pc[:, 1] * pd[:, 0]))
+        # with a at the origin, incircle(a, b, c, d) = -det[b; c; d]: > 0 when d lies inside
+        # the circle through a, b, c (counter-clockwise)
+        det = -det * sign / np.maximum(lb * np.sqrt(lc * ld), 1e-300)
+        bad = det > 1e-10
+        return bad, np.where(bad, det, -np.inf)
+
+    def acceptable(new1, new2):
+        return (_orientation(q, basis, new1) * sign > 0) & (_orientation(q, basis, new2) * sign > 0)
+
+    return _lawson(len(q), faces, violation, acceptable, max_rounds, adjacency)
+
+
+def retriangulate_around(q, basis, faces, moved, max_rings=4):
+    """Re-embed a flat-torus triangulation after a few vertices moved.
+
+    The faces around the moved vertices and around every triangle they inverted are replaced
+    by the Delaunay triangulation of their vertices (in local unwrapped coordinates), as long
+    as that fits the hole exactly (same boundary edges, same number of triangles); the region
+    grows ring by ring until it does.
+
+    Parameters
+    ----------
+    q : (n, 2) float64 lattice coordinates (the new positions); basis : (2, 2) lattice vectors
+    faces : (F, 3) int64 consistently oriented torus triangulation (the old mesh)
+    moved : (k,) int64 vertices whose position changed
+
+    Returns (F, 3) int64 embedded faces, or None when no region up to ``max_rings`` rings fits
+    (then a full :func:`periodic_delaunay` is needed).
+    """
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    f = np.asarray(faces, dtype=np.int64)
+    n = len(q)
+    area = _orientation(q, basis, f)
+    sign = 1.0 if np.sum(area > 0) >= np.sum(area < 0) else -1.0
+    core = np.zeros(n, bool)
+    core[np.asarray(moved, dtype=np.int64)] = True
+    core[f[area * sign <= 0].reshape(-1)] = True
+    for _ in range(max_rings):
+        core[f[core[f].any(axis=1)].reshape(-1)] = True  # one more ring
+        region = np.flatnonzero(core[f].any(axis=1))
+        rf = f[region]
+        f1, f2, _, _, h1, h2, _ = _face_pairs_full(rf)
+        _, label = connected_components(
+            sp.csr_matrix((np.ones(len(f1)), (f1, f2)), shape=(len(rf), len(rf))), directed=False)
+        # boundary half-edges of the region (no partner inside it), directed as in the faces
+        paired = np.zeros(3 * len(rf), bool)
+        paired[h1] = paired[h2] = True
+        bh = np.flatnonzero(~paired)
+        bsrc, bdst = rf.reshape(-1)[bh], rf[bh // 3, (bh % 3 + 1) % 3]
+        blab = label[bh // 3]
+        new_faces = []
+        for c in range(label.max() + 1):
+            cf = rf[label == c]
+            verts = np.unique(cf)
+            y = q[verts] - q[verts[0]]
+            y = (y - np.round(y)) @ basis
+            try:
+                simp = Delaunay(y).simplices
+            except QhullError:
+                break
+            local = np.full(n, -1, np.int64)
+            local[verts] = np.arange(len(verts))
+            ps, pd = y[local[bsrc[blab == c]]], y[local[bdst[blab == c]]]
+            centre = y[simp].mean(axis=1)
+            # winding number of the boundary around each candidate triangle's centroid
+            a0 = ps[None, :, :] - centre[:, None, :]
+            a1 = pd[None, :, :] - centre[:, None, :]
+            ang = np.arctan2(a0[..., 0] * a1[..., 1] - a0[..., 1] * a1[..., 0],
+                             np.einsum("tbi,tbi->tb", a0, a1))
+            inside = simp[np.abs(ang.sum(axis=1)) > np.pi]
+            tri = verts[inside]
+            if len(tri) != len(cf):
+                break
+            have = set(map(tuple, np.sort(np.c_[tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]
+                                          .reshape(-1, 2), axis=1).tolist()))
+            need = np.sort(np.c_[bsrc[blab == c], bdst[blab == c]], axis=1)
+            if not all(tuple(e) in have for e in need.tolist()):
+                break
+            wrong = _orientation(q, basis, tri) * sign < 0
+            tri[wrong] = tri[wrong][:, ::-1]
+            new_faces.append(tri)
+        else:
+            keep = np.ones(len(f), bool)
+            keep[region] = False
+            out = np.concatenate([f[keep]] + new_faces)
+            return out if embedded_orientation(q, basis, out) else None
+    return None
+
+
+def _orientation(q, basis, faces):
+    """Signed doubled areas (F,) of triangles on the flat torus, unwrapped around corner 0."""
+    d1 = q[faces[:, 1]] - q[faces[:, 0]]
+    d2 = q[faces[:, 2]] - q[faces[:, 0]]
+    d1 = (d1 - np.round(d1)) @ basis
+    d2 = (d2 - np.round(d2)) @ basis
+    return d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+
+
+def embedded_orientation(q, basis, faces):
+    """+1 or -1 when every triangle has that orientation on the flat torus (an embedded
+    triangulation), 0 when some are inverted or degenerate."""
+    area = _orientation(q, basis, faces)
+    if np.all(area > 0):
+        return 1
+    if np.all(area < 0):
+        return -1
+    return 0
+
+
+class Adjacency:
+    """Half-edge twins and sorted edge keys of a triangle mesh, kept up to date by the flips.
+
+    ``twin[3 f + c]`` is the half-edge paired with the one from corner c to c + 1 of face f
+    (-1 on the boundary); ``ekey`` the sorted keys ``a * n + b`` (a < b) of all edges.
+    """
+
+    def __init__(self, faces, n):
+        _, _, _, _, h1, h2, edges = _face_pairs_full(faces)
+        self.twin = np.full(3 * len(faces), -1, np.int64)
+        self.twin[h1], self.twin[h2] = h2, h1
+        self.ekey = edges[:, 0] * n + edges[:, 1]
+
+    def pairs(self):
+        """(h1, h2) the two half-edges of every interior edge, h1 < h2."""
+        h1 = np.flatnonzero(self.twin > np.arange(len(self.twin)))
+        return h1, self.twin[h1]
+
+
+def _lawson(n, faces, violation, acceptable, max_rounds, adjacency=None):
+    """Rounds of independent edge flips.
+
+    ``violation(a, b, c, d)`` -> (bad (k,) bool, priority (k,) float) for edges (a, b) between
+    faces (a, b, c) and (b, a, d); ``acceptable(new1, new2)`` -> (k,) bool for the faces a flip
+    would create, (c, d, b) and (d, c, a). Returns (faces, number of flips)."""
     f = np.array(faces, dtype=np.int64)
-    n = len(points)
     if len(f) == 0:
         return f, 0
-    _, _, _, _, h1, h2, edges = _face_pairs_full(f)
-    twin = np.full(3 * len(f), -1, np.int64)  # half-edge 3 face + c runs from corner c to c + 1
-    twin[h1], twin[h2] = h2, h1
-    ekey = edges[:, 0] * n + edges[:, 1]  # sorted keys of all undirected edges
-    cand = h1
+    adj = Adjacency(f, n) if adjacency is None else adjacency
+    twin = adj.twin
+    cand = adj.pairs()[0]
     total = 0
     for _ in range(max_rounds):
+        ekey = adj.ekey
         cand = cand[twin[cand] >= 0]
         if len(cand) == 0:
             break
@@ -274,14 +461,11 @@ def ambient_delaunay_flips(points, faces, max_rounds=12):
         c1, c2 = cand % 3, twin[cand] % 3
         a, b = f[g1, c1], f[g1, (c1 + 1) % 3]
         c, d = f[g1, (c1 + 2) % 3], f[g2, (c2 + 2) % 3]
-        # angle(c) + angle(d) > pi  <=>  sin(angle(c) + angle(d)) < 0
-        cos_c, sin_c, nc = _cos_sin(points, c, a, b)
-        cos_d, sin_d, nd = _cos_sin(points, d, a, b)
-        s = (sin_c * cos_d + cos_c * sin_d) / np.maximum(nc * nd, 1e-300)
-        idx = np.flatnonzero(s < -1e-9)
+        bad, prio_all = violation(a, b, c, d)
+        idx = np.flatnonzero(bad)
         if len(idx) == 0:
             break
-        sum_angles = (np.arctan2(sin_c[idx], cos_c[idx]) + np.arctan2(sin_d[idx], cos_d[idx]))
+        score = prio_all[idx]
         g1, g2, a, b, c, d = g1[idx], g2[idx], a[idx], b[idx], c[idx], d[idx]
         viol = cand[idx]
         # the new edge (c, d) must not exist already
@@ -290,9 +474,9 @@ def ambient_delaunay_flips(points, faces, max_rounds=12):
         ok = ekey[pos] != newkey
         # independent set: an edge flips only if it is the most violating one at both faces
         prio = np.full(len(f), -np.inf)
-        np.maximum.at(prio, g1[ok], sum_angles[ok])
-        np.maximum.at(prio, g2[ok], sum_angles[ok])
-        ch = np.flatnonzero(ok & (prio[g1] == sum_angles) & (prio[g2] == sum_angles))
+        np.maximum.at(prio, g1[ok], score[ok])
+        np.maximum.at(prio, g2[ok], score[ok])
+        ch = np.flatnonzero(ok & (prio[g1] == score) & (prio[g2] == score))
         # ties between two edges of one face: keep the first of them only
         _, first = np.unique(np.r_[g1[ch], g2[ch]], return_index=True)
         keep = np.zeros(2 * len(ch), bool)
@@ -306,8 +490,7 @@ def ambient_delaunay_flips(points, faces, max_rounds=12):
         # new faces keep the orientation: (a, b, c) & (b, a, d)  ->  (c, d, b) & (d, c, a)
         new1 = np.stack([c[ch], d[ch], b[ch]], axis=1)
         new2 = np.stack([d[ch], c[ch], a[ch]], axis=1)
-        ok = ~folded_edges(points, np.r_[new1, new2], np.arange(len(ch)),
-                           np.arange(len(ch)) + len(ch))
+        ok = acceptable(new1, new2)
         ch, new1, new2 = ch[ok], new1[ok], new2[ok]
         if len(ch) == 0:
             break
@@ -332,7 +515,7 @@ def ambient_delaunay_flips(points, faces, max_rounds=12):
         ekey = np.delete(ekey, np.searchsorted(ekey, np.minimum(a[ch], b[ch]) * n
                                                + np.maximum(a[ch], b[ch])))
         ins = np.sort(newkey[ch])
-        ekey = np.insert(ekey, np.searchsorted(ekey, ins), ins)
+        adj.ekey = np.insert(ekey, np.searchsorted(ekey, ins), ins)
         # next round: the edges of the changed faces, and the violating edges not flipped yet
         nxt = np.r_[old_half, viol[~is_changed[viol // 3]]]
         cand = np.unique(np.minimum(nxt, np.where(twin[nxt] >= 0, twin[nxt], nxt)))
