@@ -42,7 +42,8 @@ def parameter_metric(omega, lengths):
 
     Robust to the few edges where a noisy map is locally folded (their relative residuals are
     orders of magnitude larger than the rest and would dominate a plain fit, at 10^6 points
-    enough to make G nearly singular): two refits on the edges whose residual is within
+    enough to make G nearly singular): a first fit on the edges of typical stretch (5% - 95%
+    quantiles of ``|omega| / length``), then refits on the edges whose residual is within
     ``4 x`` the median absolute residual.
 
     Returns G (2, 2) float64, symmetric positive definite.
@@ -52,7 +53,11 @@ def parameter_metric(omega, lengths):
     wt = 1.0 / np.maximum(lengths, 1e-300) ** 2
     a = a * wt[:, None]
     target = lengths ** 2 * wt  # = 1
-    keep = np.ones(len(o), bool)
+    # start from the edges of typical stretch |omega| / length (a wild edge would dominate even
+    # the first fit), then keep the edges that fit within 4x the median residual
+    ratio = np.sqrt(o[:, 0] ** 2 + o[:, 1] ** 2) / np.maximum(lengths, 1e-300)
+    lo, hi = np.quantile(ratio, [0.05, 0.95])
+    keep = (ratio >= lo) & (ratio <= hi)
     sol = np.zeros(3)
     for _ in range(3):
         ak = a[keep]  # 3 unknowns: the normal equations are fast

@@ -1,0 +1,111 @@
+"""The building blocks the fast path relies on at 10^5..10^6 points (issue 7): each checked
+against an independent computation, on small inputs."""
+import numpy as np
+import scipy.sparse as sp
+from scipy.spatial import cKDTree
+
+from torus_core.graph import knn_graph, neighbour_table, tangent_planes
+from torus_core.one_forms import spanning_tree
+from torus_core.parameterization import parameter_metric
+from torus_core.triangulation import (embedded_orientation, periodic_delaunay,
+                                      planar_delaunay_flips, retriangulate_around)
+from torus_core.validation import validate
+
+BASIS = np.array([[1.0, 0.0], [0.3, 0.8]])
+
+
+def _face_set(faces):
+    return {tuple(sorted(t)) for t in np.asarray(faces).tolist()}
+
+
+def test_knn_graph_is_the_symmetrised_neighbour_relation():
+    rng = np.random.default_rng(0)
+    p = rng.normal(size=(400, 4))
+    edges, lengths = knn_graph(p, 6)
+    _, idx = cKDTree(p).query(p, k=7)
+    want = {tuple(sorted((i, int(j)))) for i in range(400) for j in idx[i, 1:]}
+    assert set(map(tuple, edges.tolist())) == want
+    assert np.all(edges[:, 0] < edges[:, 1])
+    assert np.array_equal(np.lexsort(edges.T[::-1]), np.arange(len(edges)))  # sorted
+    assert np.allclose(lengths, np.linalg.norm(p[edges[:, 0]] - p[edges[:, 1]], axis=1))
+
+
+def test_neighbour_table_lists_every_edge_from_both_ends():
+    rng = np.random.default_rng(1)
+    p = rng.normal(size=(300, 3))
+    edges, _ = knn_graph(p, 5)
+    nbr, eid, sgn = neighbour_table(300, edges)
+    for i in (0, 17, 299):
+        row = nbr[i][nbr[i] >= 0]
+        want = sorted(set(edges[edges[:, 0] == i, 1]) | set(edges[edges[:, 1] == i, 0]))
+        assert row.tolist() == want
+        for j, e, s in zip(nbr[i], eid[i], sgn[i]):
+            if j >= 0:
+                assert tuple(edges[e]) == ((i, j) if s > 0 else (j, i))
+
+
+def test_tangent_planes_span_the_plane_of_planar_neighbourhoods():
+    rng = np.random.default_rng(2)
+    # points on a tilted plane in R^5: every local tangent plane is that plane
+    a = np.linalg.qr(rng.normal(size=(5, 2)))[0]
+    p = rng.random((40000, 2)) @ a.T  # > one chunk of rows, so the threaded path runs
+    edges, _ = knn_graph(p, 8)
+    nbr, _, _ = neighbour_table(len(p), edges)
+    basis, eig, off = tangent_planes(p, nbr)
+    proj = np.einsum("ij,njk->nik", a.T, basis)  # (n, 2, 2) = a^T basis, orthogonal if in plane
+    assert np.allclose(np.abs(np.linalg.det(proj)), 1.0, atol=1e-9)
+    assert np.all(eig[:, 2] < 1e-12 * eig[:, 0])
+    i = 12345
+    v = nbr[i][nbr[i] >= 0]
+    assert np.allclose(off[i, :len(v)], (p[v] - p[i]) @ basis[i])
+
+
+def test_spanning_tree_edges_join_each_vertex_to_its_parent():
+    rng = np.random.default_rng(3)
+    p = rng.normal(size=(500, 3))
+    edges, _ = knn_graph(p, 6)
+    parent, order, tree_edge = spanning_tree(500, edges)
+    assert parent[0] == 0 and tree_edge[0] == -1
+    rest = np.arange(1, 500)
+    assert np.all(np.sort(edges[tree_edge[rest]], axis=1)
+                  == np.sort(np.c_[rest, parent[rest]], axis=1))
+
+
+def test_metric_fit_ignores_a_few_wild_edges():
+    rng = np.random.default_rng(4)
+    g = np.array([[4.0, 1.0], [1.0, 2.0]])
+    omega = rng.normal(size=(20000, 2)) * 1e-3
+    lengths = np.sqrt(np.einsum("ei,ij,ej->e", omega, g, omega))
+    omega[:100] *= 300  # 0.5% of the edges cross a fold: their one-form is far too long
+    assert np.allclose(parameter_metric(omega, lengths), g, rtol=1e-9)
+
+
+def _jittered_delaunay(seed, n=3000):
+    rng = np.random.default_rng(seed)
+    q = rng.random((n, 2))
+    return rng, q, periodic_delaunay(q, BASIS)
+
+
+def test_planar_flips_reach_qhulls_delaunay_from_a_moved_embedded_mesh():
+    rng, q, faces = _jittered_delaunay(5)
+    # a smooth periodic deformation (random jitter would invert the thinnest slivers)
+    q2 = np.mod(q + 0.01 * np.sin(2 * np.pi * q[:, ::-1]), 1.0)
+    assert embedded_orientation(q2, BASIS, faces) != 0
+    flipped, k = planar_delaunay_flips(q2, BASIS, faces)
+    assert k > 0
+    assert _face_set(flipped) == _face_set(periodic_delaunay(q2, BASIS))
+
+
+def test_mending_after_swapping_two_points_gives_an_embedded_torus():
+    rng, q, faces = _jittered_delaunay(6)
+    a, b = faces[100, 0], faces[100, 1]
+    q2 = q.copy()
+    q2[[a, b]] = q[[b, a]]  # swapped: their triangles are inverted now
+    assert embedded_orientation(q2, BASIS, faces) == 0
+    mended = retriangulate_around(q2, BASIS, faces, np.array([a, b]))
+    assert mended is not None and embedded_orientation(q2, BASIS, mended) != 0
+    pts = np.c_[np.cos(2 * np.pi * q2), np.sin(2 * np.pi * q2)]  # the flat torus in R^4
+    report = validate(pts, mended)
+    assert report.is_torus and report.n_faces == 2 * len(q)
+    flipped, _ = planar_delaunay_flips(q2, BASIS, mended)
+    assert _face_set(flipped) == _face_set(periodic_delaunay(q2, BASIS))
