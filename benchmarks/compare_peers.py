@@ -27,7 +27,8 @@ What is timed
 * gudhi: complex construction + ``compute_tangential_complex`` + perturbation + simplex tree +
   triangle extraction (orientation with ``torus_core.orient_faces`` and validation untimed)
 
-Seconds are the median of 3 runs when the first run took < 30 s, else that one run.
+Seconds are the median of 3 runs when the first run took < 30 s (``--repeat-below``), else that
+one run.
 
 Usage (run with the peers' venv, see benchmarks/requirements-peers.txt)
 -----
@@ -385,7 +386,7 @@ def measure(method, cloud, n, args):
     timeout = args.million_timeout if n >= MILLION else args.timeout
     first = run_child(method, cloud, n, args.seed, timeout, args.gudhi_time_limit)
     runs = [first]
-    if "seconds" in first and "failed" not in first and first["seconds"] < REPEAT_BELOW_SECONDS:
+    if "seconds" in first and "failed" not in first and first["seconds"] < args.repeat_below:
         runs += [run_child(method, cloud, n, args.seed, timeout, args.gudhi_time_limit)
                  for _ in range(REPEATS - 1)]
     ok = [r for r in runs if "failed" not in r and "skipped" not in r]
@@ -524,6 +525,10 @@ def main(argv=None):
     ap.add_argument("--gudhi-time-limit", type=float, default=20.0,
                     help="time limit of gudhi's perturbation step, seconds (default 20)")
     ap.add_argument("--seed", type=int, default=1, help="seed of every cloud (default 1)")
+    ap.add_argument("--repeat-below", type=float, default=REPEAT_BELOW_SECONDS,
+                    help="repeat a measurement (median of 3) when its first run took less than "
+                         f"this many seconds (default {REPEAT_BELOW_SECONDS:g}; a huge value "
+                         "repeats every run)")
     ap.add_argument("--json", help="also write all runs as JSON to this file")
     ap.add_argument("--markdown", help="also write the environment and table to this file")
     ap.add_argument("--worker", nargs=4, metavar=("METHOD", "CLOUD", "N", "SEED"),
@@ -543,7 +548,7 @@ def main(argv=None):
     env = environment()
     print(environment_markdown(env), flush=True)
     print(f"\nper-run timeout {args.timeout:g} s; seconds = median of {REPEATS} runs when the "
-          f"first took < {REPEAT_BELOW_SECONDS:g} s; peak MiB = ru_maxrss of the child process "
+          f"first took < {args.repeat_below:g} s; peak MiB = ru_maxrss of the child process "
           "that ran the measurement\n", flush=True)
     print(TABLE_HEAD, flush=True)
     rows = []
