@@ -37,6 +37,10 @@ def integrate_one_forms(parent, tree_edge, edges, omega):
     return path_to_root_reduce(parent, val, op="sum")
 
 
+#: At most this many edges (every k-th) enter the metric fit.
+METRIC_EDGES = 200_000
+
+
 def parameter_metric(omega, lengths):
     """Least-squares 2x2 metric G with ``lengths_e^2 ~ omega_e^T G omega_e`` (relative errors).
 
@@ -49,6 +53,10 @@ def parameter_metric(omega, lengths):
     Returns G (2, 2) float64, symmetric positive definite.
     """
     o = np.asarray(omega, dtype=np.float64)
+    lengths = np.asarray(lengths, dtype=np.float64)
+    if len(o) > METRIC_EDGES:  # three numbers: an even spread of edges pins them down
+        step = -(-len(o) // METRIC_EDGES)
+        o, lengths = o[::step], lengths[::step]
     a = np.column_stack([o[:, 0] ** 2, 2 * o[:, 0] * o[:, 1], o[:, 1] ** 2])
     wt = 1.0 / np.maximum(lengths, 1e-300) ** 2
     a = a * wt[:, None]

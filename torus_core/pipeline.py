@@ -1,7 +1,12 @@
 """The whole method in one call: ``mesh_torus(points) -> TorusMesh``.
 
-Stages (one module each): graph -> cycles -> homology (which cycles are the loops) -> one_forms
--> parameterization -> triangulation -> orientation (sidedness) -> validation.
+Stages (one module each): graph -> tangent planes and co-closedness weights -> cycles ->
+homology (which cycles are the loops) -> one_forms -> parameterization -> triangulation ->
+orientation (sidedness) -> validation. ``diagnostics["stage_seconds"]`` times them; the harmonic
+map on the first mesh (a one-form solve) counts as ``one_forms``, its triangulations as
+``triangulation``. On the fast path the subsample's exact run starts in a second thread before
+the graph stage (it needs nothing from the full graph); ``cycles`` is the time spent waiting for
+it plus the extension to all points.
 """
 from __future__ import annotations
 
@@ -194,6 +199,20 @@ def mesh_torus(points, *, k=None, scale="none", columns=None, triangulation="per
                      poloidal_cycle=pol, graph_edges=edges, input_index=kept, diagnostics=diag)
 
 
+def _folded_pairs(x, faces, adj):
+    """Half-edge pairs (h1, h2) of the folded edges of the mesh (dihedral test). Only the edges
+    flips touched since the last call on this adjacency, and the ones folded then, are tested
+    again: the verdict depends on nothing else."""
+    if "fold" in adj.recheck:
+        h1 = adj.canonical(np.concatenate(adj.recheck["fold"] + [np.zeros(0, np.int64)]))
+    else:
+        h1 = adj.pairs()[0]
+    h2 = adj.twin[h1]
+    folded = _folded_across(x, faces, h1, h2)
+    adj.recheck["fold"] = [h1[folded]]
+    return h1[folded], h2[folded]
+
+
 def lengths_of_loop(x, loop):
     """Length in R^D of the closed walk ``loop``."""
     d = x[np.roll(loop, -1)] - x[loop]
@@ -219,15 +238,17 @@ def _mesh_from_forms(geometry, omega, triangulation, seed, stage):
         du -= np.round(du)  # the one-form of uv on the graph edges
         metric = parameter_metric(du, lengths)
         q, lattice, _ = lattice_frame(uv, metric)
-        if triangulation == "periodic" and previous is not None and moved is not None \
-                and not embedded_orientation(q, lattice, previous):
-            previous, adj = retriangulate_around(q, lattice, previous, moved), None
-        if triangulation == "periodic" and previous is not None and \
-                embedded_orientation(q, lattice, previous):
+        sign = 0
+        if triangulation == "periodic" and previous is not None:
+            sign = embedded_orientation(q, lattice, previous)
+            if not sign and moved is not None:
+                previous, adj = retriangulate_around(q, lattice, previous, moved), None
+                sign = 0 if previous is None else embedded_orientation(q, lattice, previous)
+        if sign:
             # the points moved a little and the last mesh is still embedded: flipping it to
             # Delaunay gives the same triangulation as Qhull at a fraction of the cost
             adj = Adjacency(previous, n) if adj is None else adj
-            faces, _ = planar_delaunay_flips(q, lattice, previous, adjacency=adj)
+            faces, _ = planar_delaunay_flips(q, lattice, previous, adjacency=adj, sign=sign)
         else:
             if triangulation == "periodic":
                 faces = periodic_delaunay(q, lattice)
@@ -248,19 +269,17 @@ def _mesh_from_forms(geometry, omega, triangulation, seed, stage):
             uv, _ = harmonic_on_mesh(x, faces, uv)
         with stage("triangulation"):
             faces, adj, q, lattice, metric, n_flips = triangulate(uv, faces, adj)
-            h1, h2 = adj.pairs()
-            folded = _folded_across(x, faces, h1, h2)
-            if not folded.any():
+            h1, h2 = _folded_pairs(x, faces, adj)
+            if not len(h1):
                 break
             # swapped close pairs: re-place them by their surroundings; if that leaves folds,
             # smooth again (next round)
             uv_before = uv
-            uv, m = relocate_folded(uv, x, faces, folded, (h1 // 3, h2 // 3))
+            uv, m = relocate_folded(uv, x, faces, np.ones(len(h1), bool), (h1 // 3, h2 // 3))
             moved += m
             faces, adj, q, lattice, metric, n_flips = triangulate(
                 uv, faces, adj, moved=np.flatnonzero(np.any(uv != uv_before, axis=1)))
-            h1, h2 = adj.pairs()
-            if not _folded_across(x, faces, h1, h2).any():
+            if not len(_folded_pairs(x, faces, adj)[0]):
                 break
     diag["fold_repair_vertices_moved"] = int(moved)
     diag.update(parameter_metric=metric.tolist(), lattice=lattice.tolist(),
