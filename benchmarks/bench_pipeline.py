@@ -14,8 +14,9 @@ import json
 import subprocess
 import sys
 
-STAGES = ["graph", "cycles", "one_forms", "parameterization", "triangulation", "orientation",
-          "validation"]
+from torus_core.pipeline import _Stages
+
+STAGES = _Stages.STAGES
 
 CHILD = r"""
 import json, resource, sys, time
