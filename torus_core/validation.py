@@ -216,7 +216,7 @@ def validate(vertices, faces) -> ValidationReport:
     chi = int(used.sum()) - n_edges + len(f)
     closed = bool(len(f) > 0 and np.all(counts == 2))
     edge_manifold = bool(np.all(counts <= 2))
-    vertex_manifold = _vertex_manifold(f, n, h1, h2) if edge_manifold and len(f) else False
+    vertex_manifold = edge_manifold and (not len(f) or _vertex_manifold(f, n, h1, h2))
     orientable = consistent = False
     n_components = 0
     folds = 0
