@@ -1,7 +1,6 @@
 """The building blocks the fast path relies on at 10^5..10^6 points (issue 7): each checked
 against an independent computation, on small inputs."""
 import numpy as np
-import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 from torus_core.graph import knn_graph, neighbour_table, tangent_planes

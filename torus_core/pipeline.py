@@ -15,7 +15,6 @@ from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 
 import numpy as np
-import scipy.sparse as sp
 
 from .cycles import cycle_incidence, minimum_cycle_basis
 from .errors import InputError, NonManifoldError, NotATorusError, ParameterizationFoldError
