@@ -29,8 +29,9 @@ from .orientation import orient_faces
 from .parameterization import (integrate_one_forms, lattice_frame, local_affine_smoothing,
                                parameter_metric, relocate_folded)
 from .result import TorusMesh
-from .triangulation import (Adjacency, ambient_delaunay_flips, embedded_orientation, patch_delaunay,
-                            periodic_delaunay, planar_delaunay_flips, retriangulate_around)
+from .triangulation import (Adjacency, _orientation, ambient_delaunay_flips,
+                            embedded_orientation, patch_delaunay, periodic_delaunay,
+                            planar_delaunay_flips, retriangulate_around)
 from .validation import _folded_across, validate
 
 __all__ = ["DEFAULT_K", "TRIANGULATIONS", "CYCLE_MODES", "EXACT_MAX_POINTS", "mesh_torus"]
@@ -287,11 +288,7 @@ def _mesh_from_forms(geometry, omega, triangulation, seed, stage):
     with stage("orientation"):
         faces, _, _ = orient_faces(faces)  # the paper's sidedness propagation
         # deterministic global sign: counter-clockwise in the parameter plane
-        d1 = q[faces[:, 1]] - q[faces[:, 0]]
-        d2 = q[faces[:, 2]] - q[faces[:, 0]]
-        d1 = (d1 - np.round(d1)) @ lattice
-        d2 = (d2 - np.round(d2)) @ lattice
-        area = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+        area = _orientation(q, lattice, faces)
         if np.sum(area < 0) > np.sum(area > 0):
             faces = faces[:, ::-1].copy()
         diag["parameter_folds_after_flips"] = int(min(np.sum(area < 0), np.sum(area > 0)))
