@@ -14,9 +14,8 @@ import json
 import subprocess
 import sys
 
-from torus_core.pipeline import _Stages
+from torus_core.pipeline import STAGES
 
-STAGES = _Stages.STAGES
 
 CHILD = r"""
 import json, resource, sys, time

@@ -20,14 +20,10 @@ from .errors import (DisconnectedGraphError, FileFormatError, InputError, NonMan
                      TorusMeshError)
 from .io import read_mesh, read_points, write_mesh
 from .orientation import orient_faces
+from .pipeline import DEFAULT_K, mesh_torus
 from .projection import face_sides, project
 from .result import TorusMesh
 from .validation import ValidationReport, validate
-
-try:  # the pipeline module lands with the meshing stages
-    from .pipeline import DEFAULT_K, mesh_torus
-except ImportError:  # pragma: no cover
-    pass
 
 __all__ = [
     "mesh_torus", "DEFAULT_K", "TorusMesh", "validate", "ValidationReport", "orient_faces",

@@ -12,7 +12,8 @@ the sum around a non-trivial loop is its winding number. So
    subsample of ``SUBSAMPLE`` points;
 2. extend its (u, v) to every point: nearest subsample point plus that point's local linear map
    (least-squares Jacobian from tangent-plane offsets to (u, v) over its mesh neighbours);
-3. omega0 = wrapped differences of the extension on the full graph's edges.
+3. omega0 = wrapped differences of the extension on the full graph's edges
+   (:func:`torus_core.parameterization.wrapped_differences`).
 
 omega0 then satisfies the same closedness constraints as the exact path's forms and has the
 periods of a lattice basis; the co-closed representative of its class (one Laplacian solve, the
@@ -28,10 +29,10 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from .graph import neighbour_table, tangent_planes
-from .orientation import half_edge_pairs
+from .parameterization import wrap
+from .topology import mesh_edges
 
-__all__ = ["SUBSAMPLE", "subsample", "extend_parameterization", "wrapped_differences",
-           "loop_region", "graph_loop"]
+__all__ = ["SUBSAMPLE", "subsample", "extend_parameterization", "loop_region", "graph_loop"]
 
 #: Points in the subsample meshed by the exact method.
 SUBSAMPLE = 1500
@@ -57,12 +58,11 @@ def extend_parameterization(points, sub_index, sub_faces, sub_uv):
     point's nearest subsample point); subsample points keep their own (u, v).
     """
     sp_pts = points[sub_index]
-    edges, _, _ = half_edge_pairs(sub_faces)
+    edges = mesh_edges(sub_faces).edges
     nbr, _, _ = neighbour_table(len(sub_index), edges)
     frames, _, t = tangent_planes(sp_pts, nbr)  # (s, D, 2), (s, m, 2)
     valid = nbr >= 0
-    du = sub_uv[np.where(valid, nbr, 0)] - sub_uv[:, None, :]
-    du -= np.round(du)
+    du = wrap(sub_uv[np.where(valid, nbr, 0)] - sub_uv[:, None, :])
     du[~valid] = 0.0
     # Jacobian J_s (2 x 2) with du ~ t @ J_s, least squares over the mesh neighbours
     jac = np.linalg.solve(np.einsum("ski,skj->sij", t, t) + 1e-15 * np.eye(2),
@@ -73,12 +73,6 @@ def extend_parameterization(points, sub_index, sub_faces, sub_uv):
     uv[sub_index] = sub_uv
     near[sub_index] = np.arange(len(sub_index))
     return np.mod(uv, 1.0), near.astype(np.int64)
-
-
-def wrapped_differences(uv, edges):
-    """(E, 2) edge differences ``uv[b] - uv[a]`` wrapped to (-1/2, 1/2]: a closed one-form."""
-    d = uv[edges[:, 1]] - uv[edges[:, 0]]
-    return d - np.round(d)
 
 
 def loop_region(sub_faces, sub_loop, nearest, rings=2):
@@ -94,7 +88,7 @@ def loop_region(sub_faces, sub_loop, nearest, rings=2):
     Returns (r,) int64 sorted indices of the points whose nearest subsample point lies within
     ``rings`` rings of the loop.
     """
-    edges, _, _ = half_edge_pairs(sub_faces)
+    edges = mesh_edges(sub_faces).edges
     s = int(max(sub_faces.max(), nearest.max())) + 1
     adj = sp.csr_matrix((np.ones(2 * len(edges)), (np.r_[edges[:, 0], edges[:, 1]],
                                                    np.r_[edges[:, 1], edges[:, 0]])), shape=(s, s))

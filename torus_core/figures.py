@@ -19,10 +19,11 @@ import numpy as np
 from .errors import InputError
 from .projection import face_sides, project
 from .result import TorusMesh
+from .topology import mesh_edges
 
 __all__ = [
     "render_mesh_figure", "mesh_figure", "parse_view", "view_direction", "box_coordinates",
-    "visible_sides", "unique_edges", "STYLES", "IMAGE_SUFFIXES", "DEFAULT_VIEW", "PALETTE",
+    "visible_sides", "STYLES", "IMAGE_SUFFIXES", "DEFAULT_VIEW", "PALETTE",
 ]
 
 STYLES = ("mesh", "cycles")
@@ -140,14 +141,6 @@ def visible_sides(points3, faces, view=DEFAULT_VIEW, aspect="auto") -> np.ndarra
     :func:`torus_core.projection.face_sides` for the rule."""
     box, _, _ = box_coordinates(points3, aspect)
     return face_sides(box, faces, view=view_direction(*parse_view(view)))
-
-
-def unique_edges(faces) -> np.ndarray:
-    """(E, 2) int64 undirected edges of an (F, 3) triangle list, each once, ``[:, 0] < [:, 1]``."""
-    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    e.sort(axis=1)
-    return np.unique(e, axis=0) if len(e) else np.zeros((0, 2), np.int64)
 
 
 def _shade(base_rgb, box, faces, view_dir):
@@ -378,7 +371,7 @@ def _draw_cycles_style(ax, mesh, p3, point_size):
     if len(graph) == 0 and len(mesh.faces):
         # a PLY file does not store the graph; the triangle edges are a subgraph of the same
         # neighbourhood structure, so show those rather than nothing, and say so
-        graph = unique_edges(mesh.faces)
+        graph = mesh_edges(mesh.faces).edges
         graph_label = f"triangle edges ({len(graph)}; graph not stored in this file)"
     if len(graph):
         lines = Line3DCollection(np.stack([p3[graph[:, 0]], p3[graph[:, 1]]], axis=1),

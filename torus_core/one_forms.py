@@ -39,6 +39,8 @@ from scipy.sparse.linalg import splu
 
 from ._chunks import for_row_chunks
 from .errors import NotATorusError, TorusMeshError
+from .parameterization import wrapped_differences
+from .topology import mesh_edges
 
 __all__ = ["mean_value_weights", "spanning_tree", "graph_laplacian", "solve_laplacian",
            "closed_form_with_periods", "symmetric_edge_weights", "coclosed_representative",
@@ -295,12 +297,11 @@ def cotangent_weights(points, faces):
     D-dimensional triangles; weights are clipped at a small positive value (after the ambient
     Delaunay flips hardly any are negative).
     """
-    from .orientation import half_edge_pairs
-
     f = np.asarray(faces, dtype=np.int64)
-    edges, e_of_h, _ = half_edge_pairs(f)
+    mesh = mesh_edges(f)
+    edges = mesh.edges
     w = np.zeros(len(edges))
-    e_of_h = e_of_h.reshape(-1, 3)
+    e_of_h = mesh.edge_of_halfedge.reshape(-1, 3)
     for c in range(3):  # the angle at corner c is opposite the half-edge (c+1 -> c+2)
         o, a, b = f[:, c], f[:, (c + 1) % 3], f[:, (c + 2) % 3]
         u = points[a] - points[o]
@@ -331,7 +332,6 @@ def harmonic_on_mesh(points, faces, uv):
     """
     n = len(points)
     edges, w = cotangent_weights(points, faces)
-    du = uv[edges[:, 1]] - uv[edges[:, 0]]
-    du -= np.round(du)
+    du = wrapped_differences(uv, edges)
     g = solve_laplacian(graph_laplacian(n, edges, w), _divergence(n, edges, w, du))
     return np.mod(uv + g, 1.0), g

@@ -5,7 +5,8 @@ two triangles sharing an edge traverse it in opposite directions. Only the face 
 never coordinates, so it works the same in any embedding dimension and for meshes made
 elsewhere. Implemented without Python loops over faces: the face adjacency graph's BFS tree
 (scipy) carries a parity "flip relative to parent", and the flip of every face is the XOR of
-parities along its tree path, computed by pointer jumping.
+parities along its tree path, computed by pointer jumping. The mesh helpers it uses (edges,
+half-edges, their convention) are in :mod:`torus_core.topology`.
 """
 from __future__ import annotations
 
@@ -14,84 +15,10 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 
 from ._tree import path_to_root_reduce
-from .errors import InputError, NonManifoldError, NonOrientableError
+from .errors import NonManifoldError, NonOrientableError
+from .topology import check_faces, mesh_edges
 
-__all__ = ["half_edge_pairs", "orient_faces"]
-
-
-def _check_faces(faces) -> np.ndarray:
-    f = np.asarray(faces)
-    if f.ndim != 2 or f.shape[1] != 3:
-        raise InputError(f"faces must be an (F, 3) array of vertex indices, got shape {f.shape}")
-    if f.size and (not np.issubdtype(f.dtype, np.integer)):
-        if not np.all(np.equal(np.mod(f, 1), 0)):
-            raise InputError("faces must hold integer vertex indices")
-    f = f.astype(np.int64)
-    if f.size and f.min() < 0:
-        raise InputError("faces hold a negative vertex index")
-    return f
-
-
-def _half_edges(f):
-    """One stable sort of the half-edges by undirected edge.
-
-    Returns (edges (E, 2), edge_of_halfedge (3F,), counts (E,), order (3F,) the sorting
-    permutation, start (E,) position in ``order`` where each edge's half-edges begin)."""
-    a = f.reshape(-1)
-    b = np.roll(f, -1, axis=1).reshape(-1)
-    lo, hi = np.minimum(a, b), np.maximum(a, b)
-    n = max(int(f.max()) + 1 if f.size else 0, 1)
-    key = lo * n + hi
-    order = np.argsort(key, kind="stable")
-    sk = key[order]
-    new = np.r_[True, sk[1:] != sk[:-1]] if len(sk) else np.zeros(0, bool)
-    start = np.flatnonzero(new)
-    uniq = sk[start]
-    counts = np.diff(np.r_[start, len(sk)])
-    e_of_h = np.empty(len(sk), np.int64)
-    e_of_h[order] = np.cumsum(new) - 1
-    edges = np.stack([uniq // n, uniq % n], axis=1)
-    return edges, e_of_h, counts, order, start
-
-
-def half_edge_pairs(faces):
-    """Group the directed edges of a triangle list by undirected edge.
-
-    Parameters
-    ----------
-    faces : (F, 3) int array
-
-    Returns
-    -------
-    edges : (E, 2) int64, undirected edges with ``edges[:, 0] < edges[:, 1]``, sorted
-    edge_of_halfedge : (3F,) int64, index into ``edges`` of half-edge ``3 f + c`` (edge from
-        corner c to corner c+1 of face f)
-    counts : (E,) int64, number of faces using each edge (2 everywhere on a closed manifold)
-    """
-    edges, e_of_h, counts, _, _ = _half_edges(_check_faces(faces))
-    return edges, e_of_h, counts
-
-
-def _face_pairs(faces):
-    """Adjacent face pairs over edges with exactly two faces, and whether they agree.
-
-    Returns (f1, f2, same_direction, counts) where same_direction[i] is True when the two faces
-    traverse their shared edge in the same direction (i.e. they are inconsistently oriented).
-    """
-    f1, f2, same, counts, _, _, _ = _face_pairs_full(faces)
-    return f1, f2, same, counts
-
-
-def _face_pairs_full(faces):
-    """:func:`_face_pairs` plus the two half-edge ids (3 f + corner) of each pair (h1 < h2) and
-    the sorted undirected edge list of the mesh."""
-    f = _check_faces(faces)
-    edges, _, counts, order, start = _half_edges(f)
-    first = start[counts == 2]
-    h1, h2 = order[first], order[first + 1]
-    src = f.reshape(-1)
-    same = src[h1] == src[h2]
-    return h1 // 3, h2 // 3, same, counts, h1, h2, edges
+__all__ = ["orient_faces"]
 
 
 def orient_faces(faces):
@@ -115,11 +42,12 @@ def orient_faces(faces):
     NonManifoldError if an edge is shared by more than two faces.
     NonOrientableError if no consistent orientation exists (Moebius strip, Klein bottle, ...).
     """
-    f = _check_faces(faces)
+    f = check_faces(faces)
     nf = len(f)
     if nf == 0:
         return f.copy(), np.zeros(0, bool), np.zeros(0, np.int64)
-    f1, f2, same, counts = _face_pairs(f)
+    e = mesh_edges(f)
+    f1, f2, same, counts = e.f1, e.f2, e.same_direction, e.counts
     if np.any(counts > 2):
         raise NonManifoldError(
             f"{int(np.sum(counts > 2))} edge(s) are shared by more than two faces; "

@@ -10,11 +10,31 @@ from __future__ import annotations
 
 import numpy as np
 
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
 from ._chunks import for_row_chunks
 from ._tree import path_to_root_reduce
 from .errors import ParameterizationFoldError
+from .topology import mesh_edges
 
-__all__ = ["integrate_one_forms", "parameter_metric", "reduced_lattice", "lattice_frame"]
+__all__ = ["wrap", "wrapped_differences", "integrate_one_forms", "parameter_metric",
+           "reduced_lattice", "lattice_frame", "relocate_folded", "local_affine_smoothing"]
+
+
+def wrap(d, period=1.0):
+    """``d`` shifted by whole periods to the nearest representative in [-period/2, period/2]:
+    the difference of two points on the circle R / (period Z), or, with the default period, of
+    two (u, v) points on the flat torus R^2 / Z^2. Any float array; returns a new array."""
+    if period == 1.0:  # the common case, without two passes over the array
+        return d - np.round(d)
+    return d - period * np.round(d / period)
+
+
+def wrapped_differences(uv, edges):
+    """(E, 2) edge differences ``uv[b] - uv[a]`` wrapped to the nearest lattice vector (each
+    component in [-1/2, 1/2]): a closed one-form. ``uv`` (n, 2) float64, ``edges`` (E, 2) int."""
+    return wrap(uv[edges[:, 1]] - uv[edges[:, 0]])
 
 
 def integrate_one_forms(parent, tree_edge, edges, omega):
@@ -139,23 +159,18 @@ def relocate_folded(uv, points, faces, folded_pairs, face_pairs):
     Parameters
     ----------
     uv : (n, 2) float64 in [0, 1); points : (n, D) float64; faces : (F, 3) int64
-    folded_pairs : (P,) bool from :func:`torus_core.validation.folded_edges`
+    folded_pairs : (P,) bool from :func:`torus_core.topology.folded_edges`
     face_pairs : (f1, f2) the adjacent face pairs that ``folded_pairs`` refers to
 
     Returns (uv (n, 2) float64 in [0, 1), number of vertices moved).
     """
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import connected_components
-
-    from .orientation import half_edge_pairs
-
     f1, f2 = face_pairs
     bad_faces = np.unique(np.r_[f1[folded_pairs], f2[folded_pairs]])
     bad = np.zeros(len(uv), bool)
     bad[faces[bad_faces].reshape(-1)] = True
     if not bad.any():
         return uv, 0
-    edges, _, _ = half_edge_pairs(faces)
+    edges = mesh_edges(faces).edges
     n = len(uv)
     adj = sp.csr_matrix((np.ones(2 * len(edges)), (np.r_[edges[:, 0], edges[:, 1]],
                                                    np.r_[edges[:, 1], edges[:, 0]])), shape=(n, n))
@@ -176,8 +191,7 @@ def relocate_folded(uv, points, faces, folded_pairs, face_pairs):
         if len(support) < 6:
             continue
         ref = uv[support[0]]
-        d = uv[support] - ref
-        d -= np.round(d)
+        d = wrap(uv[support] - ref)
         allpts = points[np.r_[support, cluster]]
         centre = allpts.mean(axis=0)
         _, _, vt = np.linalg.svd(allpts - centre, full_matrices=False)
@@ -219,15 +233,13 @@ def local_affine_smoothing(uv, nbr, offsets2d, sweeps=3):
 
         def sweep(rows, uv=uv, new=new):
             t = nbr[rows]
-            du = uv[np.where(t >= 0, t, 0)] - uv[rows][:, None, :]
-            du -= np.round(du)
+            du = wrap(uv[np.where(t >= 0, t, 0)] - uv[rows][:, None, :])
             # padding has offset_row 0
             new[rows] = uv[rows] + np.einsum("nk,nkj->nj", offset_row[rows], du)
 
         for_row_chunks(sweep, n)
         uv = new
-    moved = uv - start
-    moved -= np.round(moved)
+    moved = wrap(uv - start)
     return np.mod(uv, 1.0), float(np.abs(moved).max())
 
 

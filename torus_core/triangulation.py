@@ -20,8 +20,9 @@ a fold repair) does not need Qhull again: ``planar_delaunay_flips`` runs Lawson'
 the flat torus from the previous mesh, which ends at the same Delaunay triangulation as long as
 the previous mesh is still embedded (``embedded_orientation``); ``retriangulate_around`` mends
 the few faces around re-placed vertices first. At 10^6 points that is ~2 s instead of ~12 s.
-Flips are done in rounds of independent edges, vectorised, on a half-edge ``Adjacency`` that is
-updated in place; after the first round only the edges of changed faces are looked at again.
+Flips are done in rounds of independent edges, vectorised, on a half-edge
+:class:`torus_core.topology.Adjacency` that is updated in place; after the first round only the
+edges of changed faces are looked at again.
 """
 from __future__ import annotations
 
@@ -29,10 +30,11 @@ import numpy as np
 from scipy.spatial import Delaunay, QhullError
 
 from .errors import ParameterizationFoldError
-from .orientation import _face_pairs_full, half_edge_pairs
+from .parameterization import wrap
+from .topology import Adjacency, folded_edges, mesh_edges
 
 __all__ = ["periodic_delaunay", "patch_delaunay", "ambient_delaunay_flips", "planar_delaunay_flips",
-           "embedded_orientation", "retriangulate_around", "signed_areas"]
+           "embedded_orientation", "retriangulate_around", "signed_areas", "flat_torus_areas"]
 
 
 def signed_areas(y, faces):
@@ -224,7 +226,8 @@ def patch_delaunay(n, edges, omega, metric_transform, nbr, edge_id, sign, seed=0
         patches += 1
     for grow in (1.5, 2.5, 4.0):  # close remaining holes with larger patches centred on them
         faces = np.array(list(found.values()), dtype=np.int64).reshape(-1, 3)
-        e, _, counts = half_edge_pairs(faces)
+        mesh = mesh_edges(faces)
+        e, counts = mesh.edges, mesh.counts
         if np.any(counts > 2):
             raise ParameterizationFoldError(
                 f"patch triangulations disagree on {int(np.sum(counts > 2))} edge(s): the "
@@ -266,8 +269,6 @@ def ambient_delaunay_flips(points, faces, max_rounds=12, adjacency=None):
 
     Returns (faces (F, 3) int64, number of flips).
     """
-    from .validation import folded_edges
-
     def violation(a, b, c, d):
         # angle(c) + angle(d) > pi  <=>  sin(angle(c) + angle(d)) < 0
         cos_c, sin_c, nc = _cos_sin(points, c, a, b)
@@ -312,7 +313,7 @@ def planar_delaunay_flips(q, basis, faces, max_rounds=200, adjacency=None, sign=
 
     def rel(i, j):
         d = q[j] - q[i]
-        return (d - np.round(d)) @ basis
+        return wrap(d) @ basis
 
     def violation(a, b, c, d):
         pb, pc, pd = rel(a, b), rel(a, c), rel(a, d)
@@ -327,7 +328,8 @@ def planar_delaunay_flips(q, basis, faces, max_rounds=200, adjacency=None, sign=
         return bad, np.where(bad, det, -np.inf)
 
     def acceptable(new1, new2):
-        return (_orientation(q, basis, new1) * sign > 0) & (_orientation(q, basis, new2) * sign > 0)
+        return ((flat_torus_areas(q, basis, new1) * sign > 0)
+                & (flat_torus_areas(q, basis, new2) * sign > 0))
 
     return _lawson(len(q), faces, violation, acceptable, max_rounds, adjacency)
 
@@ -354,7 +356,7 @@ def retriangulate_around(q, basis, faces, moved, max_rings=4):
 
     f = np.asarray(faces, dtype=np.int64)
     n = len(q)
-    area = _orientation(q, basis, f)
+    area = flat_torus_areas(q, basis, f)
     sign = 1.0 if np.sum(area > 0) >= np.sum(area < 0) else -1.0
     core = np.zeros(n, bool)
     core[np.asarray(moved, dtype=np.int64)] = True
@@ -363,7 +365,8 @@ def retriangulate_around(q, basis, faces, moved, max_rings=4):
         core[f[core[f].any(axis=1)].reshape(-1)] = True  # one more ring
         region = np.flatnonzero(core[f].any(axis=1))
         rf = f[region]
-        f1, f2, _, _, h1, h2, _ = _face_pairs_full(rf)
+        pairs = mesh_edges(rf)
+        f1, f2, h1, h2 = pairs.f1, pairs.f2, pairs.h1, pairs.h2
         _, label = connected_components(
             sp.csr_matrix((np.ones(len(f1)), (f1, f2)), shape=(len(rf), len(rf))), directed=False)
         # boundary half-edges of the region (no partner inside it), directed as in the faces
@@ -377,7 +380,7 @@ def retriangulate_around(q, basis, faces, moved, max_rings=4):
             cf = rf[label == c]
             verts = np.unique(cf)
             y = q[verts] - q[verts[0]]
-            y = (y - np.round(y)) @ basis
+            y = wrap(y) @ basis
             try:
                 simp = Delaunay(y).simplices
             except QhullError:
@@ -400,7 +403,7 @@ def retriangulate_around(q, basis, faces, moved, max_rings=4):
             need = np.sort(np.c_[bsrc[blab == c], bdst[blab == c]], axis=1)
             if not all(tuple(e) in have for e in need.tolist()):
                 break
-            wrong = _orientation(q, basis, tri) * sign < 0
+            wrong = flat_torus_areas(q, basis, tri) * sign < 0
             tri[wrong] = tri[wrong][:, ::-1]
             new_faces.append(tri)
         else:
@@ -411,52 +414,24 @@ def retriangulate_around(q, basis, faces, moved, max_rings=4):
     return None
 
 
-def _orientation(q, basis, faces):
-    """Signed doubled areas (F,) of triangles on the flat torus, unwrapped around corner 0."""
-    d1 = q[faces[:, 1]] - q[faces[:, 0]]
-    d2 = q[faces[:, 2]] - q[faces[:, 0]]
-    d1 = (d1 - np.round(d1)) @ basis
-    d2 = (d2 - np.round(d2)) @ basis
+def flat_torus_areas(q, basis, faces):
+    """Signed doubled areas (F,) float64 of triangles on the flat torus, each unwrapped around
+    its corner 0. ``q`` (n, 2) lattice coordinates, ``basis`` (2, 2) lattice vectors (rows),
+    ``faces`` (F, 3) int64; positive where counter-clockwise in the plane ``q @ basis``."""
+    d1 = wrap(q[faces[:, 1]] - q[faces[:, 0]]) @ basis
+    d2 = wrap(q[faces[:, 2]] - q[faces[:, 0]]) @ basis
     return d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
 
 
 def embedded_orientation(q, basis, faces):
     """+1 or -1 when every triangle has that orientation on the flat torus (an embedded
     triangulation), 0 when some are inverted or degenerate."""
-    area = _orientation(q, basis, faces)
+    area = flat_torus_areas(q, basis, faces)
     if np.all(area > 0):
         return 1
     if np.all(area < 0):
         return -1
     return 0
-
-
-class Adjacency:
-    """Half-edge twins and sorted edge keys of a triangle mesh, kept up to date by the flips.
-
-    ``twin[3 f + c]`` is the half-edge paired with the one from corner c to c + 1 of face f
-    (-1 on the boundary); ``ekey`` the sorted keys ``a * n + b`` (a < b) of all edges.
-    """
-
-    def __init__(self, faces, n):
-        _, _, _, _, h1, h2, edges = _face_pairs_full(faces)
-        self.twin = np.full(3 * len(faces), -1, np.int64)
-        self.twin[h1], self.twin[h2] = h2, h1
-        self.ekey = edges[:, 0] * n + edges[:, 1]
-
-        # per flip criterion: half-edges to look at again at its next pass (edges it could not
-        # flip, and every edge a flip of any criterion has touched since)
-        self.recheck = {}
-
-    def pairs(self):
-        """(h1, h2) the two half-edges of every interior edge, h1 < h2."""
-        h1 = np.flatnonzero(self.twin > np.arange(len(self.twin)))
-        return h1, self.twin[h1]
-
-    def canonical(self, h):
-        """The unique interior edges among half-edges h, each as its smaller half-edge."""
-        h = h[self.twin[h] >= 0]
-        return np.unique(np.minimum(h, self.twin[h]))
 
 
 def _lawson(n, faces, violation, acceptable, max_rounds, adjacency=None, recheck_key=None):
@@ -472,12 +447,7 @@ def _lawson(n, faces, violation, acceptable, max_rounds, adjacency=None, recheck
         return f, 0
     adj = Adjacency(f, n) if adjacency is None else adjacency
     twin = adj.twin
-    if recheck_key in adj.recheck:
-        cand = adj.canonical(np.concatenate(adj.recheck[recheck_key] + [np.zeros(0, np.int64)]))
-    else:
-        cand = adj.pairs()[0]
-    if recheck_key is not None:
-        adj.recheck[recheck_key] = []
+    cand = adj.pending(recheck_key)
     left = np.zeros(0, np.int64)
     total = 0
     for _ in range(max_rounds):
@@ -525,9 +495,7 @@ def _lawson(n, faces, violation, acceptable, max_rounds, adjacency=None, recheck
             break
         changed = np.r_[g1[ch], g2[ch]]
         changed_half = (3 * changed[:, None] + np.arange(3)).reshape(-1)
-        for key, pending in adj.recheck.items():
-            if key != recheck_key:
-                pending.append(changed_half)
+        adj.touched(changed_half, by=recheck_key)
         # half-edges outside the changed faces that bordered them keep their ids
         old_half = changed_half
         outer = twin[old_half]
@@ -555,5 +523,5 @@ def _lawson(n, faces, violation, acceptable, max_rounds, adjacency=None, recheck
         left = cand
         total += len(ch)
     if recheck_key is not None:
-        adj.recheck[recheck_key].append(left)  # still violating, or not looked at yet
+        adj.defer(recheck_key, left)  # still violating, or not looked at yet
     return f, total

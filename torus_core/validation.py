@@ -4,7 +4,7 @@
 of genus 1, using every vertex, and free of folds? Fold detection needs no ground truth: across
 every edge shared by two consistently oriented faces, the two opposite vertices must lie on
 opposite sides of the edge (dihedral angle above 90 degrees); where they lie on the same side
-the surface is folded over itself.
+the surface is folded over itself (:func:`torus_core.topology.folded_edges`).
 """
 from __future__ import annotations
 
@@ -15,9 +15,11 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from .errors import InputError, NonManifoldError, NonOrientableError
-from .orientation import _check_faces, _face_pairs_full, orient_faces
+from .orientation import orient_faces
+from .parameterization import wrap
+from .topology import check_faces, folded_across, mesh_edges
 
-__all__ = ["ValidationReport", "validate", "folded_edges", "count_parameter_folds"]
+__all__ = ["ValidationReport", "validate", "count_parameter_folds"]
 
 
 @dataclass(frozen=True)
@@ -79,77 +81,17 @@ class ValidationReport:
         return "\n".join(lines)
 
 
-def folded_edges(vertices, faces, f1=None, f2=None) -> np.ndarray:
-    """Edges across which two consistently oriented faces fold over each other.
-
-    Across an edge (a, b) shared by faces (a, b, c) and (b, a, d), take the parts of c - a and
-    d - a orthogonal to the edge: on an unfolded surface they point to opposite sides (the
-    dihedral angle is near 180 degrees); where the two triangles lie on the same side of the
-    edge (dihedral angle below 90 degrees) the surface is folded over itself. Only distances
-    in R^D are used, no tangent-plane estimate, so strongly curved but well-sampled regions are
-    not mistaken for folds. Columns are first scaled to unit variance (a linear change of
-    units cannot fold a surface, but units differing by orders of magnitude would dominate).
-
-    Parameters
-    ----------
-    vertices : (N, D) float array, any D >= 2
-    faces : (F, 3) int array, consistently oriented
-    f1, f2 : optional (P,) int arrays of adjacent face pairs (computed when omitted)
-
-    Returns (P,) bool over the adjacent face pairs, True where folded.
-    """
-    v = np.asarray(vertices, dtype=np.float64)
-    f = _check_faces(faces)
-    if f1 is None:
-        _, _, _, _, h1, h2, _ = _face_pairs_full(f)
-        return _folded_across(v, f, h1, h2)
-    if len(f1) == 0:
-        return np.zeros(0, bool)
-    t1, t2 = f[f1], f[f2]
-    r = np.arange(len(t1))
-    # the corner of each face that is not on the shared edge
-    k1 = np.argmin((t1[:, :, None] == t2[:, None, :]).any(axis=2), axis=1)
-    k2 = np.argmin((t2[:, :, None] == t1[:, None, :]).any(axis=2), axis=1)
-    return _fold_test(_unit_variance(v), t1[r, (k1 + 1) % 3], t1[r, (k1 + 2) % 3], t1[r, k1],
-                      t2[r, k2])
-
-
-def _unit_variance(v):
-    sd = v.std(axis=0)
-    return v / np.where(sd > 0, sd, 1.0)
-
-
-def _folded_across(v, f, h1, h2):
-    """:func:`folded_edges` for the face pairs of half-edges h1, h2 (3 face + corner)."""
-    f1, c1, f2, c2 = h1 // 3, h1 % 3, h2 // 3, h2 % 3
-    return _fold_test(_unit_variance(v), f[f1, c1], f[f1, (c1 + 1) % 3], f[f1, (c1 + 2) % 3],
-                      f[f2, (c2 + 2) % 3])
-
-
-def _fold_test(v, a, b, c, d):
-    """True where c and d lie on the same side of the edge (a, b) in R^D."""
-    e = v[b] - v[a]
-    e /= np.maximum(np.sqrt(np.einsum("ij,ij->i", e, e)), 1e-300)[:, None]
-    pc = v[c] - v[a]
-    pd = v[d] - v[a]
-    pc -= np.einsum("ij,ij->i", pc, e)[:, None] * e
-    pd -= np.einsum("ij,ij->i", pd, e)[:, None] * e
-    return np.einsum("ij,ij->i", pc, pd) > 0
-
-
 def count_parameter_folds(faces, angles, period=2 * np.pi) -> int:
     """Number of faces whose orientation in periodic 2D coordinates disagrees with the majority.
 
     ``angles`` is (N, 2), e.g. the true torus angles of synthetic data (period 2 pi) or the
     (u, v) parameterization (period 1). Each triangle is unwrapped around its first vertex.
     """
-    f = _check_faces(faces)
+    f = check_faces(faces)
     a = np.asarray(angles, dtype=np.float64)
     t = a[f]
-    d1 = t[:, 1] - t[:, 0]
-    d2 = t[:, 2] - t[:, 0]
-    d1 -= period * np.round(d1 / period)
-    d2 -= period * np.round(d2 / period)
+    d1 = wrap(t[:, 1] - t[:, 0], period)
+    d2 = wrap(t[:, 2] - t[:, 0], period)
     s = np.sign(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
     majority = 1.0 if np.sum(s > 0) >= np.sum(s < 0) else -1.0
     return int(np.sum(s != majority))
@@ -194,7 +136,7 @@ def validate(vertices, faces) -> ValidationReport:
     v = np.asarray(vertices, dtype=np.float64)
     if v.ndim != 2:
         raise InputError(f"vertices must be an (N, D) array, got shape {v.shape}")
-    f = _check_faces(faces)
+    f = check_faces(faces)
     n = len(v)
     if f.size and f.max() >= n:
         raise InputError(f"faces index vertex {int(f.max())} but there are only {n} vertices")
@@ -206,7 +148,8 @@ def validate(vertices, faces) -> ValidationReport:
         sf = sorted_f[o]
         duplicate = int(np.sum(np.all(sf[1:] == sf[:-1], axis=1)))
     if len(f):
-        f1, f2, same, counts, h1, h2, edges = _face_pairs_full(f)
+        e = mesh_edges(f)
+        same, counts, h1, h2, edges = e.same_direction, e.counts, e.h1, e.h2, e.edges
     else:
         edges, counts = np.zeros((0, 2), np.int64), np.zeros(0, np.int64)
     n_edges = len(edges)
@@ -237,7 +180,7 @@ def validate(vertices, faces) -> ValidationReport:
                 orientable = False
         if orientable:
             # the fold test only needs the two faces of each edge, not their orientation
-            folds = int(np.sum(_folded_across(v, f, h1, h2)))
+            folds = int(np.sum(folded_across(v, f, h1, h2)))
     genus = None
     if closed and orientable and n_components == 1:
         genus = (2 - chi) // 2
