@@ -4,10 +4,10 @@ Expected values come from outside the code under test: networkx's minimum_cycle_
 algorithm, slow, so only on small graphs), a brute-force Horton reference written here on edge
 sets (networkx shortest paths, every candidate of every vertex, plain GF(2) greedy), closed-form
 answers (square-grid torus), and the true angles of synthetic tori (winding numbers).
+networkx is in the test extra, not a core dependency: without it the reference tests skip.
 """
 from __future__ import annotations
 
-import networkx as nx
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -38,8 +38,13 @@ def torus_graph(name, n, k, seed):
     return points, angles, edges, weights
 
 
+def networkx():
+    """The networkx module, or skip the calling test (a core-only install)."""
+    return pytest.importorskip("networkx", reason="networkx (test extra) is the reference MCB")
+
+
 def to_networkx(n, edges, weights):
-    g = nx.Graph()
+    g = networkx().Graph()
     g.add_nodes_from(range(n))
     for (a, b), w in zip(edges.tolist(), weights.tolist()):
         g.add_edge(a, b, weight=w)
@@ -49,7 +54,7 @@ def to_networkx(n, edges, weights):
 def networkx_weights(n, edges, weights):
     """Sorted weights of networkx's minimum cycle basis."""
     g = to_networkx(n, edges, weights)
-    basis = nx.minimum_cycle_basis(g, weight="weight")
+    basis = networkx().minimum_cycle_basis(g, weight="weight")
     return np.sort([sum(g[c[i]][c[(i + 1) % len(c)]]["weight"] for i in range(len(c)))
                     for c in basis])
 
@@ -58,6 +63,7 @@ def horton_reference(n, edges, weights):
     """Sorted weights of an MCB by brute force: for every vertex v and edge (x, y) the edge set
     P(v,x) + (x,y) + P(v,y) (a genuine cycle or empty), all sorted by true weight, then the
     GF(2) greedy on edge-id bitsets. Independent of the module under test."""
+    nx = networkx()
     g = to_networkx(n, edges, weights)
     eid = {(int(a), int(b)): i for i, (a, b) in enumerate(edges)}
     eid.update({(b, a): i for (a, b), i in list(eid.items())})

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["path_to_root_reduce"]
+__all__ = ["path_to_root_reduce", "pointer_jump"]
 
 
 def path_to_root_reduce(parent, value, op="sum"):
@@ -30,3 +30,14 @@ def path_to_root_reduce(parent, value, op="sum"):
             return acc
         acc = combine(acc, acc[anc])
         anc = nxt
+
+
+def pointer_jump(pointer):
+    """The fixpoint every node reaches by following ``pointer`` (n,) int64 (a forest whose roots
+    point to themselves): its root. O(n log depth) vectorised work."""
+    jump = np.asarray(pointer, dtype=np.int64)
+    while True:
+        nxt = jump[jump]
+        if np.array_equal(nxt, jump):
+            return jump
+        jump = nxt

@@ -67,6 +67,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
+from ._tree import path_to_root_reduce, pointer_jump
 from .errors import InputError, TorusMeshError
 
 __all__ = ["Cycle", "minimum_cycle_basis", "cycle_incidence"]
@@ -235,26 +236,14 @@ class _Forests:
         self.parent_edge = np.full(len(self.row), -1, np.int64)
         self.parent_edge[~is_root] = g.edge_id(pv[~is_root], self.vertex[~is_root])
         # branch label: jump to the child of the root (children of the root are fixpoints)
-        jump = np.where(is_root[pidx], np.arange(len(pidx)), pidx)
-        while True:
-            nxt = jump[jump]
-            if np.array_equal(nxt, jump):
-                break
-            jump = nxt
-        self.branch = jump
+        self.branch = pointer_jump(np.where(is_root[pidx], np.arange(len(pidx)), pidx))
 
     def path_xor(self, edge_values):
         """XOR of ``edge_values`` (uint64 per edge id) along every tree path to the root, (R,)."""
         acc = np.zeros(len(self.parent), np.uint64)
         has = self.parent_edge >= 0
         acc[has] = edge_values[self.parent_edge[has]]
-        anc = self.parent.copy()
-        while True:
-            nxt = anc[anc]
-            if np.array_equal(nxt, anc):
-                return acc
-            acc ^= acc[anc]
-            anc = nxt
+        return path_to_root_reduce(self.parent, acc, op="xor")
 
     def candidates(self, g: _Graph):
         """All Horton candidates of these trees.

@@ -32,6 +32,8 @@ which removes the noise a random kNN graph leaves at the scale of the point spac
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order
@@ -42,7 +44,8 @@ from .errors import NotATorusError, TorusMeshError
 from .parameterization import wrapped_differences
 from .topology import mesh_edges
 
-__all__ = ["mean_value_weights", "spanning_tree", "graph_laplacian", "solve_laplacian",
+__all__ = ["mean_value_weights", "spanning_tree", "graph_laplacian", "PARDISO_MIN_UNKNOWNS",
+           "LaplacianSolution", "solve_laplacian", "pardiso_solver",
            "closed_form_with_periods", "symmetric_edge_weights", "coclosed_representative",
            "harmonic_one_forms", "cotangent_weights", "harmonic_on_mesh"]
 
@@ -120,27 +123,62 @@ def graph_laplacian(n, edges, weights):
                                                np.r_[e[:, 1], e[:, 0], diag])), shape=(n, n))
 
 
-def solve_laplacian(lap, rhs):
+#: PARDISO is used (when installed) from this many unknowns on; below, SuperLU is as fast.
+PARDISO_MIN_UNKNOWNS = 20000
+
+
+@dataclass(frozen=True)
+class LaplacianSolution:
+    """Result of :func:`solve_laplacian`.
+
+    values : (n, k) float64 solution with ``values[0] == 0``
+    solver : "pardiso" or "superlu", the solver that produced ``values``
+    pardiso_error : why PARDISO was tried and failed (then ``solver`` is "superlu"), else None
+    """
+
+    values: np.ndarray
+    solver: str
+    pardiso_error: str | None = None
+
+    @property
+    def description(self) -> str:
+        """What the diagnostics record: the solver, and PARDISO's error after a fallback."""
+        if self.pardiso_error is None:
+            return self.solver
+        return f"{self.solver} (PARDISO failed: {self.pardiso_error})"
+
+
+def solve_laplacian(lap, rhs) -> LaplacianSolution:
     """Solve ``L f = rhs`` on a connected graph with ``f[0] = 0`` (L is singular: constants).
 
-    rhs : (n, k) float64 with columns summing to 0 (they do for divergences). Returns (n, k).
-    Uses PARDISO (``pypardiso``, both cores) when installed, else SuperLU; for 10^5 points
-    PARDISO is several times faster and scales to 10^6 (see benchmarks/).
+    rhs : (n, k) float64 with columns summing to 0 (they do for divergences).
+    Uses PARDISO (``pypardiso``, both cores) from :data:`PARDISO_MIN_UNKNOWNS` unknowns on when
+    :func:`pardiso_solver` finds it, else SuperLU; for 10^5 points PARDISO is several times
+    faster and scales to 10^6 (see benchmarks/). When PARDISO reports an error (e.g. a tiny
+    pivot) or returns non-finite values, SuperLU solves instead and the result says why.
+
+    Returns :class:`LaplacianSolution` (``.values`` (n, k) float64).
     """
     n = lap.shape[0]
     f = np.zeros((n, rhs.shape[1]))
     a = lap[1:, 1:]
-    solver = _pardiso() if n > 20000 else None
+    solver = pardiso_solver() if n > PARDISO_MIN_UNKNOWNS else None
+    error = None
     if solver is not None:
+        from pypardiso.pardiso_wrapper import PyPardisoError
+
         upper = sp.triu(a, format="csr")
         upper.sort_indices()
         try:
             f[1:] = _pardiso_solve(solver, upper, rhs[1:]).reshape(n - 1, -1)
-            return f
-        except Exception:  # pypardiso.PyPardisoError (e.g. a tiny pivot): use SuperLU
-            pass
+        except PyPardisoError as e:
+            error = str(e).splitlines()[0] if str(e) else type(e).__name__
+        else:
+            if np.isfinite(f).all():
+                return LaplacianSolution(f, "pardiso")
+            error = "non-finite solution"
     f[1:] = splu(a.tocsc()).solve(rhs[1:])
-    return f
+    return LaplacianSolution(f, "superlu", error)
 
 
 _PARDISO = []
@@ -150,8 +188,9 @@ _PARDISO = []
 _PARDISO_IPARM = {1: 1, 2: 3, 10: 8, 18: -1, 21: 1, 24: 1}
 
 
-def _pardiso():
-    """pypardiso's own solver instance (its docs: one instance per process), or None."""
+def pardiso_solver():
+    """pypardiso's own solver instance (its docs: one instance per process), or None when
+    pypardiso or MKL cannot be loaded."""
     if not _PARDISO:
         import glob
         import os
@@ -249,18 +288,23 @@ def coclosed_representative(n, edges, edge_weights, omega0):
     least-squares solution with zero residual). Dividing row i by ``sum_j s_ij`` gives the
     convex weights of the co-closedness equations.
 
-    Returns (omega (E, 2) float64, relative co-closedness residual).
+    Returns (omega (E, 2) float64, info): ``info["coclosedness_max_relative"]`` the largest
+    co-closedness residual relative to the largest weighted flow through a vertex,
+    ``info["linear_solver"]`` which solver ran (:attr:`LaplacianSolution.description`).
     """
     e = np.asarray(edges, dtype=np.int64)
-    f = solve_laplacian(graph_laplacian(n, e, edge_weights),
-                        _divergence(n, e, edge_weights, omega0))
+    solution = solve_laplacian(graph_laplacian(n, e, edge_weights),
+                               _divergence(n, e, edge_weights, omega0))
+    f = solution.values
     omega = omega0 + (f[e[:, 1]] - f[e[:, 0]])
     div = _divergence(n, e, edge_weights, omega)
     flow = np.zeros_like(div)
     for c in range(omega.shape[1]):
         a = np.abs(edge_weights * omega[:, c])
         flow[:, c] = np.bincount(e[:, 0], a, minlength=n) + np.bincount(e[:, 1], a, minlength=n)
-    return omega, float(np.abs(div).max() / max(np.abs(flow).max(), 1e-300))
+    return omega, {"coclosedness_max_relative": float(np.abs(div).max()
+                                                      / max(np.abs(flow).max(), 1e-300)),
+                   "linear_solver": solution.description}
 
 
 def harmonic_one_forms(n, edges, edge_weights, constraint_cycles, nontrivial_cycles, tree=None):
@@ -278,16 +322,17 @@ def harmonic_one_forms(n, edges, edge_weights, constraint_cycles, nontrivial_cyc
     Returns
     -------
     omega : (E, 2) float64, the two one-forms
-    residuals : dict with max |closedness|, max |period - target| and the largest co-closedness
-        residual relative to the largest weighted flow through a vertex
+    residuals : dict with max |closedness|, max |period - target|, the largest co-closedness
+        residual relative to the largest weighted flow through a vertex and the linear solver
+        that ran (:func:`coclosed_representative`)
     """
     omega0 = closed_form_with_periods(n, edges, constraint_cycles, nontrivial_cycles, tree)
-    omega, co_res = coclosed_representative(n, edges, edge_weights, omega0)
+    omega, info = coclosed_representative(n, edges, edge_weights, omega0)
     c0 = constraint_cycles.shape[0]
     closed_res = np.abs(sp.csr_matrix(constraint_cycles) @ omega).max() if c0 else 0.0
     period_res = np.abs(sp.csr_matrix(nontrivial_cycles) @ omega - np.eye(2)).max()
     return omega, {"closedness_max_abs": float(closed_res), "period_max_abs": float(period_res),
-                   "coclosedness_max_relative": co_res}
+                   **info}
 
 
 def cotangent_weights(points, faces):
@@ -328,10 +373,12 @@ def harmonic_on_mesh(points, faces, uv):
     ----------
     points : (n, D) float64; faces : (F, 3) int64 closed torus mesh; uv : (n, 2) in [0, 1)
 
-    Returns (uv_harmonic (n, 2) in [0, 1), correction g (n, 2)).
+    Returns (uv_harmonic (n, 2) in [0, 1), correction g (n, 2), the linear solver that ran
+    (:attr:`LaplacianSolution.description`)).
     """
     n = len(points)
     edges, w = cotangent_weights(points, faces)
     du = wrapped_differences(uv, edges)
-    g = solve_laplacian(graph_laplacian(n, edges, w), _divergence(n, edges, w, du))
-    return np.mod(uv + g, 1.0), g
+    solution = solve_laplacian(graph_laplacian(n, edges, w), _divergence(n, edges, w, du))
+    g = solution.values
+    return np.mod(uv + g, 1.0), g, solution.description

@@ -207,8 +207,7 @@ def _mesh_fast(graph, edge_weights, sub, coarse_result, triangulation, seed, sta
     diag.update(subsample_size=int(len(sub)),
                 subsample_stage_seconds=coarse.diagnostics["stage_seconds"])
     with stage("one_forms"):
-        omega, co_res = coclosed_representative(len(x), edges, edge_weights, omega0)
-    diag["residuals"] = {"coclosedness_max_relative": co_res}
+        omega, diag["residuals"] = coclosed_representative(len(x), edges, edge_weights, omega0)
     meshed = _mesh_from_forms(graph, omega, triangulation, seed, stage)
     diag.update(meshed.diagnostics)
     lens = [float(lengths_of_loop(x, c)) for c in loop_vertices]
@@ -259,7 +258,8 @@ def _mesh_from_forms(graph, omega, triangulation, seed, stage) -> MeshedForms:
     diag["local_smoothing_max_shift"] = smoothed
     refined = refine(graph, uv, triangulation, seed, stage)
     mesh = refined.mesh
-    diag.update(fold_repair_vertices_moved=refined.fold_repair_vertices_moved,
+    diag.update(harmonic_map_solver=refined.harmonic_solver,
+                fold_repair_vertices_moved=refined.fold_repair_vertices_moved,
                 parameter_metric=mesh.metric.tolist(), lattice=mesh.lattice.tolist(),
                 ambient_flips=int(mesh.ambient_flips))
     with stage("orientation"):

@@ -85,6 +85,8 @@ class RefinedMesh:
     mesh: FlatTorusMesh
     uv: np.ndarray
     fold_repair_vertices_moved: int
+    #: the linear solver(s) of the harmonic map rounds (:func:`torus_core.one_forms.solve_laplacian`)
+    harmonic_solver: str
 
     @property
     def faces(self) -> np.ndarray:
@@ -159,9 +161,12 @@ def refine(graph: CloudGraph, uv, method="periodic", seed=0, stage=None) -> Refi
     with stage("triangulation"):
         mesh = triangulate(graph, uv, method, seed)
     moved = 0
+    solvers = []
     for _ in range(HARMONIC_ROUNDS):
         with stage("one_forms"):
-            uv, _ = harmonic_on_mesh(x, mesh.faces, uv)
+            uv, _, solver = harmonic_on_mesh(x, mesh.faces, uv)
+        if solver not in solvers:
+            solvers.append(solver)
         with stage("triangulation"):
             mesh = triangulate(graph, uv, method, seed, previous=mesh)
             h1, h2 = folded_pairs(x, mesh)
@@ -176,4 +181,5 @@ def refine(graph: CloudGraph, uv, method="periodic", seed=0, stage=None) -> Refi
                                moved=np.flatnonzero(np.any(uv != uv_before, axis=1)))
             if not len(folded_pairs(x, mesh)[0]):
                 break
-    return RefinedMesh(mesh=mesh, uv=uv, fold_repair_vertices_moved=int(moved))
+    return RefinedMesh(mesh=mesh, uv=uv, fold_repair_vertices_moved=int(moved),
+                       harmonic_solver=", ".join(solvers))
