@@ -257,6 +257,10 @@ def test_pipeline_diagnostics_name_the_linear_solvers(monkeypatch):
     assert d["harmonic_map_solver"] == "superlu"
     pytest.importorskip("pypardiso", reason="the 'fast' extra")
     monkeypatch.setattr(one_forms, "PARDISO_MIN_UNKNOWNS", 0)
+    if one_forms.pardiso_solver() is not None:
+        d = mesh_torus(pts, columns=cols).diagnostics
+        assert d["residuals"]["linear_solver"] == "pardiso"
+        assert d["harmonic_map_solver"] == "pardiso"
     monkeypatch.setattr(one_forms, "pardiso_solver", lambda: _FailingPardiso(None))
     d = mesh_torus(pts, columns=cols).diagnostics
     assert d["residuals"]["linear_solver"] == "superlu (PARDISO failed: non-finite solution)"
