@@ -2,6 +2,8 @@
 
 Peers (issue #7):
 
+* ``default``  this project, ``torus_core.mesh_torus(points)`` with its defaults (``cycles="auto"``:
+  exact up to ``EXACT_MAX_POINTS`` points, else fast): what a user gets
 * ``exact``    this project, ``torus_core.mesh_torus(points, cycles="exact")`` (the whole mesh)
 * ``fast``     this project, ``torus_core.mesh_torus(points, cycles="fast")``
 * ``mcb``      this project's minimum cycle basis alone, ``torus_core.cycles.minimum_cycle_basis``
@@ -55,6 +57,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 #: method key -> label in the table
 METHODS = {
+    "default": "torus-mesh defaults (mesh_torus(points))",
     "exact": "torus-mesh exact (mesh_torus cycles=exact)",
     "fast": "torus-mesh fast (mesh_torus cycles=fast)",
     "mcb": "torus-mesh MCB alone (cycles.minimum_cycle_basis)",
@@ -66,7 +69,7 @@ CLOUDS = {"flat6": "flat torus in R^6", "clifford": "Clifford torus in R^4"}
 DEFAULT_SIZES = [100, 150, 500, 1000, 2000, 5000, 10_000, 100_000]
 MILLION = 1_000_000
 #: growth exponent of the running time assumed until two sizes have been measured
-ASSUMED_EXPONENT = {"exact": 1.5, "fast": 1.2, "mcb": 1.5, "networkx": 3.0, "igraph": 3.0,
+ASSUMED_EXPONENT = {"default": 1.2, "exact": 1.5, "fast": 1.2, "mcb": 1.5, "networkx": 3.0, "igraph": 3.0,
                     "gudhi": 1.2}
 #: a size is tried unless the trend predicts more than this many timeouts (a wrong guess costs
 #: at most one timeout, a skipped size that would have finished is a lost row)
@@ -143,13 +146,15 @@ def _knn(points):
 
 
 def work_mesh(points, mode):
-    """This project's whole pipeline, cycles=mode ("exact" or "fast")."""
+    """This project's whole pipeline, cycles=mode ("exact", "fast" or "default": no option)."""
     import inspect
 
     from torus_core import TorusMeshError, mesh_torus, validate
 
     kwargs, notes = {}, []
-    if "cycles" in inspect.signature(mesh_torus).parameters:
+    if mode == "default":
+        pass
+    elif "cycles" in inspect.signature(mesh_torus).parameters:
         kwargs["cycles"] = mode
     elif mode == "fast":
         return {"skipped": "this torus_core's mesh_torus has no cycles= option yet (no fast "
@@ -343,7 +348,7 @@ def work_gudhi(points, time_limit):
 def worker(method, cloud, n, seed, gudhi_time_limit):
     sys.path.insert(0, ROOT)
     points = _cloud(cloud, n, seed)
-    if method in ("exact", "fast"):
+    if method in ("default", "exact", "fast"):
         out = work_mesh(points, method)
     elif method == "mcb":
         out = work_mcb(points)
@@ -442,6 +447,28 @@ def fmt_row(row) -> str:
 
 TABLE_HEAD = ("| method | cloud | n | seconds | peak MiB | closed genus-1 on all points | notes |\n"
               "|---|---|---:|---:|---:|:---:|---|")
+
+
+def ratio_table(rows) -> str:
+    """Markdown table: seconds of each torus-mesh method divided by gudhi's on the same cloud and
+    size in this run (< 1: faster than gudhi), or an empty string without gudhi rows."""
+    gudhi = {(r["cloud"], r["n"]): r["seconds"] for r in rows
+             if r["method"] == "gudhi" and r["seconds"]}
+    ours = [m for m in METHODS if m in ("default", "exact", "fast")
+            and any(r["method"] == m for r in rows)]
+    if not gudhi or not ours:
+        return ""
+    lines = ["| cloud | n | gudhi s | " + " | ".join(f"{m} s | {m} / gudhi" for m in ours) + " |",
+             "|---|---:|---:|" + "---:|---:|" * len(ours)]
+    secs = {(r["method"], r["cloud"], r["n"]): r["seconds"] for r in rows}
+    for cloud, n in sorted(gudhi, key=lambda key: (list(CLOUDS).index(key[0]), key[1])):
+        g = gudhi[(cloud, n)]
+        cells = []
+        for m in ours:
+            s = secs.get((m, cloud, n))
+            cells += ["-", "-"] if not s else [f"{s:.3g}", f"{s / g:.2f}"]
+        lines.append(f"| {CLOUDS[cloud]} | {n:,} | {g:.3g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def code_version() -> str:
@@ -574,6 +601,10 @@ def main(argv=None):
                     break  # timed out, failed, skipped or predicted too slow: no larger sizes
                 history.append((n, row["seconds"]))
     table = "\n".join([TABLE_HEAD] + [fmt_row(r) for r in rows])
+    ratios = ratio_table(rows)
+    if ratios:
+        table += ("\n\nRatio to gudhi (same cloud, same size, same run; seconds as above):\n\n"
+                  + ratios)
     env["load_average_end"] = " ".join(f"{x:.2f}" for x in os.getloadavg())
     env["code_end"] = code_version()  # the working tree may have moved during a long run
     footer = (f"load average at the end: {env['load_average_end']}; torus_core at the end: "

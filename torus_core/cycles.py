@@ -216,17 +216,35 @@ class _Forests:
     parent_edge : (R,) int64, edge id to the parent (-1 at roots)
     branch : (R,) int64, pair index of the child of the root on the path (the root itself
         for roots)
-    index : (S, n) int64, pair index of (row, vertex), -1 where unreached
+    members : (m,) int64, the graph vertices searched (all n for full trees)
+    local : (n,) int64, position of each vertex in ``members``, -1 outside
+    index : (S, m) int64, pair index of (row, members[c]), -1 where unreached
     """
 
     def __init__(self, g: _Graph, sources, limit=np.inf):
         S, n = len(sources), g.n
-        dist, pred = csgraph.dijkstra(g.adj, directed=True, indices=sources, limit=limit,
-                                      return_predecessors=True)
+        if np.isfinite(limit):
+            # truncated trees: search only the vertices within ``limit`` of some source (every
+            # vertex of a shortest path no longer than ``limit`` is one of them), so the dense
+            # (S, m) arrays cover the chunk's balls instead of the whole graph; distances and
+            # predecessors are those of the whole graph
+            near = csgraph.dijkstra(g.adj, directed=True, indices=sources, limit=limit,
+                                    min_only=True)
+            self.members = np.flatnonzero(np.isfinite(near))
+            self.local = np.full(n, -1, np.int64)
+            self.local[self.members] = np.arange(len(self.members))
+            adj = g.adj[self.members][:, self.members]
+            dist, pred = csgraph.dijkstra(adj, directed=True, indices=self.local[sources],
+                                          limit=limit, return_predecessors=True)
+        else:
+            self.members = self.local = np.arange(n, dtype=np.int64)
+            dist, pred = csgraph.dijkstra(g.adj, directed=True, indices=sources, limit=limit,
+                                          return_predecessors=True)
         reached = np.isfinite(dist)
-        self.row, self.vertex = (x.astype(np.int64) for x in np.nonzero(reached))
+        self.row, col = (x.astype(np.int64) for x in np.nonzero(reached))
+        self.vertex = self.members[col]
         self.dist = dist[reached]
-        self.index = np.full((S, n), -1, np.int64)
+        self.index = np.full(dist.shape, -1, np.int64)
         self.index[reached] = np.arange(len(self.row))
         pv = pred[reached].astype(np.int64)
         is_root = pv < 0
@@ -234,9 +252,16 @@ class _Forests:
         pidx[~is_root] = self.index[self.row[~is_root], pv[~is_root]]
         self.parent = pidx
         self.parent_edge = np.full(len(self.row), -1, np.int64)
-        self.parent_edge[~is_root] = g.edge_id(pv[~is_root], self.vertex[~is_root])
+        # keys (vertex, parent) increase along each row: numpy's binary search reuses the
+        # previous position for increasing keys, several times faster than (parent, vertex)
+        self.parent_edge[~is_root] = g.edge_id(self.vertex[~is_root], self.members[pv[~is_root]])
         # branch label: jump to the child of the root (children of the root are fixpoints)
         self.branch = pointer_jump(np.where(is_root[pidx], np.arange(len(pidx)), pidx))
+
+    def pair_index(self, vertices):
+        """(S, len(vertices)) int64 pair index of every (row, vertex), -1 where unreached."""
+        lv = self.local[vertices]
+        return np.where(lv >= 0, self.index[:, lv], -1)
 
     def path_xor(self, edge_values):
         """XOR of ``edge_values`` (uint64 per edge id) along every tree path to the root, (R,)."""
@@ -259,12 +284,35 @@ class _Forests:
         start = np.cumsum(cnt) - cnt
         pos = np.arange(total) - np.repeat(start - g.up_ptr[x], cnt)
         e = g.up_eid[pos]
-        j = self.index[self.row[owner], g.edges[e, 1]]
+        ly = self.local[g.edges[e, 1]]
+        j = np.where(ly >= 0, self.index[self.row[owner], ly], -1)
         ok = j >= 0
         i, j, e = owner[ok], j[ok], e[ok]
         ok = (self.parent[j] != i) & (self.parent[i] != j) & (self.branch[i] != self.branch[j])
         i, j, e = i[ok], j[ok], e[ok]
         return i, j, e, self.dist[i] + g.weights[e] + self.dist[j]
+
+    def labelled_candidates(self, g: _Graph, label):
+        """The candidates of :meth:`candidates` whose class ``phi(C)`` is not zero, in the same
+        order, with that class; for full trees (every vertex of a source's component reached).
+
+        ``label`` (E,) uint64 r-bit edge labels; the class of candidate (v, e = (x, y)) is
+        ``par_v[x] ^ par_v[y] ^ label[e]`` with ``par_v`` the XOR of labels along tree paths.
+        The class is computed first on the dense (sources x edges) grid, so the other tests
+        and the weights only touch the few candidates of non-zero class.
+
+        Returns (i, j, e, weight, cls) as in :meth:`candidates`, plus cls (K,) uint64.
+        """
+        par = self.path_xor(label)
+        up = g.up_eid  # edges grouped by their smaller endpoint: the order of candidates()
+        i = self.pair_index(g.edges[up, 0])
+        j = self.pair_index(g.edges[up, 1])
+        cls = np.where(i >= 0, par[i] ^ par[j] ^ label[up], np.uint64(0))
+        rows, cols = np.nonzero(cls)
+        i, j, e, cls = i[rows, cols], j[rows, cols], up[cols], cls[rows, cols]
+        ok = (self.parent[j] != i) & (self.parent[i] != j) & (self.branch[i] != self.branch[j])
+        i, j, e, cls = i[ok], j[ok], e[ok], cls[ok]
+        return i, j, e, self.dist[i] + g.weights[e] + self.dist[j], cls
 
     def cycles(self, i, j):
         """Vertex sequences of the candidates closed by edges (x_i, y_j).
@@ -335,11 +383,20 @@ class _Echelon:
         t-th GF(2) cocycle, a functional that vanishes on every row, equals 1 on the t-th free
         (non-pivot) coordinate and 0 on the other free ones. The r cocycles map the quotient
         of the coordinate space by the rows' span isomorphically onto GF(2)^r."""
+        if dim - len(self.rows) > 64:
+            raise ValueError("at most 64 cocycles fit in a uint64 label")
+        return np.array(self._labels(dim), dtype=np.uint64)
+
+    def labelled(self, dim):
+        """(dim,) bool: the coordinates whose label (:meth:`coordinate_labels`, any number of
+        cocycles) is not zero. A cycle outside the rows' span uses at least one of them."""
+        return np.array([x != 0 for x in self._labels(dim)], dtype=bool)
+
+    def _labels(self, dim):
+        """The labels of :meth:`coordinate_labels` as Python ints (any width)."""
         label = [0] * dim
         pivots = sorted(self.rows)
         free = sorted(set(range(dim)) - set(pivots))
-        if len(free) > 64:
-            raise ValueError("at most 64 cocycles fit in a uint64 label")
         for t, f in enumerate(free):
             label[f] = 1 << t
         # a row with pivot p only has bits below p, already labelled in increasing order; its
@@ -353,7 +410,7 @@ class _Echelon:
                 acc ^= label[low + lowest.bit_length() - 1]
                 value ^= lowest
             label[p] = acc
-        return np.array(label, dtype=np.uint64)
+        return label
 
 
 def _ragged_take(flat, lengths, take, *more):
@@ -410,15 +467,15 @@ def _chunks(items, per_chunk):
         yield items[s:s + per_chunk]
 
 
-def _local_band(g, w_lo, w_hi, hashes, report):
-    """Phase-1 candidates with w_lo < weight <= w_hi, de-duplicated, sorted by weight.
+def _local_band(g, w_lo, w_hi, hashes, report, sources):
+    """Phase-1 candidates with w_lo < weight <= w_hi from the given sources (int64, in
+    ``g.order``'s order), de-duplicated, sorted by weight.
 
     Returns (weights (K,), flat vertex sequences, lengths (K,), flat edge ids).
     """
     h1, h2 = hashes
     limit = 0.5 * w_hi * (1 + _SLACK)
     parts = []
-    sources = g.order
     per = max(1, CHUNK_ENTRIES // max(g.n, 1))
     n_chunks = -(-len(sources) // per)
     for c, src in enumerate(_chunks(sources, per)):
@@ -487,11 +544,7 @@ def _global_phase(g, basis: _Echelon, report, info):
     found = []  # (weight, class, vertex sequence) of the per-chunk greedy survivors
     for c, src in enumerate(_chunks(sources, per)):
         f = _Forests(g, src)
-        i, j, e, w = f.candidates(g)
-        par = f.path_xor(label)
-        cls = par[i] ^ par[j] ^ label[e]
-        ok = cls != 0
-        i, j, e, w, cls = i[ok], j[ok], e[ok], w[ok], cls[ok]
+        i, j, e, w, cls = f.labelled_candidates(g, label)
         # lightest candidate of every class, then a greedy within the chunk: what the chunk
         # itself spans by lighter cycles can never enter the global greedy either
         o = np.lexsort((e, w, cls))
@@ -588,11 +641,13 @@ def minimum_cycle_basis(n: int, edges: np.ndarray, weights: np.ndarray, progress
     cycles = []
     w_lo = -np.inf
     coord = g.coord
-    info.update(local_thresholds=[], local_candidates=0, seconds_local_search=0.0,
-                seconds_elimination=0.0)
+    info.update(local_thresholds=[], local_sources=[], local_candidates=0,
+                seconds_local_search=0.0, seconds_elimination=0.0)
+    sources = g.order
     while True:
         t0 = time.perf_counter()
-        band_weights, flat, lengths, eids = _local_band(g, w_lo, w_hi, hashes, progress)
+        band_weights, flat, lengths, eids = _local_band(g, w_lo, w_hi, hashes, progress,
+                                                        sources)
         t1 = time.perf_counter()
         # greedy over the band in weight order; a row is the cycle's set of T0 coordinates
         cl = coord[eids].tolist()
@@ -614,6 +669,7 @@ def minimum_cycle_basis(n: int, edges: np.ndarray, weights: np.ndarray, progress
         flat, lengths, eids = _ragged_take(flat, lengths, np.asarray(accepted, np.int64), eids)
         cycles += _make_cycles(g, flat, lengths, eids)
         info["local_thresholds"].append(w_hi)
+        info["local_sources"].append(len(sources))
         info["local_candidates"] += len(band_weights)
         info["seconds_local_search"] += t1 - t0
         info["seconds_elimination"] += time.perf_counter() - t1
@@ -621,6 +677,16 @@ def minimum_cycle_basis(n: int, edges: np.ndarray, weights: np.ndarray, progress
         if deficit <= max_deficit or w_hi >= w_all:
             break
         w_lo, w_hi = w_hi, min(w_hi * LOCAL_WEIGHT_GROWTH, w_all)
+        # the next band only needs sources covering the edges that carry a cocycle of what is
+        # still missing (the phase-2 argument, see the module docstring): a cycle outside the
+        # accepted span uses such an edge, and its decomposition into candidates can start at
+        # that edge's covering endpoint
+        t0 = time.perf_counter()
+        labelled = np.zeros(len(g.edges), bool)
+        labelled[g.coord_edge] = basis.labelled(g.dim)
+        sources = _vertex_cover(g, np.flatnonzero(labelled))
+        sources = sources[np.argsort(g.rank[sources], kind="stable")]
+        info["seconds_elimination"] += time.perf_counter() - t0
     info["global_cycles"] = deficit
     t0 = time.perf_counter()
     if deficit:
