@@ -7,6 +7,7 @@ are taken after an optional rescaling (none, unit variance per column, or user w
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
@@ -16,11 +17,24 @@ from scipy.spatial import cKDTree
 from ._chunks import for_row_chunks
 from .errors import DisconnectedGraphError, InputError
 
-__all__ = ["MIN_POINTS", "check_points", "merge_duplicates", "scale_points", "knn_graph",
-           "graph_components", "neighbour_table", "tangent_planes"]
+__all__ = ["MIN_POINTS", "DUPLICATE_TOLERANCE", "UNIT_GAP", "check_points", "merge_duplicates",
+           "merge_near_duplicates", "ScaleChoice", "auto_scale", "scale_points", "knn_graph",
+           "graph_components", "neighbour_table", "tangent_planes", "nn_spacing"]
 
 #: Fewest points a cloud may have; below this a kNN graph cannot resolve a surface with two loops.
 MIN_POINTS = 50
+#: Rows closer than this fraction of the median nearest-neighbour spacing (in the coordinates
+#: distances are taken in) are one point sampled twice: they are merged. A mesh cannot separate
+#: them (they would coincide in the parameter plane) and no sampling of a surface puts two
+#: samples a million times closer than the rest.
+DUPLICATE_TOLERANCE = 1e-6
+#: ``scale="auto"``: column spreads that differ by more than this factor (after sorting) are taken
+#: to be in different units (km and km/s, m and mm); within a group the units are shared.
+UNIT_GAP = 100.0
+#: ``scale="auto"``: a column whose values jump between neighbours (in the largest-unit group)
+#: by more than this fraction of its spread, at the median point, is noise, not a coordinate
+#: of the surface (a smooth coordinate on a sampled surface scores ~0.05-0.2, noise ~1).
+NOISE_ROUGHNESS = 0.5
 
 
 def check_points(points, columns=None) -> tuple[np.ndarray, list[str]]:
@@ -67,14 +81,125 @@ def merge_duplicates(points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return points[kept], kept.astype(np.int64), rank[inverse.reshape(-1)].astype(np.int64)
 
 
+def nn_spacing(points, sample=20000, seed=0) -> float:
+    """Median distance to the nearest other point (over at most ``sample`` random points)."""
+    n = len(points)
+    probe = points if n <= sample else points[np.random.default_rng(seed).choice(n, sample, False)]
+    d, _ = cKDTree(points).query(probe, k=2, workers=min(2, os.cpu_count() or 1))
+    return float(np.median(d[:, 1]))
+
+
+def merge_near_duplicates(points, tolerance=DUPLICATE_TOLERANCE) -> tuple[np.ndarray, np.ndarray, float]:
+    """Merge rows closer than ``tolerance`` x the median nearest-neighbour spacing.
+
+    Parameters
+    ----------
+    points : (N, D) float64, distinct rows, in the coordinates distances are taken in
+
+    Returns (kept (M,) int64 sorted rows that stay, inverse (N,) int64 index into ``kept`` of
+    every row, radius float: the absolute merge distance used). Each cluster of rows within the
+    radius of each other (transitively) keeps its first row.
+    """
+    n = len(points)
+    radius = tolerance * nn_spacing(points)
+    pairs = cKDTree(points).query_pairs(radius, output_type="ndarray") if radius > 0 else \
+        np.zeros((0, 2), np.int64)
+    if not len(pairs):
+        return np.arange(n, dtype=np.int64), np.arange(n, dtype=np.int64), float(radius)
+    g = sp.csr_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, label = connected_components(g, directed=False)
+    first = np.full(label.max() + 1, n, np.int64)
+    np.minimum.at(first, label, np.arange(n))
+    kept = np.sort(first)
+    rank = np.empty(n, np.int64)
+    rank[kept] = np.arange(len(kept))
+    return kept, rank[first[label]], float(radius)
+
+
+@dataclass(frozen=True)
+class ScaleChoice:
+    """What ``scale="auto"`` decided. ``factors`` (D,) float64 multiply the columns;
+    ``groups`` lists the column indices sharing one unit (largest spread first); ``noise``
+    the near-constant columns left unscaled because their values are noise."""
+
+    factors: np.ndarray
+    groups: list
+    noise: list
+    description: str
+
+
+def auto_scale(points, columns=None, sample=3000, seed=0) -> ScaleChoice:
+    """Decide per cloud whether the coordinates need scaling (mixed units).
+
+    Column spreads (standard deviations) are sorted; a jump by more than :data:`UNIT_GAP`
+    starts a new unit group. The largest group defines neighbourhoods (kNN on a subsample in its
+    columns); a column of another group is a coordinate of the surface when it varies smoothly
+    over those neighbourhoods, and is then scaled so its group's RMS spread matches the largest
+    group's; otherwise (roughness above :data:`NOISE_ROUGHNESS`: noise on a near-constant
+    column) it keeps the largest group's units, where it is negligible. One group: no scaling.
+    Invariant under a common change of units and under any change of units of one group.
+
+    points : (N, D) float64, distinct rows
+    """
+    n, d = points.shape
+    names = list(columns) if columns is not None else [f"dim_{i}" for i in range(d)]
+    sd = points.std(axis=0)
+    order = [int(j) for j in np.argsort(-sd) if sd[j] > 0]
+    constant = [int(j) for j in range(d) if sd[j] == 0]
+    groups = []
+    for j in order:
+        if groups and sd[groups[-1][-1]] <= UNIT_GAP * sd[j]:
+            groups[-1].append(j)
+        else:
+            groups.append([j])
+    factors = np.ones(d)
+    noise = list(constant)
+    if len(groups) <= 1:
+        return ScaleChoice(factors, groups, noise, "none (all columns in comparable units)")
+    base = groups[0]
+    # neighbourhoods need two coordinates at least: lend the next groups' columns (standardized)
+    ref = list(base)
+    probe = points if n <= sample else points[np.random.default_rng(seed).choice(n, sample, False)]
+    w = np.zeros(d)
+    w[ref] = 1.0 / np.sqrt(np.mean(sd[ref] ** 2))
+    gi = 1
+    while len(ref) < 2 and gi < len(groups):
+        ref += groups[gi]
+        w[groups[gi]] = 1.0 / sd[groups[gi]]
+        gi += 1
+    _, nb = cKDTree(probe * w).query(probe * w, k=min(9, len(probe)))
+    rough = np.median(np.abs(probe[nb[:, 1:]] - probe[:, None, :]), axis=(0, 1)) / np.where(
+        sd > 0, sd, 1.0)
+    base_rms = np.sqrt(np.mean(sd[base] ** 2))
+    kept_groups, parts = [base], []
+    for g in groups[1:]:
+        smooth = [j for j in g if rough[j] <= NOISE_ROUGHNESS]
+        noise += [j for j in g if rough[j] > NOISE_ROUGHNESS]
+        if smooth:
+            factors[smooth] = base_rms / np.sqrt(np.mean(sd[smooth] ** 2))
+            kept_groups.append(smooth)
+            parts.append(f"{','.join(names[j] for j in smooth)} x {factors[smooth[0]]:.3g}")
+    factors /= base_rms  # the largest group to unit RMS spread, the others to match it
+    if len(kept_groups) == 1:
+        desc = "none (one unit group"
+        factors = np.ones(d)
+    else:
+        desc = "per-unit-group scaling (" + "; ".join(parts) + " relative to " + \
+            ",".join(names[j] for j in base)
+    if [j for j in noise if j not in constant]:
+        desc += "; noise column(s) " + ",".join(names[j] for j in noise if j not in constant) + \
+            " left unscaled"
+    return ScaleChoice(factors, kept_groups, noise, desc + ")")
+
+
 def scale_points(points, scale="none") -> tuple[np.ndarray, np.ndarray]:
     """Rescale columns before distances are taken.
 
     Parameters
     ----------
     points : (N, D) float64
-    scale : "none", "standardize" (divide each column by its standard deviation), or a sequence
-        of D positive weights (multiplied in)
+    scale : "none", "standardize" (divide each column by its standard deviation), "auto"
+        (:func:`auto_scale`), or a sequence of D positive weights (multiplied in)
 
     Returns (scaled (N, D) float64, factors (D,) float64 with ``scaled = points * factors``).
     """
@@ -82,6 +207,8 @@ def scale_points(points, scale="none") -> tuple[np.ndarray, np.ndarray]:
     if isinstance(scale, str):
         if scale == "none":
             f = np.ones(d)
+        elif scale == "auto":
+            f = auto_scale(points).factors
         elif scale == "standardize":
             sd = points.std(axis=0)
             if np.any(sd == 0):
@@ -90,7 +217,7 @@ def scale_points(points, scale="none") -> tuple[np.ndarray, np.ndarray]:
                                  "that column or use --scale none")
             f = 1.0 / sd
         else:
-            raise InputError(f"scale must be 'none', 'standardize' or {d} comma-separated weights, "
+            raise InputError(f"scale must be 'auto', 'none', 'standardize' or {d} comma-separated weights, "
                              f"not {scale!r}")
     else:
         f = np.asarray(scale, dtype=np.float64).reshape(-1)

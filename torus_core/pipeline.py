@@ -11,6 +11,7 @@ it plus the extension to all points.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 
@@ -18,8 +19,9 @@ import numpy as np
 
 from .cycles import cycle_incidence, minimum_cycle_basis
 from .errors import InputError, NonManifoldError, NotATorusError, ParameterizationFoldError
-from .graph import (check_points, knn_graph, merge_duplicates, neighbour_table, scale_points,
-                    tangent_planes)
+from .attempts import candidates, run_attempts
+from .graph import (auto_scale, check_points, knn_graph, merge_duplicates, merge_near_duplicates,
+                    neighbour_table, scale_points, tangent_planes)
 from .homology import check_surface_dimension, loop_candidates, not_a_torus_after_tries
 from .coarse import (extend_parameterization, graph_loop, loop_region, subsample,
                      wrapped_differences)
@@ -69,16 +71,24 @@ class _Stages:
         if self.progress and i == len(self.STAGES) - 1:
             self.progress("done", 1.0)
 
+    def fraction_done(self) -> float:
+        return getattr(self, "fraction", 0.0)
 
-def mesh_torus(points, *, k=None, scale="none", columns=None, triangulation="periodic",
+
+def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="periodic",
                cycles="auto", seed=0, progress=None) -> TorusMesh:
     """Mesh a point cloud sampled from a 2-torus in R^D.
 
     Parameters
     ----------
     points : (N, D) float array, D >= 3, N >= 50; every distinct point becomes a vertex
-    k : int, neighbours per point for the kNN graph (default :data:`DEFAULT_K`)
-    scale : "none", "standardize" or D positive weights, applied before distances
+    k : int, neighbours per point for the kNN graph. Default None: :data:`DEFAULT_K` first,
+        then the other candidates of :mod:`torus_core.attempts` when a refusal could be fixed
+        by another neighbourhood size (within about 3x the time of one attempt). An explicit k
+        means exactly that k.
+    scale : "auto" (default: :func:`torus_core.graph.auto_scale` scales unit groups such as km
+        and km/s to comparable spreads and leaves one-unit clouds alone), "none",
+        "standardize" or D positive weights, applied before distances
     columns : D coordinate names (default ``dim_0 ...``)
     triangulation : "periodic" (global Delaunay of the flat torus) or "patch" (the paper's
         BFS patches, merged)
@@ -91,19 +101,21 @@ def mesh_torus(points, *, k=None, scale="none", columns=None, triangulation="per
 
     Returns
     -------
-    TorusMesh with vertices (N, D) = the input points, faces (F, 3) consistently oriented,
-    uv (N, 2) in [0, 1), the two non-trivial cycles and diagnostics.
+    TorusMesh with vertices (M, D) = the distinct input points, faces (F, 3) consistently
+    oriented, uv (M, 2) in [0, 1), the two non-trivial cycles and diagnostics
+    (``diagnostics["scale"]`` says what the scaling chose, ``diagnostics["attempts"]`` what was
+    tried).
 
     Raises
     ------
     InputError (NaN, too few points, D < 3, bad options), DisconnectedGraphError,
-    NotATorusError (sphere, curve, higher genus, ...), ParameterizationFoldError.
-    Exact duplicate rows are merged (``input_index`` maps vertices to input rows and
-    ``diagnostics["merged_duplicates"]`` says how many).
+    NotATorusError (sphere, curve, higher genus, ...), ParameterizationFoldError; after
+    automatic attempts the message lists every setting tried.
+    Exact duplicate rows, and rows closer than :data:`torus_core.graph.DUPLICATE_TOLERANCE`
+    times the median nearest-neighbour spacing, are merged (``input_index`` maps vertices to
+    input rows, ``diagnostics["merged_duplicates"]`` says how many).
     """
-    stage = _Stages(progress)
-    k = DEFAULT_K if k is None else k
-    if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
+    if k is not None and (isinstance(k, bool) or not isinstance(k, (int, np.integer))):
         raise InputError(f"k must be an integer number of neighbours, not {k!r}")
     if triangulation not in TRIANGULATIONS:
         raise InputError(f"triangulation must be one of {', '.join(TRIANGULATIONS)}, not "
@@ -112,21 +124,75 @@ def mesh_torus(points, *, k=None, scale="none", columns=None, triangulation="per
         raise InputError(f"cycles must be one of {', '.join(CYCLE_MODES)}, not {cycles!r}")
     raw, cols = check_points(points, columns)
     unique, kept, _ = merge_duplicates(raw)
-    merged = len(raw) - len(unique)
     check_points(unique, cols)
-    x, factors = scale_points(unique, scale)
+    # the fold tests judge the mesh in the metric auto_scale picks, whatever ``scale`` is: a
+    # change of units cannot fold a surface, and a noise column must not fold it either
+    choice = auto_scale(unique, cols)
+    if isinstance(scale, str) and scale == "auto":
+        x, factors = unique * choice.factors, choice.factors
+        scale_note = f"auto: {choice.description}"
+    else:
+        x, factors = scale_points(unique, scale)
+        scale_note = scale if isinstance(scale, str) else "weights"
+    near, _, radius = merge_near_duplicates(x)
+    if len(near) < len(x):
+        unique, kept, x = unique[near], kept[near], x[near]
+        check_points(unique, cols)
+    fold_x = unique * choice.factors
     n = len(x)
-    diag = {"n_input": int(len(raw)), "n_vertices": int(n), "dimension": int(x.shape[1]),
-            "merged_duplicates": int(merged), "k": int(k), "scale_factors": factors.tolist(),
-            "triangulation": triangulation}
-
     mode = cycles if cycles != "auto" else ("exact" if n <= EXACT_MAX_POINTS else "fast")
-    diag["cycles"] = mode
+    stage = _Stages(progress)
+    if progress:
+        progress(f"scale {scale_note}", 0.0)
+
+    tried = []
+
+    def attempt(setting):
+        if progress and tried:
+            progress(f"retry with {setting.label()}", stage.fraction_done())
+        tried.append(setting)
+        return _mesh_scaled(x, fold_x, setting, mode, triangulation, seed, stage)
+
+    if k is not None and not 3 <= k < n:
+        raise InputError(f"k = {k} neighbours is not usable for {n} points; use 3 <= k < N "
+                         "(typical: 8 to 14)")
+    out, log = run_attempts(attempt, candidates(k, mode == "fast"), n)
+    diag = {"n_input": int(len(raw)), "n_vertices": int(n), "dimension": int(x.shape[1]),
+            "merged_duplicates": int(len(raw) - n), "duplicate_radius": radius,
+            "k": int(out.k), "scale": scale_note, "scale_factors": factors.tolist(),
+            "triangulation": triangulation, "cycles": mode, "attempts": log.as_list()}
+    diag.update(out.diagnostics)
+    diag["stage_seconds"] = stage.times
+    return TorusMesh(vertices=unique, faces=out.faces, uv=out.uv, columns=cols,
+                     toroidal_cycle=out.toroidal_cycle, poloidal_cycle=out.poloidal_cycle,
+                     graph_edges=out.graph_edges, input_index=kept, diagnostics=diag)
+
+
+@dataclass
+class _Meshed:
+    """One successful attempt (arrays index the distinct, scaled points)."""
+
+    k: int
+    faces: np.ndarray
+    uv: np.ndarray
+    toroidal_cycle: np.ndarray
+    poloidal_cycle: np.ndarray
+    graph_edges: np.ndarray
+    diagnostics: dict
+
+
+def _mesh_scaled(x, fold_x, setting, mode, triangulation, seed, stage) -> _Meshed:
+    """One attempt of the paper's pipeline on scaled, distinct points x (n, D) with the
+    neighbourhood size (and fast-path subsample) of ``setting``; fold tests on ``fold_x``."""
+    k = setting.k
+    n = len(x)
+    diag = {}
     if mode == "fast":
         # the subsample's exact run needs nothing from the full graph: run it alongside
-        sub = subsample(n, seed=seed)
+        sub = subsample(n, size=setting.subsample, seed=seed)
         pool = ThreadPoolExecutor(1)
-        coarse_run = pool.submit(mesh_torus, x[sub], k=k, cycles="exact", seed=seed)
+        coarse_run = pool.submit(mesh_torus, x[sub], k=k, scale="none", cycles="exact",
+                                 seed=seed)
         pool.shutdown(wait=False)
     with stage("graph"):
         edges, lengths = knn_graph(x, int(k))
@@ -138,7 +204,7 @@ def mesh_torus(points, *, k=None, scale="none", columns=None, triangulation="per
         edge_weights = symmetric_edge_weights(eid, mean_value_weights(offsets2d, nbr), len(edges))
     diag.update(n_edges=int(len(edges)), median_edge_length=float(np.median(lengths)),
                 local_aspect=aspect)
-    geometry = (x, edges, lengths, nbr, eid, sgn, offsets2d, tree)
+    geometry = (x, edges, lengths, nbr, eid, sgn, offsets2d, tree, fold_x)
 
     if mode == "fast":
         with stage("cycles"):
@@ -159,10 +225,7 @@ def mesh_torus(points, *, k=None, scale="none", columns=None, triangulation="per
         order = np.argsort(lens)[::-1]
         tor, pol = (loop_vertices[i] for i in order)
         diag.update(toroidal_cycle_length=max(lens), poloidal_cycle_length=min(lens))
-        diag["stage_seconds"] = stage.times
-        return TorusMesh(vertices=unique, faces=faces, uv=uv, columns=cols, toroidal_cycle=tor,
-                         poloidal_cycle=pol, graph_edges=edges, input_index=kept,
-                         diagnostics=diag)
+        return _Meshed(k, faces, uv, tor, pol, edges, diag)
 
     with stage("cycles"):
         basis = minimum_cycle_basis(n, edges, lengths)
@@ -186,20 +249,15 @@ def mesh_torus(points, *, k=None, scale="none", columns=None, triangulation="per
             continue
         break
     else:
-        diag["stage_seconds"] = stage.times
         raise not_a_torus_after_tries(cw, reasons)
     diag["residuals"] = residuals
     diag.update(extra)
     diag.update(loop_pairs_tried=len(reasons) + 1, toroidal_cycle_length=float(loops[0].weight),
                 poloidal_cycle_length=float(loops[1].weight))
-    diag["stage_seconds"] = stage.times
-    tor = loops[0].vertices
-    pol = loops[1].vertices
-    return TorusMesh(vertices=unique, faces=faces, uv=uv, columns=cols, toroidal_cycle=tor,
-                     poloidal_cycle=pol, graph_edges=edges, input_index=kept, diagnostics=diag)
+    return _Meshed(k, faces, uv, loops[0].vertices, loops[1].vertices, edges, diag)
 
 
-def _folded_pairs(x, faces, adj):
+def _folded_pairs(fold_x, faces, adj):
     """Half-edge pairs (h1, h2) of the folded edges of the mesh (dihedral test). Only the edges
     flips touched since the last call on this adjacency, and the ones folded then, are tested
     again: the verdict depends on nothing else."""
@@ -208,7 +266,7 @@ def _folded_pairs(x, faces, adj):
     else:
         h1 = adj.pairs()[0]
     h2 = adj.twin[h1]
-    folded = _folded_across(x, faces, h1, h2)
+    folded = _folded_across(fold_x, faces, h1, h2, fold_scale=None)
     adj.recheck["fold"] = [h1[folded]]
     return h1[folded], h2[folded]
 
@@ -222,7 +280,7 @@ def lengths_of_loop(x, loop):
 def _mesh_from_forms(geometry, omega, triangulation, seed, stage):
     """(u, v) from the one-forms -> triangulation -> orientation -> validation.
     Raises ParameterizationFoldError / NotATorusError if it fails."""
-    x, edges, lengths, nbr, eid, sgn, offsets2d, tree = geometry
+    x, edges, lengths, nbr, eid, sgn, offsets2d, tree, fold_x = geometry
     n = len(x)
     diag = {}
     with stage("parameterization"):
@@ -269,7 +327,7 @@ def _mesh_from_forms(geometry, omega, triangulation, seed, stage):
             uv, _ = harmonic_on_mesh(x, faces, uv)
         with stage("triangulation"):
             faces, adj, q, lattice, metric, n_flips = triangulate(uv, faces, adj)
-            h1, h2 = _folded_pairs(x, faces, adj)
+            h1, h2 = _folded_pairs(fold_x, faces, adj)
             if not len(h1):
                 break
             # swapped close pairs: re-place them by their surroundings; if that leaves folds,
@@ -279,7 +337,7 @@ def _mesh_from_forms(geometry, omega, triangulation, seed, stage):
             moved += m
             faces, adj, q, lattice, metric, n_flips = triangulate(
                 uv, faces, adj, moved=np.flatnonzero(np.any(uv != uv_before, axis=1)))
-            if not len(_folded_pairs(x, faces, adj)[0]):
+            if not len(_folded_pairs(fold_x, faces, adj)[0]):
                 break
     diag["fold_repair_vertices_moved"] = int(moved)
     diag.update(parameter_metric=metric.tolist(), lattice=lattice.tolist(),
@@ -294,7 +352,7 @@ def _mesh_from_forms(geometry, omega, triangulation, seed, stage):
         diag["parameter_folds_after_flips"] = int(min(np.sum(area < 0), np.sum(area > 0)))
 
     with stage("validation"):
-        report = validate(x, faces)
+        report = validate(fold_x, faces, fold_scale=None)
     diag["validation"] = report.as_dict()
     if report.folded_edges:
         raise ParameterizationFoldError(

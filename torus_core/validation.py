@@ -87,8 +87,9 @@ def folded_edges(vertices, faces, f1=None, f2=None) -> np.ndarray:
     dihedral angle is near 180 degrees); where the two triangles lie on the same side of the
     edge (dihedral angle below 90 degrees) the surface is folded over itself. Only distances
     in R^D are used, no tangent-plane estimate, so strongly curved but well-sampled regions are
-    not mistaken for folds. Columns are first scaled to unit variance (a linear change of
-    units cannot fold a surface, but units differing by orders of magnitude would dominate).
+    not mistaken for folds. Columns are first scaled by :func:`torus_core.graph.auto_scale`
+    (a change of units cannot fold a surface, but units differing by orders of magnitude
+    would dominate; a near-constant noise column is left alone instead of blown up).
 
     Parameters
     ----------
@@ -110,19 +111,24 @@ def folded_edges(vertices, faces, f1=None, f2=None) -> np.ndarray:
     # the corner of each face that is not on the shared edge
     k1 = np.argmin((t1[:, :, None] == t2[:, None, :]).any(axis=2), axis=1)
     k2 = np.argmin((t2[:, :, None] == t1[:, None, :]).any(axis=2), axis=1)
-    return _fold_test(_unit_variance(v), t1[r, (k1 + 1) % 3], t1[r, (k1 + 2) % 3], t1[r, k1],
+    return _fold_test(_fold_metric(v), t1[r, (k1 + 1) % 3], t1[r, (k1 + 2) % 3], t1[r, k1],
                       t2[r, k2])
 
 
-def _unit_variance(v):
-    sd = v.std(axis=0)
-    return v / np.where(sd > 0, sd, 1.0)
+def _fold_metric(v, fold_scale="auto"):
+    """The vertices in the metric of the fold test: auto-scaled, or as given (None)."""
+    if fold_scale is None or len(v) < 3:
+        return v
+    from .graph import auto_scale
+
+    return v * auto_scale(v).factors
 
 
-def _folded_across(v, f, h1, h2):
-    """:func:`folded_edges` for the face pairs of half-edges h1, h2 (3 face + corner)."""
+def _folded_across(v, f, h1, h2, fold_scale="auto"):
+    """:func:`folded_edges` for the face pairs of half-edges h1, h2 (3 face + corner);
+    ``fold_scale`` None: the vertices are already in the metric to judge folds in."""
     f1, c1, f2, c2 = h1 // 3, h1 % 3, h2 // 3, h2 % 3
-    return _fold_test(_unit_variance(v), f[f1, c1], f[f1, (c1 + 1) % 3], f[f1, (c1 + 2) % 3],
+    return _fold_test(_fold_metric(v, fold_scale), f[f1, c1], f[f1, (c1 + 1) % 3], f[f1, (c1 + 2) % 3],
                       f[f2, (c2 + 2) % 3])
 
 
@@ -179,13 +185,15 @@ def _vertex_manifold(f, n, h1, h2) -> bool:
     return bool(np.all(np.bincount(comp_owner, minlength=n) <= 1))
 
 
-def validate(vertices, faces) -> ValidationReport:
+def validate(vertices, faces, *, fold_scale="auto") -> ValidationReport:
     """Check a triangle mesh: closedness, manifoldness, orientation, components, genus, folds.
 
     Parameters
     ----------
     vertices : (N, D) float array (D >= 2); only used for the fold test and the vertex count
     faces : (F, 3) int array of indices into ``vertices``
+    fold_scale : "auto" (fold test after :func:`torus_core.graph.auto_scale`) or None (the
+        vertices are already in the metric to judge folds in)
 
     Returns
     -------
@@ -237,7 +245,7 @@ def validate(vertices, faces) -> ValidationReport:
                 orientable = False
         if orientable:
             # the fold test only needs the two faces of each edge, not their orientation
-            folds = int(np.sum(_folded_across(v, f, h1, h2)))
+            folds = int(np.sum(_folded_across(v, f, h1, h2, fold_scale)))
     genus = None
     if closed and orientable and n_components == 1:
         genus = (2 - chi) // 2

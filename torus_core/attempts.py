@@ -1,0 +1,118 @@
+"""Automatic attempts: when a cloud is refused for a reason another neighbourhood size (or, on
+the fast path, a larger subsample) could fix, the next candidate is tried, in order of expected
+success, within about :data:`TIME_FACTOR` times the time of the first attempt.
+
+An explicit ``k`` from the user means exactly that k: then there is one attempt. The final
+error names every setting that was tried and why each was refused.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+from .errors import DisconnectedGraphError, InputError, TorusMeshError
+
+__all__ = ["Attempt", "AttemptLog", "TIME_FACTOR", "K_CANDIDATES", "SUBSAMPLE_CANDIDATES",
+           "candidates", "run_attempts"]
+
+#: New attempts start only while the total stays within about this many first-attempt times.
+TIME_FACTOR = 3.0
+#: Neighbourhood sizes in order of expected success: the default, then larger neighbourhoods
+#: (noise, trajectory strands far apart, sparse rows), then smaller ones (thin loops), then more.
+K_CANDIDATES = (10, 14, 8, 12, 18, 6)
+#: Fast path: subsample sizes; a thin loop needs more subsample points to be resolved.
+SUBSAMPLE_CANDIDATES = (1500, 3000, 5000)
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """One setting of the pipeline: neighbours per point and (fast path) subsample size."""
+
+    k: int
+    subsample: int | None = None
+
+    def label(self) -> str:
+        return f"k={self.k}" + (f", subsample {self.subsample}" if self.subsample else "")
+
+
+@dataclass
+class AttemptLog:
+    """What was tried: (attempt, seconds, refusal message or None on success)."""
+
+    entries: list = field(default_factory=list)
+
+    def as_list(self) -> list:
+        return [{"k": a.k, "subsample": a.subsample, "seconds": round(t, 3),
+                 "refused": None if why is None else why} for a, t, why in self.entries]
+
+    def summary(self) -> str:
+        return "; ".join(f"{a.label()}: {_short(why)}" for a, _, why in self.entries if why)
+
+
+def _short(message, limit=160):
+    m = " ".join(str(message).split())
+    return m if len(m) <= limit else m[:limit - 3] + "..."
+
+
+def candidates(k, fast) -> list[Attempt]:
+    """Settings to try, best first. ``k`` None: the automatic list; else exactly that k (on the
+    fast path still with growing subsamples, which do not change the user's k)."""
+    ks = list(K_CANDIDATES) if k is None else [int(k)]
+    if not fast:
+        return [Attempt(kk) for kk in ks]
+    out = [Attempt(ks[0], SUBSAMPLE_CANDIDATES[0]), Attempt(ks[0], SUBSAMPLE_CANDIDATES[1])]
+    out += [Attempt(kk, SUBSAMPLE_CANDIDATES[1]) for kk in ks[1:3]]
+    out += [Attempt(ks[0], s) for s in SUBSAMPLE_CANDIDATES[2:]]
+    out += [Attempt(kk, SUBSAMPLE_CANDIDATES[-1]) for kk in ks[1:]]
+    seen, uniq = set(), []
+    for a in out:
+        if a not in seen:
+            seen.add(a)
+            uniq.append(a)
+    return uniq
+
+
+def run_attempts(attempt_fn, settings, n_points, time_factor=TIME_FACTOR):
+    """Call ``attempt_fn(setting)`` for the settings in order until one returns.
+
+    Retried: every TorusMeshError but InputError (a bad option stays bad). A disconnected graph
+    moves on to the first candidate with a larger k. Returns (result, AttemptLog). Raises the
+    first attempt's error type with a message that lists what was tried.
+    """
+    log = AttemptLog()
+    start = time.perf_counter()
+    first_error = None
+    first_seconds = None
+    todo = [s for s in settings if s.k < n_points]
+    i = 0
+    while i < len(todo):
+        setting = todo[i]
+        t0 = time.perf_counter()
+        try:
+            result = attempt_fn(setting)
+        except InputError:
+            raise
+        except TorusMeshError as e:
+            dt = time.perf_counter() - t0
+            log.entries.append((setting, dt, str(e)))
+            first_error = first_error or e
+            first_seconds = first_seconds or dt
+            if isinstance(e, DisconnectedGraphError):
+                todo = todo[:i + 1] + [s for s in todo[i + 1:] if s.k > setting.k]
+            elapsed = time.perf_counter() - start
+            mean = elapsed / len(log.entries)
+            if i + 1 < len(todo) and len(log.entries) >= 2 and \
+                    elapsed + mean > time_factor * 1.1 * first_seconds:
+                break
+            i += 1
+            continue
+        log.entries.append((setting, time.perf_counter() - t0, None))
+        return result, log
+    if first_error is None:
+        raise InputError(f"no usable neighbourhood size for {n_points} points")
+    if len(log.entries) == 1:
+        raise first_error
+    err = type(first_error)(f"{first_error} [tried {len(log.entries)} settings, all refused: "
+                            f"{log.summary()}]")
+    err.attempts = log
+    raise err from None
