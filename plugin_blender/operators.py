@@ -197,10 +197,12 @@ class OBJECT_OT_torus_mesh(Operator):
                                "0 uses torus_core's default")
     scaling: EnumProperty(
         name="Scaling", description="Per-coordinate scaling before distances are taken",
-        items=[('NONE', "None", "Use the coordinates as they are"),
+        items=[('AUTO', "Auto", "Decide per cloud: coordinates in different units (e.g. km and "
+                "km/s) are brought to comparable spreads, others used as they are"),
+               ('NONE', "None", "Use the coordinates as they are"),
                ('STANDARDIZE', "Standardize", "Divide each coordinate by its standard deviation"),
                ('WEIGHTS', "Weights", "Multiply each coordinate by a weight (Weights field)")],
-        default='NONE')
+        default='AUTO')
     weights: StringProperty(name="Weights", default="",
                             description="Comma-separated weights, one per coordinate")
     triangulation: EnumProperty(

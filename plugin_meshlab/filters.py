@@ -126,7 +126,7 @@ def load_highdim_cloud(ms, path, projection="0,1,2", delimiter=None, header="aut
             "projection": labels}
 
 
-def generate_toroidal_mesh(ms, k: int | None = None, scale="none", triangulation="periodic",
+def generate_toroidal_mesh(ms, k: int | None = None, scale="auto", triangulation="periodic",
                            seed: int = 0, columns: Sequence[str] | None = None,
                            progress=None) -> dict:
     """Mesh the current layer's D-dimensional cloud with :func:`torus_core.mesh_torus`.

@@ -14,12 +14,12 @@ MESH_HELP = "mesh a point cloud (CSV/TSV/TXT, NPY, NPZ or PLY) and write PLY/OBJ
 
 
 def _parse_scale(text):
-    if text in ("none", "standardize"):
+    if text in ("auto", "none", "standardize"):
         return text
     try:
         return [float(t) for t in text.split(",")]
     except ValueError:
-        raise InputError(f"--scale must be none, standardize or comma-separated weights, not "
+        raise InputError(f"--scale must be auto, none, standardize or comma-separated weights, not "
                          f"{text!r}") from None
 
 
@@ -58,10 +58,13 @@ def add_mesh_options(p):
     from ..pipeline import DEFAULT_K
 
     p.add_argument("--k", type=int, default=None,
-                   help=f"neighbours per point in the kNN graph (default {DEFAULT_K})")
-    p.add_argument("--scale", default="none",
-                   help="per-coordinate scaling before distances: none (default), standardize "
-                        "(unit variance per column) or D comma-separated weights")
+                   help=f"neighbours per point in the kNN graph (default: {DEFAULT_K}, then other "
+                        "sizes when the cloud is refused; an explicit --k is used as given)")
+    p.add_argument("--scale", default="auto",
+                   help="per-coordinate scaling before distances: auto (default: columns in "
+                        "different units, e.g. km and km/s, are brought to comparable spreads; "
+                        "the choice is reported), none, standardize (unit variance per column) "
+                        "or D comma-separated weights")
     p.add_argument("--triangulation", choices=["periodic", "patch"], default="periodic",
                    help="periodic Delaunay of the flat torus (default) or the paper's BFS patches")
     p.add_argument("--project", default="0,1,2",
