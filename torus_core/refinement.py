@@ -129,7 +129,8 @@ def triangulate(graph: CloudGraph, uv, method="periodic", seed=0, previous=None,
             faces = patch_delaunay(n, graph.edges, du, np.linalg.cholesky(metric),
                                    graph.neighbours, graph.edge_id, graph.edge_sign, seed=seed)
         adj = Adjacency(faces, n)
-    faces, n_flips = ambient_delaunay_flips(graph.points, faces, adjacency=adj)
+    faces, n_flips = ambient_delaunay_flips(graph.points, faces, adjacency=adj,
+                                            fold_points=graph.fold_metric_points())
     return FlatTorusMesh(faces=faces, adjacency=adj, q=q, lattice=lattice, metric=metric,
                          ambient_flips=n_flips)
 

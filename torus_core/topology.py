@@ -196,7 +196,7 @@ def folded_across(points, faces, h1, h2, fold_scale="auto"):
     return fold_test(fold_metric(points, fold_scale), a, b, c, d)
 
 
-def folded_edges(vertices, faces, f1=None, f2=None) -> np.ndarray:
+def folded_edges(vertices, faces, f1=None, f2=None, fold_scale="auto") -> np.ndarray:
     """Edges across which two consistently oriented faces fold over each other.
 
     Across an edge (a, b) shared by faces (a, b, c) and (b, a, d) the two opposite vertices
@@ -210,6 +210,7 @@ def folded_edges(vertices, faces, f1=None, f2=None) -> np.ndarray:
     faces : (F, 3) int array, consistently oriented
     f1, f2 : optional (P,) int arrays of adjacent face pairs (default: every interior edge,
         in the order of :func:`mesh_edges`)
+    fold_scale : as in :func:`fold_metric`
 
     Returns (P,) bool over the adjacent face pairs, True where folded.
     """
@@ -217,7 +218,7 @@ def folded_edges(vertices, faces, f1=None, f2=None) -> np.ndarray:
     f = check_faces(faces)
     if f1 is None:
         e = mesh_edges(f)
-        return folded_across(v, f, e.h1, e.h2)
+        return folded_across(v, f, e.h1, e.h2, fold_scale)
     if len(f1) == 0:
         return np.zeros(0, bool)
     t1, t2 = f[f1], f[f2]
@@ -225,5 +226,5 @@ def folded_edges(vertices, faces, f1=None, f2=None) -> np.ndarray:
     # the corner of each face that is not on the shared edge
     k1 = np.argmin((t1[:, :, None] == t2[:, None, :]).any(axis=2), axis=1)
     k2 = np.argmin((t2[:, :, None] == t1[:, None, :]).any(axis=2), axis=1)
-    return fold_test(fold_metric(v), t1[r, (k1 + 1) % 3], t1[r, (k1 + 2) % 3], t1[r, k1],
+    return fold_test(fold_metric(v, fold_scale), t1[r, (k1 + 1) % 3], t1[r, (k1 + 2) % 3], t1[r, k1],
                      t2[r, k2])

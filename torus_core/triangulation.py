@@ -31,7 +31,7 @@ from scipy.spatial import Delaunay, QhullError
 
 from .errors import ParameterizationFoldError
 from .parameterization import wrap
-from .topology import Adjacency, folded_edges, mesh_edges
+from .topology import Adjacency, fold_metric, folded_edges, mesh_edges
 
 __all__ = ["periodic_delaunay", "patch_delaunay", "ambient_delaunay_flips", "planar_delaunay_flips",
            "embedded_orientation", "retriangulate_around", "signed_areas", "flat_torus_areas"]
@@ -254,7 +254,7 @@ def _cos_sin(points, o, a, b):
     return dot, np.sqrt(np.maximum(norms ** 2 - dot ** 2, 0.0)), norms
 
 
-def ambient_delaunay_flips(points, faces, max_rounds=12, adjacency=None):
+def ambient_delaunay_flips(points, faces, max_rounds=12, adjacency=None, fold_points=None):
     """Lawson flips with angles measured on the D-dimensional triangles.
 
     An edge (a, b) between faces (a, b, c) and (b, a, d) is flipped to (c, d) when the angles at
@@ -266,9 +266,13 @@ def ambient_delaunay_flips(points, faces, max_rounds=12, adjacency=None):
 
     ``adjacency`` : optional :class:`Adjacency` of ``faces`` (from an earlier flip pass), which
     is then updated in place.
+    ``fold_points`` : (N, D) float64 the points in the fold test's metric
+    (:func:`torus_core.topology.fold_metric`; computed from ``points`` when omitted).
 
     Returns (faces (F, 3) int64, number of flips).
     """
+    fold_points = fold_metric(points) if fold_points is None else fold_points
+
     def violation(a, b, c, d):
         # angle(c) + angle(d) > pi  <=>  sin(angle(c) + angle(d)) < 0
         cos_c, sin_c, nc = _cos_sin(points, c, a, b)
@@ -281,7 +285,8 @@ def ambient_delaunay_flips(points, faces, max_rounds=12, adjacency=None):
 
     def acceptable(new1, new2):
         k = len(new1)
-        return ~folded_edges(points, np.r_[new1, new2], np.arange(k), np.arange(k) + k)
+        return ~folded_edges(fold_points, np.r_[new1, new2], np.arange(k), np.arange(k) + k,
+                             fold_scale=None)
 
     # positions in R^D never change: a later pass need only look where flips happened since
     return _lawson(len(points), faces, violation, acceptable, max_rounds, adjacency,
