@@ -62,7 +62,7 @@ def bench_accuracy():
     for name, point, zf in (("saturn-enceladus", 2, 0.75), ("earth-moon", 2, 0.4),
                             ("earth-moon", 1, 0.3), ("jupiter-europa", 2, 0.5)):
         s = cr3bp.SYSTEMS[name]
-        g = periodic._gamma(s.mu, point)
+        g = periodic.libration_distance(s.mu, point)
         o, dt = timed(periodic.halo_orbit, s, point, zf * g, "S")
         periodic.monodromy(o)
         st = periodic.stability(o)
@@ -82,9 +82,9 @@ def bench_gmos():
            invariance_error=c.invariance_error, amplitude_km=c.amplitude * c.system.length_km,
            steps=c.info["continuation_steps"])
     s = cr3bp.SYSTEMS["earth-moon"]
-    o = periodic.halo_orbit(s, 2, 0.4 * periodic._gamma(s.mu, 2), "S")
+    o = periodic.halo_orbit(s, 2, 0.4 * periodic.libration_distance(s.mu, 2), "S")
     periodic.monodromy(o)
-    size = qp_torus._orbit_size(o)
+    size = qp_torus.orbit_size(o)
     em, dt = timed(qp_torus.invariant_circle, o, 0.25 * size, n_nodes=25)
     record("earth-moon L2S z0=0.4 gamma, A=0.25 size (25 nodes)", seconds=dt, rho=em.rho,
            invariance_error=em.invariance_error, amplitude_km=em.amplitude * s.length_km,

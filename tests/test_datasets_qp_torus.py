@@ -1,6 +1,7 @@
 """Quasi-periodic CR3BP tori: GMOS invariant circles, sampling, the demo cloud, and meshing
 Saturn-Enceladus and Earth-Moon tori (both sampling modes) with the pipeline."""
 import json
+import re
 
 import numpy as np
 import pytest
@@ -14,10 +15,10 @@ from torus_core.errors import InputError, NotATorusError
 def em_circle():
     """Earth-Moon southern L2 halo (z0 = 0.4 gamma) torus, solved from scratch (15 nodes)."""
     sysm = cr3bp.SYSTEMS["earth-moon"]
-    g = periodic._gamma(sysm.mu, 2)
+    g = periodic.libration_distance(sysm.mu, 2)
     orbit = periodic.halo_orbit(sysm, 2, 0.4 * g, "S")
     periodic.monodromy(orbit)
-    size = qp_torus._orbit_size(orbit)
+    size = qp_torus.orbit_size(orbit)
     return qp_torus.invariant_circle(orbit, 0.25 * size, n_nodes=15)
 
 
@@ -27,11 +28,10 @@ def se_circle():
     return default.default_circle()
 
 
-def test_small_circle_rotates_with_the_centre_eigenvalue_angle():
-    orbit = periodic.halo_orbit("saturn-enceladus", 2, 0.002, "S")
-    periodic.monodromy(orbit)
+def test_small_circle_rotates_with_the_centre_eigenvalue_angle(small_halo):
+    orbit = small_halo
     lam, _ = orbit.center_eigenpair()
-    size = qp_torus._orbit_size(orbit)
+    size = qp_torus.orbit_size(orbit)
     c1 = qp_torus.invariant_circle(orbit, 0.002 * size, n_nodes=11)
     c2 = qp_torus.invariant_circle(orbit, 0.004 * size, n_nodes=11)
     alpha = np.angle(lam)
@@ -79,6 +79,78 @@ def test_orbit_without_centre_pair_is_rejected():
     orbit.eigenvalues = np.diag(orbit.monodromy).astype(complex)
     with pytest.raises(NotATorusError, match="centre eigenvalue pair"):
         qp_torus.invariant_circle(orbit, 1e-4)
+
+
+@pytest.fixture(scope="module")
+def small_halo():
+    """A small Saturn-Enceladus southern L2 halo (z0 = 0.002) with its monodromy matrix."""
+    orbit = periodic.halo_orbit("saturn-enceladus", 2, 0.002, "S")
+    return periodic.monodromy(orbit)
+
+
+def test_newton_convergence_rule_is_scale_aware():
+    rule = qp_torus.newton_convergence
+    # the issue's false failure: the step stalls at 1.43e-11 with the residual at 1.82e-13
+    assert rule(1.43e-11, 1.82e-13, 2.1e-13, 1.0) == "residual"
+    assert rule(1.43e-11, 1.82e-13, 2.1e-13, 1.0, tol=1e-11) is not None
+    # still converging quadratically: the residual fell 1000-fold, go on
+    assert rule(1.43e-11, 1.82e-13, 1.9e-10, 1.0) is None
+    # residual far above the integration accuracy: not converged, whatever the step
+    assert rule(1.43e-11, 1e-6, 1e-6, 1.0) is None
+    # a small step counts relative to the solution's size
+    assert rule(5e-12, 1e-6, 1e-6, 1.0) == "step"
+    assert rule(2e-11, 1e-6, 1e-6, 1.0) is None
+    assert rule(2e-11, 1e-6, 1e-6, 3.0) == "step"
+    # the residual floor scales too: 1e-10 per unit of solution size
+    assert rule(1e-9, 2.5e-10, 3e-10, 3.0) == "residual"
+    assert rule(1e-9, 2.5e-10, 3e-10, 1.0) is None
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_newton_accepts_a_circle_solved_to_the_integration_noise(small_halo, seed, monkeypatch):
+    """The generator's false failure (issue 11, point 5), made deterministic: with the flow map
+    evaluated to 3e-13 (rounding noise of the integrator on another machine), the Newton step
+    stays ~1e-8, far above the step tolerance, while the residual is at the noise floor."""
+    real = qp_torus.propagate_with_stm
+    rng = np.random.default_rng(seed)
+
+    def noisy(u, t, mu, **kw):
+        xf, phi, sol = real(u, t, mu, **kw)
+        return xf + rng.normal(scale=3e-13, size=xf.shape), phi, sol
+
+    monkeypatch.setattr(qp_torus, "propagate_with_stm", noisy)
+    size = qp_torus.orbit_size(small_halo)
+    c = qp_torus.invariant_circle(small_halo, 0.004 * size, n_nodes=11)
+    residuals, steps = np.array(c.info["history"]).T
+    assert c.info["converged_by"] == "residual" and c.info["iterations"] < 8
+    assert steps[-1] > 100 * 1e-11  # a step-only test would never have stopped
+    assert residuals[-1] < 1e-11
+    # the accepted circle is invariant (measured with the noise-free integrator)
+    monkeypatch.undo()
+    assert qp_torus.invariance_error(c) < 1e-9
+    assert c.amplitude == pytest.approx(0.004 * size, rel=1e-6)
+
+
+def test_newton_refuses_a_real_non_convergence_with_numbers(small_halo):
+    lam, vec = small_halo.center_eigenpair()
+    n = 11
+    th = 2 * np.pi * np.arange(n) / n
+    size = qp_torus.orbit_size(small_halo)
+    amp = 0.02 * size  # a linear guess this large needs several iterations
+    eps = amp / np.sqrt(np.sum(np.abs(vec[:3]) ** 2) / 2)
+    guess = small_halo.state0 + eps * np.real(np.exp(1j * th)[:, None] * vec[None, :])
+    with pytest.raises(periodic.ConvergenceError, match="did not converge in 2 iterations") as e:
+        qp_torus.solve_invariant_circle(guess, float(np.angle(lam)), small_halo.period,
+                                        small_halo.system, amplitude=amp, hold="jacobi",
+                                        jacobi_target=small_halo.jacobi, max_iter=2)
+    # the message gives the residual reached and the floor it needed, relative to the
+    # solution's scale (max(1, |nodes|, rho, T) = T here)
+    m = re.search(r"node residual (\S+) \(converged needs <= (\S+), the integration accuracy\)",
+                  str(e.value))
+    assert m, str(e.value)
+    reached, needed = float(m.group(1)), float(m.group(2))
+    assert needed == pytest.approx(1e-10 * small_halo.period, rel=0.05)
+    assert reached > 100 * needed
 
 
 @pytest.mark.parametrize("mode", ["trajectory", "stroboscopic"])
@@ -181,3 +253,21 @@ def test_cr3bp_tori_mesh_into_closed_oriented_genus_one_meshes(which, mode, em_c
     assert rep.unreferenced_vertices == 0 and mesh.n_vertices == len(s.points)
     assert rep.is_torus
     assert np.array_equal(mesh.vertices, s.points)
+
+
+def test_generate_cr3bp_saturn_enceladus_small_amplitude(tmp_path):
+    """`torus-mesh generate cr3bp --system saturn-enceladus --amplitude-fraction 0.05` writes a
+    torus instead of a false "did not converge" (issue 11, point 5; the whole amplitude range
+    is run by benchmarks/robustness.py)."""
+    from torus_core.cli import main
+
+    out = tmp_path / "se.npz"
+    assert main(["generate", "cr3bp", "--system", "saturn-enceladus", "--amplitude-fraction",
+                 "0.05", "--sampling", "stroboscopic", "--n", "300", "--nodes", "15",
+                 "-o", str(out)]) == 0
+    with np.load(out) as z:
+        meta = json.loads(str(z["metadata"]))
+        assert z["points"].shape[1] == 6 and len(z["points"]) > 250
+        assert z["angles"].shape == (len(z["points"]), 2)
+    assert meta["torus"]["invariance_error"] < 1e-9 and meta["torus"]["node_residual"] < 1e-10
+    assert meta["system"]["name"] == "saturn-enceladus"

@@ -194,7 +194,7 @@ def _progress(args):
 def _orbit_from_args(args):
     from ..datasets.cr3bp import get_system
     from ..datasets.jpl_catalogue import catalogue_orbit, read_jpl_catalogue
-    from ..datasets.periodic import _gamma, halo_orbit, lyapunov_orbit
+    from ..datasets.periodic import halo_orbit, libration_distance, lyapunov_orbit
 
     if args.catalogue:
         cat = read_jpl_catalogue(args.catalogue)
@@ -205,18 +205,18 @@ def _orbit_from_args(args):
     if family == "lyapunov":
         ax = _length(args.ax, system, "--ax") if args.ax else None
         return system, lyapunov_orbit(system, args.point, ax)
-    g = _gamma(system.mu, args.point)
+    g = libration_distance(system.mu, args.point)
     z0 = abs(_length(args.halo_z0, system, "--halo-z0")) if args.halo_z0 else 0.75 * g
     return system, halo_orbit(system, args.point, z0, args.branch)
 
 
 def _run_cr3bp(args):
     from ..datasets.periodic import monodromy
-    from ..datasets.qp_torus import _orbit_size, invariant_circle, sample_torus
+    from ..datasets.qp_torus import invariant_circle, orbit_size, sample_torus
 
     system, orbit = _orbit_from_args(args)
     monodromy(orbit)
-    size = _orbit_size(orbit)
+    size = orbit_size(orbit)
     amp = _length(args.amplitude, system, "--amplitude") if args.amplitude else \
         args.amplitude_fraction * size
     circle = invariant_circle(orbit, amp, n_nodes=args.nodes, hold=args.hold,

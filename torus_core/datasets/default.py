@@ -26,11 +26,12 @@ from pathlib import Path
 import numpy as np
 
 from .cr3bp import SYSTEMS
-from .periodic import _gamma, halo_orbit, monodromy
-from .qp_torus import InvariantCircle, _orbit_size, invariance_error, invariant_circle, sample_torus
+from .periodic import halo_orbit, libration_distance, monodromy
+from .qp_torus import (InvariantCircle, invariance_error, invariant_circle, orbit_size,
+                       sample_torus)
 
 __all__ = ["DEFAULT_SPEC", "DEFAULT_N_POINTS", "default_circle", "default_cloud", "default_sample",
-           "write_seed"]
+           "write_seed", "SEED_PATH"]
 
 #: What the demo torus is (changing it requires regenerating the seed).
 DEFAULT_SPEC = {
@@ -47,23 +48,24 @@ DEFAULT_SPEC = {
 #: the pipeline to mesh it well inside the two-minute budget.
 DEFAULT_N_POINTS = 3000
 
-_SEED_PATH = Path(__file__).with_name("_enceladus_seed.py")
+#: Where the shipped seed module lives (rewritten by ``python -m torus_core.datasets.make_seed``).
+SEED_PATH = Path(__file__).with_name("_enceladus_seed.py")
 
 
 def compute_default_circle(progress=None) -> InvariantCircle:
     """Solve the demo torus's invariant circle from scratch (steps 1-3 of the module docstring)."""
     spec = DEFAULT_SPEC
     system = SYSTEMS[spec["system"]]
-    g = _gamma(system.mu, spec["libration_point"])
+    g = libration_distance(system.mu, spec["libration_point"])
     orbit = halo_orbit(system, spec["libration_point"], abs(spec["halo_z0_gamma"]) * g,
                        spec["branch"])
     monodromy(orbit)
-    amp = spec["amplitude_fraction"] * _orbit_size(orbit)
+    amp = spec["amplitude_fraction"] * orbit_size(orbit)
     return invariant_circle(orbit, amp, n_nodes=spec["n_nodes"], hold=spec["hold"],
                             progress=progress)
 
 
-def write_seed(path=_SEED_PATH) -> InvariantCircle:
+def write_seed(path=SEED_PATH) -> InvariantCircle:
     """Compute the demo circle and write it as a Python module of numbers (the shipped seed)."""
     t0 = time.perf_counter()
     circle = compute_default_circle()

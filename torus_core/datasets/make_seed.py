@@ -8,12 +8,12 @@ and rewrites torus_core/datasets/_enceladus_seed.py (about 20-30 s).
 """
 import sys
 
-from .default import _SEED_PATH, write_seed
+from .default import SEED_PATH, write_seed
 
 
 def main() -> int:
     circle = write_seed()
-    print(f"wrote {_SEED_PATH}: {circle.n_nodes} nodes, rho = {circle.rho:.12f} rad, "
+    print(f"wrote {SEED_PATH}: {circle.n_nodes} nodes, rho = {circle.rho:.12f} rad, "
           f"invariance error {circle.invariance_error:.2e}, solved in "
           f"{circle.info.get('solve_seconds', float('nan')):.1f} s")
     return 0

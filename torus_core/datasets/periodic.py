@@ -30,7 +30,7 @@ from .cr3bp import (ATOL, RTOL, CR3BPSystem, eom, get_system, jacobi, jacobi_gra
 
 __all__ = [
     "PeriodicOrbit", "ConvergenceError", "lyapunov_orbit", "halo_orbit", "correct_symmetric",
-    "monodromy", "stability", "continue_family", "richardson_halo_guess",
+    "monodromy", "stability", "continue_family", "richardson_halo_guess", "libration_distance",
 ]
 
 
@@ -118,14 +118,15 @@ class PeriodicOrbit:
 
 # --------------------------------------------------------------------------- first guesses
 
-def _gamma(mu, point):
-    """Distance of L1/L2 from the secondary."""
+def libration_distance(mu, point) -> float:
+    """gamma: distance of L1 (point=1) or L2 (point=2) from the secondary, in units of the
+    primaries' distance (the natural unit of halo amplitudes)."""
     lp = libration_points(mu)[point - 1, 0]
     return abs(lp - (1 - mu))
 
 
 def _richardson_coefficients(mu, point):
-    g = _gamma(mu, point)
+    g = libration_distance(mu, point)
     if point == 1:
         c = [None, None] + [(mu + (-1) ** n * (1 - mu) * g ** (n + 1) / (1 - g) ** (n + 1)) / g ** 3
                             for n in (2, 3, 4)]
@@ -321,7 +322,7 @@ def lyapunov_orbit(system, point=1, ax=None, *, x0=None, tol=1e-12) -> PeriodicO
     x0 : or the x coordinate of the x-axis crossing on the primary side (held fixed)
     """
     sysm = get_system(system)
-    g = _gamma(sysm.mu, point)
+    g = libration_distance(sysm.mu, point)
     if x0 is None:
         ax = 0.02 * g if ax is None else float(ax)
         guess, T = linear_lyapunov_guess(sysm, point, ax)
@@ -341,7 +342,7 @@ def halo_orbit(system, point=2, az=None, branch="S", *, tol=1e-12, max_step=None
     """
     sysm = get_system(system)
     mu = sysm.mu
-    g = _gamma(mu, point)
+    g = libration_distance(mu, point)
     az = 0.2 * g if az is None else float(az)
     branch = branch.upper()
     if branch not in ("N", "S"):

@@ -38,15 +38,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InputError, NotATorusError
-from .cr3bp import (CR3BPSystem, eom, get_system, jacobi, jacobi_gradient, propagate,
+from .cr3bp import (RTOL, CR3BPSystem, eom, get_system, jacobi, jacobi_gradient, propagate,
                     propagate_with_stm)
-from .periodic import ConvergenceError, PeriodicOrbit, halo_orbit, monodromy
+from .periodic import ConvergenceError, PeriodicOrbit, halo_orbit, libration_distance, monodromy
 from .sampling import even_strand_count, farthest_point_thinning, gap_ratio, metric_weights
 
 __all__ = [
     "InvariantCircle", "TorusSample", "invariant_circle", "solve_invariant_circle",
     "continue_invariant_circle", "quasi_periodic_torus", "sample_torus", "invariance_error",
-    "interpolation_matrix", "rotation_matrix",
+    "interpolation_matrix", "rotation_matrix", "orbit_size", "newton_convergence",
+    "RESIDUAL_FLOOR", "STAGNATION_FACTOR",
 ]
 
 STATE_COLUMNS = ["x", "y", "z", "vx", "vy", "vz"]
@@ -198,6 +199,40 @@ def _amplitude(nodes):
 
 # --------------------------------------------------------------------------- Newton solve
 
+#: Node residual (relative to the solution scale) at which the invariance equations are solved to
+#: the accuracy of their own evaluation: phi_T comes from DOP853 at rtol = atol = RTOL = 1e-12, so
+#: the residual phi_T(U) - R U of an exact circle is not 0 but ~1e-13-1e-12; 100 RTOL leaves room
+#: for the one-period amplification of the integration error.
+RESIDUAL_FLOOR = 100 * RTOL
+
+#: Newton is "still converging" while each iteration cuts the residual by more than this factor;
+#: a residual at RESIDUAL_FLOOR that no longer drops so fast is integration noise.
+STAGNATION_FACTOR = 0.1
+
+
+def newton_convergence(step, residual, previous_residual, scale, tol=1e-11) -> str | None:
+    """Scale-aware convergence test of the invariant-circle Newton iteration.
+
+    step : max |Newton step| over the node components, rho (and T)
+    residual : max |phi_T(u_j) - u(theta_j + rho)| over the node components, before that step
+    previous_residual : the same one iteration earlier (inf at the first iteration)
+    scale : the solution's size, max(1, max |node component|, |rho|, T)
+    tol : requested step accuracy relative to ``scale``
+
+    Returns "step" when the step is below ``tol * scale`` (Newton reached the requested
+    accuracy); "residual" when the residual is at the integration accuracy
+    (``RESIDUAL_FLOOR * scale``) and no longer falls by a factor 1 / STAGNATION_FACTOR per
+    iteration: the equations are then solved as well as they can be evaluated, and the step --
+    integration noise amplified by the Jacobian's pseudo-inverse, 1e-11 to 1e-8 on halo tori --
+    carries no information; None otherwise (not converged).
+    """
+    if step <= tol * scale:
+        return "step"
+    if residual <= RESIDUAL_FLOOR * scale and residual > STAGNATION_FACTOR * previous_residual:
+        return "residual"
+    return None
+
+
 def _lstsq(a, b):
     """Least-squares solution of a small dense system, with BLAS/LAPACK held to one thread when
     threadpoolctl is available (threaded LAPACK on ~150 x 150 matrices is slower, and much
@@ -223,7 +258,9 @@ def solve_invariant_circle(nodes, rho, period, system, *, amplitude, reference=N
     reference : (N, 6) previous circle for the phase conditions (default: the guess)
     hold : "jacobi" (mean Jacobi constant fixed at ``jacobi_target``; the stroboscopic time T
         is then an unknown, starting from the periodic orbit's period) or "period" (T fixed)
-    tol : stop when the Newton step (max norm) falls below tol (nondimensional)
+    tol : requested accuracy of the Newton step relative to the solution's scale; the
+        iteration also stops when the node residual stagnates at the integration accuracy
+        (see :func:`newton_convergence`; that iterate, the one of smallest residual, is returned)
     check : measure the invariance error between the nodes (one more integration)
 
     Raises ConvergenceError when Newton does not converge in ``max_iter`` iterations.
@@ -238,12 +275,16 @@ def solve_invariant_circle(nodes, rho, period, system, *, amplitude, reference=N
         raise InputError(f"hold must be 'period' or 'jacobi', not {hold!r}")
     if hold == "jacobi" and jacobi_target is None:
         raise InputError("hold='jacobi' needs jacobi_target")
+    if max_iter < 1:
+        raise InputError(f"max_iter must be at least 1, got {max_iter}")
     ref = u.copy() if reference is None else np.asarray(reference, dtype=np.float64)
     _, dref_mat = interpolation_matrix(n, 2 * np.pi * np.arange(n) / n)
     dref = dref_mat @ ref  # d u~ / d theta at the nodes
     eye6 = np.eye(6)
     t_free = hold == "jacobi"
     history = []
+    best = None  # (residual, nodes, rho, period) of the iterate with the smallest residual
+    converged_by = None
     for it in range(max_iter):
         xf, phi, _ = propagate_with_stm(u, period, mu)
         r, dr = rotation_matrix(n, rho)
@@ -274,6 +315,9 @@ def solve_invariant_circle(nodes, rho, period, system, *, amplitude, reference=N
             jac[:6 * n, 6 * n + 1] = eom(xf, mu).ravel()
             jac[6 * n + 3, :6 * n] = jacobi_gradient(u, mu).ravel() / n
         f = np.concatenate([np.ravel(x) for x in rows])
+        residual = float(np.max(np.abs(res_inv)))
+        if best is None or residual < best[0]:
+            best = (residual, u, rho, period)
         step = _lstsq(jac, -f)
         # trust region: halo tori are so unstable (|lambda| ~ 1e2-1e3 per period) that a full
         # Gauss-Newton step from a rough guess can overshoot far out of the linear regime; cap
@@ -287,23 +331,34 @@ def solve_invariant_circle(nodes, rho, period, system, *, amplitude, reference=N
         if t_free:
             period = period + step[6 * n + 1]
         size = float(np.max(np.abs(step)))
-        history.append((float(np.max(np.abs(res_inv))), size))
-        if size < tol:
+        history.append((residual, size))
+        scale = max(1.0, float(np.max(np.abs(u))), abs(float(rho)), abs(float(period)))
+        previous = history[-2][0] if len(history) > 1 else np.inf
+        converged_by = newton_convergence(size, residual, previous, scale, tol)
+        if converged_by == "residual":
+            _, u, rho, period = best  # the step is noise: keep the best-solved iterate
             break
-        if it >= 4 and history[-1][0] > 10 * min(h[0] for h in history):
+        if converged_by == "step":
+            break
+        # residuals at the integration accuracy fluctuate by orders of magnitude: only a
+        # growth above that floor is divergence
+        if it >= 4 and residual > max(10 * min(h[0] for h in history),
+                                      RESIDUAL_FLOOR * scale):
             raise ConvergenceError("invariant-circle Newton diverges (node residuals "
                                    f"{[f'{h[0]:.1e}' for h in history]}); reduce the amplitude "
                                    "step")
     else:
-        raise ConvergenceError(f"invariant-circle Newton did not converge in {max_iter} "
-                               f"iterations (last step {history[-1][1]:.2e}, node residual "
-                               f"{history[-1][0]:.2e}); reduce the amplitude step or add nodes")
+        raise ConvergenceError(
+            f"invariant-circle Newton did not converge in {max_iter} iterations: node residual "
+            f"{history[-1][0]:.2e} (converged needs <= {RESIDUAL_FLOOR * scale:.1e}, the "
+            f"integration accuracy) and last step {history[-1][1]:.2e} (needs <= "
+            f"{tol * scale:.1e}); reduce the amplitude step or add nodes")
     xf = propagate(u, [period], mu)[:, 0]
     r, _ = rotation_matrix(n, rho)
     residual = float(np.max(np.linalg.norm(xf - r @ u, axis=1)))
     circle = InvariantCircle(u, float(rho), float(period), sysm, orbit, residual=residual,
                              info={"iterations": it + 1, "hold": hold, "history": history,
-                                   "amplitude_target": amplitude})
+                                   "converged_by": converged_by, "amplitude_target": amplitude})
     if check:
         circle.invariance_error = invariance_error(circle)
     return circle
@@ -349,7 +404,7 @@ def invariant_circle(orbit: PeriodicOrbit, amplitude, *, n_nodes=25, hold="jacob
     alpha = float(np.angle(lam))
     a0 = amplitude if start_amplitude is None else float(start_amplitude)
     # the linear guess is good to O(eps^2): start small (0.5 % of the orbit size) and continue
-    a0 = min(a0, amplitude, 0.005 * _orbit_size(orbit))
+    a0 = min(a0, amplitude, 0.005 * orbit_size(orbit))
     pos = vec[:3]
     eps = a0 / np.sqrt(np.sum(np.abs(pos) ** 2) / 2)
     thetas = 2 * np.pi * np.arange(n) / n
@@ -364,7 +419,9 @@ def invariant_circle(orbit: PeriodicOrbit, amplitude, *, n_nodes=25, hold="jacob
     return circle
 
 
-def _orbit_size(orbit):
+def orbit_size(orbit: PeriodicOrbit) -> float:
+    """RMS distance of the orbit's positions from their mean (nondimensional; 64 samples over one
+    period): the unit of ``--amplitude-fraction``."""
     pts = orbit.sample(64)[:, :3]
     return float(np.sqrt(np.mean(np.sum((pts - pts.mean(0)) ** 2, axis=1))))
 
@@ -437,10 +494,8 @@ def quasi_periodic_torus(system="saturn-enceladus", *, family="halo", point=2, b
         RMS size, a torus fat enough to mesh from a few thousand points)
     """
     if orbit is None:
-        from .periodic import _gamma
-
         sysm = get_system(system)
-        g = _gamma(sysm.mu, point)
+        g = libration_distance(sysm.mu, point)
         if family != "halo":
             raise InputError(f"built-in torus families start from halo orbits, not {family!r} "
                              "(give orbit= for others, e.g. from a JPL catalogue file)")
@@ -448,7 +503,7 @@ def quasi_periodic_torus(system="saturn-enceladus", *, family="halo", point=2, b
         orbit = halo_orbit(sysm, point, az, branch)
     monodromy(orbit)
     if amplitude is None:
-        amplitude = 0.3 * _orbit_size(orbit)
+        amplitude = 0.3 * orbit_size(orbit)
     return invariant_circle(orbit, float(amplitude), n_nodes=n_nodes, hold=hold,
                             progress=progress)
 
