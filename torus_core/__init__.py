@@ -17,7 +17,7 @@ __version__ = "0.1.0"
 
 from .errors import (DisconnectedGraphError, FileFormatError, InputError, NonManifoldError,
                      NonOrientableError, NotATorusError, ParameterizationFoldError,
-                     TorusMeshError)
+                     TorusMeshError, UnderSampledError)
 from .io import read_mesh, read_points, write_mesh
 from .orientation import orient_faces
 from .pipeline import DEFAULT_K, mesh_torus
@@ -29,5 +29,5 @@ __all__ = [
     "mesh_torus", "DEFAULT_K", "TorusMesh", "validate", "ValidationReport", "orient_faces",
     "project", "face_sides", "read_points", "read_mesh", "write_mesh", "TorusMeshError",
     "InputError", "FileFormatError", "DisconnectedGraphError", "NotATorusError",
-    "ParameterizationFoldError", "NonOrientableError", "NonManifoldError",
+    "ParameterizationFoldError", "NonOrientableError", "NonManifoldError", "UnderSampledError",
 ]

@@ -45,6 +45,9 @@ class AttemptLog:
         return [{"k": a.k, "subsample": a.subsample, "seconds": round(t, 3),
                  "refused": None if why is None else why} for a, t, why in self.entries]
 
+    def labels(self) -> str:
+        return ", ".join(a.label() for a, _, _ in self.entries)
+
     def summary(self) -> str:
         return "; ".join(f"{a.label()}: {_short(why)}" for a, _, why in self.entries if why)
 
@@ -72,11 +75,12 @@ def candidates(k, fast) -> list[Attempt]:
     return uniq
 
 
-def run_attempts(attempt_fn, settings, n_points, time_factor=TIME_FACTOR):
+def run_attempts(attempt_fn, settings, n_points, time_factor=TIME_FACTOR, automatic_k=True):
     """Call ``attempt_fn(setting)`` for the settings in order until one returns.
 
     Retried: every TorusMeshError but InputError (a bad option stays bad). A disconnected graph
-    moves on to the first candidate with a larger k. Returns (result, AttemptLog). Raises the
+    moves on to the candidates with a larger k, first the smallest k that connects it (when
+    ``automatic_k``: the user did not fix k). Returns (result, AttemptLog). Raises the
     first attempt's error type with a message that lists what was tried.
     """
     log = AttemptLog()
@@ -98,7 +102,14 @@ def run_attempts(attempt_fn, settings, n_points, time_factor=TIME_FACTOR):
             first_error = first_error or e
             first_seconds = first_seconds or dt
             if isinstance(e, DisconnectedGraphError):
-                todo = todo[:i + 1] + [s for s in todo[i + 1:] if s.k > setting.k]
+                # only a larger k can connect it; the smallest that does comes first
+                larger = [s for s in todo[i + 1:] if s.k > setting.k]
+                k_min = getattr(e, "connecting_k", None)
+                if k_min is not None and k_min < n_points and all(s.k != k_min for s in larger) \
+                        and automatic_k:
+                    larger.insert(0, Attempt(k_min, setting.subsample))
+                larger.sort(key=lambda s: s.k < (k_min or 0))  # stable: connecting ones first
+                todo = todo[:i + 1] + larger
             elapsed = time.perf_counter() - start
             mean = elapsed / len(log.entries)
             if i + 1 < len(todo) and len(log.entries) >= 2 and \
@@ -111,6 +122,7 @@ def run_attempts(attempt_fn, settings, n_points, time_factor=TIME_FACTOR):
     if first_error is None:
         raise InputError(f"no usable neighbourhood size for {n_points} points")
     if len(log.entries) == 1:
+        first_error.attempts = log
         raise first_error
     err = type(first_error)(f"{first_error} [tried {len(log.entries)} settings, all refused: "
                             f"{log.summary()}]")

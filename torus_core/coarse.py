@@ -8,7 +8,7 @@ the nearest lattice vector, sum to an integer vector around any cycle, and to ze
 cycle along which U does not jump by half a period, i.e. every short or contractible one, while
 the sum around a non-trivial loop is its winding number. So
 
-1. run the exact method (minimum cycle basis, one-forms, harmonic map on the mesh) on a random
+1. run the exact method (minimum cycle basis, one-forms, harmonic map on the mesh) on a well-spaced
    subsample of ``SUBSAMPLE`` points;
 2. extend its (u, v) to every point: nearest subsample point plus that point's local linear map
    (least-squares Jacobian from tangent-plane offsets to (u, v) over its mesh neighbours);
@@ -32,16 +32,33 @@ from .graph import neighbour_table, tangent_planes
 from .parameterization import wrap
 from .topology import mesh_edges
 
-__all__ = ["SUBSAMPLE", "subsample", "extend_parameterization", "loop_region", "graph_loop"]
+__all__ = ["SUBSAMPLE", "POOL_FACTOR", "subsample", "extend_parameterization", "loop_region", "graph_loop"]
 
 #: Points in the subsample meshed by the exact method.
 SUBSAMPLE = 1500
 
 
-def subsample(n, size=SUBSAMPLE, seed=0):
-    """Sorted random subset (size,) int64 of range(n)."""
+#: The well-spaced subsample is picked from a random pool of this many times its size.
+POOL_FACTOR = 6
+
+
+def subsample(n, size=SUBSAMPLE, seed=0, points=None):
+    """Sorted subset (size,) int64 of range(n).
+
+    Without ``points``: uniformly random. With ``points`` (n, D) float64: well spaced,
+    farthest-point sampling from a random pool of ``POOL_FACTOR * size`` points. A random
+    subsample leaves gaps several spacings wide (and thins a regular grid unevenly), so a thin
+    loop that the full cloud resolves can vanish from it; farthest points cover the cloud with
+    about the largest spacing the count allows (the cost is O(pool x size), not O(n)).
+    """
     rng = np.random.default_rng(seed)
-    return np.sort(rng.choice(n, size=min(size, n), replace=False)).astype(np.int64)
+    size = min(size, n)
+    if points is None or size == n:
+        return np.sort(rng.choice(n, size=size, replace=False)).astype(np.int64)
+    from .datasets.sampling import farthest_point_thinning
+
+    pool = np.sort(rng.choice(n, size=min(n, POOL_FACTOR * size), replace=False))
+    return np.sort(pool[farthest_point_thinning(points[pool], size)]).astype(np.int64)
 
 
 def extend_parameterization(points, sub_index, sub_faces, sub_uv):

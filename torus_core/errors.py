@@ -36,3 +36,7 @@ class NonOrientableError(TorusMeshError):
 
 class NonManifoldError(TorusMeshError):
     """A triangle mesh has an edge shared by more than two faces."""
+
+
+class UnderSampledError(NotATorusError):
+    """The cloud looks like a torus whose thinner loop has too few points around it to mesh."""

@@ -327,7 +327,8 @@ def knn_graph(points, k) -> tuple[np.ndarray, np.ndarray]:
     edges : (E, 2) int64 with ``edges[:, 0] < edges[:, 1]``, sorted
     lengths : (E,) float64 Euclidean lengths in R^D
 
-    Raises DisconnectedGraphError (with the smallest k that connects it, when one <= 4k exists).
+    Raises DisconnectedGraphError (with the smallest k that connects it, when one <= 4k exists,
+    also as its attribute ``connecting_k``).
     """
     n = len(points)
     if not 3 <= k < n:
@@ -346,7 +347,9 @@ def knn_graph(points, k) -> tuple[np.ndarray, np.ndarray]:
         head = (f"the {k}-nearest-neighbour graph falls apart into {ncomp} pieces (sizes "
                 f"{', '.join(map(str, sizes[:5]))}{', ...' if ncomp > 5 else ''})")
         if suggestion is not None:
-            raise DisconnectedGraphError(f"{head}; k = {suggestion} connects it (--k {suggestion})")
+            err = DisconnectedGraphError(f"{head}; k = {suggestion} connects it (--k {suggestion})")
+            err.connecting_k = suggestion
+            raise err
         raise DisconnectedGraphError(
             f"{head}, and stays apart up to k = {min(4 * k, n - 1)}: the cloud holds separate "
             "objects (e.g. two disjoint tori); mesh each one separately")

@@ -10,12 +10,24 @@ tells a curve or a volume from a surface. The final mesh is checked again by ``v
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
+from scipy.spatial import cKDTree
 
-from .errors import NotATorusError
+from .errors import NotATorusError, UnderSampledError
 
-__all__ = ["GAP_RATIO", "SPHERE_RATIO", "check_surface_dimension", "loop_candidates",
+__all__ = ["GAP_RATIO", "SPHERE_RATIO", "POINTS_AROUND_NEEDED", "ThinLoop", "thin_loop_estimate",
+           "under_sampled_error", "check_surface_dimension", "loop_candidates",
            "not_a_torus_after_tries"]
+
+#: Points around the thinner loop that meshing needs (a kNN graph whose neighbourhoods reach
+#: around the tube cannot tell the loop from a local hole).
+POINTS_AROUND_NEEDED = 9
+#: Neighbourhood sizes of the thin-loop estimate, smallest first: the first that reaches around
+#: the tube and several rings along it (but not so far along that the tube's bend counts as
+#: cross-section) decides.
+TUBE_NEIGHBOURS = (60, 120, 240)
 
 #: The second-longest basis cycle must be at least this many times longer than the third, and
 #: that jump must be the largest between consecutive lengths among the longest cycles. Measured
@@ -45,6 +57,73 @@ def check_surface_dimension(eigenvalues):
                 f"the cloud is locally three-dimensional (median neighbourhood aspect {r32:.2f}): "
                 "it fills a volume or is very noisy, it is not a sampled surface")
     return float(r21)
+
+
+@dataclass(frozen=True)
+class ThinLoop:
+    """Estimate of how well the thinner loop of a tube-like cloud is sampled.
+
+    points_around : float, points around the thinner loop (circumference x sqrt(density));
+    circumference : float, its length in the scaled coordinates; points_needed : int, cloud size
+    that would give :data:`POINTS_AROUND_NEEDED` around it at this shape."""
+
+    points_around: float
+    circumference: float
+    points_needed: int
+
+
+def thin_loop_estimate(points, probes=400, seed=0) -> ThinLoop | None:
+    """Points around the thinner loop, when the cloud is locally a thin tube; else None.
+
+    At the scale of K = :data:`TUBE_NEIGHBOURS` neighbours a thin torus looks like a tube: one
+    long direction (along the thick loop, variance ``l1`` of about L^2 / 12 for a length L) and
+    a closed cross-section (the remaining variance ``r2 = l2 + ... + lD``: its mean squared
+    radius, so the thin loop is about 2 pi sqrt(r2) long). A well-sampled torus instead looks
+    like a curved disc there (``l3`` much smaller than ``l2``). The K neighbours fill an area
+    of about C x sqrt(12 l1), so the density is K / that and the points around the loop are
+    C x sqrt(density).
+
+    points : (n, D) float64, scaled. Returns :class:`ThinLoop` or None (not tube-like).
+    """
+    x = np.asarray(points, dtype=np.float64)
+    n, d = x.shape
+    if d < 3:
+        return None
+    rng = np.random.default_rng(seed)
+    probe = rng.choice(n, size=min(probes, n), replace=False)
+    tree = cKDTree(x)
+    for k in TUBE_NEIGHBOURS:
+        if k > n // 4:
+            break
+        _, nb = tree.query(x[probe], k=k, workers=2)
+        nbh = x[nb]
+        nbh = nbh - nbh.mean(axis=1, keepdims=True)
+        lam = np.linalg.eigvalsh(np.matmul(nbh.transpose(0, 2, 1), nbh) / k)[:, ::-1]
+        lam = np.maximum(lam, 0)
+        l1 = np.median(lam[:, 0])
+        r2 = np.median(lam[:, 1:].sum(axis=1))
+        # a tube: elongated, and the cross-section is two-dimensional (closed), not a strip
+        if np.median(lam[:, 2] / np.maximum(lam[:, 1], 1e-300)) > 0.2 and r2 < 0.5 * l1:
+            circumference = 2 * np.pi * np.sqrt(r2)
+            density = k / (circumference * np.sqrt(12 * l1))
+            around = circumference * np.sqrt(density)
+            needed = int(np.ceil(n * (POINTS_AROUND_NEEDED / around) ** 2))
+            return ThinLoop(float(around), float(circumference), needed)
+    return None
+
+
+def under_sampled_error(estimate: ThinLoop, n, detail=""):
+    """The refusal of an under-sampled thin torus, in numbers."""
+    return UnderSampledError(
+        f"the cloud is too sparse around its thinner loop: about {estimate.points_around:.0f} "
+        f"points around it; meshing needs about {POINTS_AROUND_NEEDED}: about "
+        f"{_round_count(estimate.points_needed)} points at this shape (now {n}); sample the "
+        f"torus more densely{detail}")
+
+
+def _round_count(m):
+    digits = max(len(str(int(m))) - 2, 0)
+    return f"{int(round(m, -digits)):,}"
 
 
 def _describe(long_loops):

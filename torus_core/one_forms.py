@@ -139,7 +139,14 @@ def solve_laplacian(lap, rhs):
             return f
         except Exception:  # pypardiso.PyPardisoError (e.g. a tiny pivot): use SuperLU
             pass
-    f[1:] = splu(a.tocsc()).solve(rhs[1:])
+    try:
+        f[1:] = splu(a.tocsc()).solve(rhs[1:])
+    except RuntimeError:
+        # "exactly singular": the graph is not connected (e.g. a triangulation that left a
+        # vertex out). A tiny ridge pins every piece not holding vertex 0 to a constant; the
+        # validation that follows refuses such a mesh with a message, instead of this error
+        ridge = 1e-10 * max(float(np.abs(a.diagonal()).mean()), 1e-300)
+        f[1:] = splu((a + ridge * sp.identity(n - 1, format="csr")).tocsc()).solve(rhs[1:])
     return f
 
 

@@ -38,7 +38,8 @@ from .errors import InputError, NonManifoldError, NotATorusError, Parameterizati
 from .attempts import K_CANDIDATES, candidates, run_attempts
 from .graph import (auto_scale, check_points, knn_graph, merge_duplicates, merge_near_duplicates,
                     neighbour_table, scale_points, tangent_planes)
-from .homology import check_surface_dimension, loop_candidates, not_a_torus_after_tries
+from .homology import (POINTS_AROUND_NEEDED, check_surface_dimension, loop_candidates,
+                       not_a_torus_after_tries, thin_loop_estimate, under_sampled_error)
 from .one_forms import (coclosed_representative, harmonic_one_forms, mean_value_weights,
                         spanning_tree, symmetric_edge_weights)
 from .orientation import orient_faces
@@ -179,7 +180,19 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
         tried.append(setting)
         return _mesh_attempt(x, fold_x, setting, mode, triangulation, seed, stage)
 
-    out, log = run_attempts(attempt, candidates(k, mode == "fast"), n)
+    try:
+        out, log = run_attempts(attempt, candidates(k, mode == "fast"), n,
+                                automatic_k=k is None)
+    except (NotATorusError, ParameterizationFoldError, NonManifoldError) as e:
+        # a torus too thin for its sampling looks locally 3D or has no clear loops: say so
+        # in numbers when the cloud is a tube with too few points around it
+        if "one-dimensional" not in str(e):
+            thin = thin_loop_estimate(x, seed=seed)
+            if thin is not None and thin.points_around < POINTS_AROUND_NEEDED:
+                log = getattr(e, "attempts", None)
+                detail = f" (tried {log.labels()})" if log is not None else ""
+                raise under_sampled_error(thin, n, detail) from None
+        raise
     diag = {"n_input": int(len(raw)), "n_vertices": int(n), "dimension": int(x.shape[1]),
             "merged_duplicates": int(len(raw) - n), "duplicate_radius": radius,
             "k": int(out.k), "scale": scale_note, "scale_factors": factors.tolist(),
@@ -210,7 +223,7 @@ def _mesh_attempt(x, fold_x, setting, mode, triangulation, seed, stage) -> Attem
     diag = {}
     if mode == "fast":
         # the subsample's exact run needs nothing from the full graph: run it alongside
-        sub = subsample(len(x), size=setting.subsample, seed=seed)
+        sub = subsample(len(x), size=setting.subsample, seed=seed, points=x)
         pool = ThreadPoolExecutor(1)
         coarse_run = pool.submit(mesh_torus, x[sub], k=k, scale="none", cycles="exact",
                                  seed=seed)
