@@ -18,7 +18,8 @@ from scipy.spatial import cKDTree
 from .errors import NotATorusError, UnderSampledError
 
 __all__ = ["GAP_RATIO", "SPHERE_RATIO", "POINTS_AROUND_NEEDED", "ThinLoop", "thin_loop_estimate",
-           "under_sampled_error", "check_surface_dimension", "loop_candidates",
+           "under_sampled_error", "check_surface_dimension", "HOLE_LIKE", "LoopCandidates",
+           "hole_likeness", "loop_candidates",
            "not_a_torus_after_tries"]
 
 #: Points around the thinner loop that meshing needs (a kNN graph whose neighbourhoods reach
@@ -135,22 +136,60 @@ def _describe(long_loops):
                     "looks like it has genus >= 2 (e.g. a double torus), not a torus")
 
 
-def loop_candidates(weights):
+#: A cycle whose radial offsets (from its centroid) lie this much in the surface's tangent
+#: planes, on average, is a flat hole of the graph, not a loop around the torus (a loop's radial
+#: offsets point along the surface normal: about 0; a hole's lie in the surface: about 1).
+HOLE_LIKE = 0.6
+#: In an ambiguous basis: how many of the longest cycles are candidates, and how many pairs tried.
+AMBIGUOUS_TOP = 8
+MAX_PAIRS = 4
+
+
+@dataclass(frozen=True)
+class LoopCandidates:
+    """Pairs (i, j) of basis cycle indices to try as (toroidal, poloidal) loops, best first,
+    and the gap ratio ``weights[-2] / weights[-3]``."""
+
+    pairs: list
+    gap: float
+
+
+def hole_likeness(points, nbr, vertices) -> float:
+    """How flat a cycle lies in the surface (about 1: a hole of the graph; about 0: a loop).
+
+    points : (n, D) float64; nbr : (n, m) int64 neighbour table padded with -1;
+    vertices : (L,) int64 the cycle. Median over the cycle's vertices of
+    |P_i (x_i - c)| / |x_i - c|, c the cycle's centroid, P_i the projection onto the tangent
+    plane at x_i (PCA of its graph neighbours). Invariant under rotations and scaling.
+    """
+    v = np.asarray(vertices, dtype=np.int64)
+    t = nbr[v]
+    valid = t >= 0
+    off = points[np.where(valid, t, 0)] - points[v][:, None, :]
+    off[~valid] = 0.0
+    _, vecs = np.linalg.eigh(np.matmul(off.transpose(0, 2, 1), off))
+    tangent = vecs[:, :, -2:]  # (L, D, 2) the two leading directions
+    radial = points[v] - points[v].mean(axis=0)
+    inplane = np.einsum("ld,ldk->lk", radial, tangent)
+    norm = np.maximum(np.linalg.norm(radial, axis=1), 1e-300)
+    return float(np.median(np.linalg.norm(inplane, axis=1) / norm))
+
+
+def loop_candidates(weights, hole_score=None) -> LoopCandidates:
     """Pairs of basis cycles to try as the (toroidal, poloidal) loops, best first.
 
     Parameters
     ----------
     weights : (C,) float, cycle lengths in increasing order
+    hole_score : optional callable(i) -> :func:`hole_likeness` of basis cycle i
 
-    Returns
-    -------
-    pairs : list of (i, j) index pairs into the basis. When the two longest cycles stand out
-        (``weights[-2] / weights[-3] >= GAP_RATIO`` and that is the largest jump among the
-        longest cycles) only the paper's pair ``(C-1, C-2)`` is returned. Otherwise, in a sparse
-        or unevenly sampled cloud a large local hole can be about as long as a true loop, so the
-        pairs among the four longest are returned, the caller keeping the first one that
-        yields a valid fold-free torus.
-    gap : weights[-2] / weights[-3]
+    Returns :class:`LoopCandidates`. When the two longest cycles stand out
+    (``weights[-2] / weights[-3] >= GAP_RATIO`` and that is the largest jump among the
+    longest cycles) only the paper's pair ``(C-1, C-2)`` is tried. Otherwise (a sparse,
+    strand-wise or thin cloud: holes of the graph, or several loops around a thin tube, are
+    about as long as a true loop) the :data:`AMBIGUOUS_TOP` longest cycles are candidates:
+    the ones that are not flat holes first (``hole_score``; a hole between trajectory strands
+    can be longer than the thin loop), at most :data:`MAX_PAIRS` pairs.
 
     Raises NotATorusError when the lengths show a sphere (no long loop) or higher genus.
     """
@@ -166,16 +205,20 @@ def loop_candidates(weights):
     long_loops = len(top) - 1 - i
     lengths = ", ".join(f"{x:.3g}" for x in w[-5:][::-1])
     if gap >= GAP_RATIO and i == len(ratios) - 2:
-        return [(c - 1, c - 2)], gap
+        return LoopCandidates([(c - 1, c - 2)], gap)
     if ratios[i] < SPHERE_RATIO or (ratios[i] >= GAP_RATIO and long_loops >= 3):
         raise NotATorusError(
             f"{_describe(0 if ratios[i] < SPHERE_RATIO else long_loops)} (longest cycle lengths "
             f"{lengths}; a torus has exactly two long ones). If it is a torus, sample it more "
             "densely or change k")
-    top4 = [c - 1 - j for j in range(min(4, c))]
-    pairs = [(top4[a], top4[b]) for a in range(len(top4)) for b in range(a + 1, len(top4))]
-    pairs.sort(key=lambda p: -(w[p[0]] + w[p[1]]))
-    return pairs, gap
+    top_idx = [c - 1 - j for j in range(min(AMBIGUOUS_TOP, c))]
+    holes = {j: hole_score is not None and hole_score(j) >= HOLE_LIKE for j in top_idx}
+    # the loops (not flat holes) first, longest first; pairs from the first four
+    first = sorted(top_idx, key=lambda j: (holes[j], -w[j]))[:4]
+    pairs = [(max(a, b), min(a, b)) for i, a in enumerate(first) for b in first[i + 1:]]
+    pairs.sort(key=lambda p: (holes[p[0]] + holes[p[1]], -(w[p[0]] + w[p[1]])))
+    pairs = pairs[:MAX_PAIRS]
+    return LoopCandidates(pairs, gap)
 
 
 def not_a_torus_after_tries(weights, reasons):

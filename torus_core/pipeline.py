@@ -35,10 +35,11 @@ import numpy as np
 from .coarse import extend_parameterization, graph_loop, loop_region, subsample
 from .cycles import cycle_incidence, minimum_cycle_basis
 from .errors import InputError, NonManifoldError, NotATorusError, ParameterizationFoldError
-from .attempts import K_CANDIDATES, candidates, run_attempts
+from .attempts import K_CANDIDATES, Attempt, candidates, run_attempts
 from .graph import (auto_scale, check_points, knn_graph, merge_duplicates, merge_near_duplicates,
                     neighbour_table, scale_points, tangent_planes)
-from .homology import (POINTS_AROUND_NEEDED, check_surface_dimension, loop_candidates,
+from .homology import (POINTS_AROUND_NEEDED, check_surface_dimension, hole_likeness,
+                       loop_candidates,
                        not_a_torus_after_tries, thin_loop_estimate, under_sampled_error)
 from .one_forms import (coclosed_representative, harmonic_one_forms, mean_value_weights,
                         spanning_tree, symmetric_edge_weights)
@@ -170,7 +171,7 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
         raise InputError(f"k = {k} neighbours is not usable for {n} points; use 3 <= k < N "
                          "(typical: 8 to 14)")
     mode = cycles if cycles != "auto" else ("exact" if n <= EXACT_MAX_POINTS else "fast")
-    if progress:
+    if progress and np.any(factors != 1.0):  # say what the scaling chose when it scaled
         progress(f"scale {scale_note}", 0.0)
     tried = []
 
@@ -225,8 +226,8 @@ def _mesh_attempt(x, fold_x, setting, mode, triangulation, seed, stage) -> Attem
         # the subsample's exact run needs nothing from the full graph: run it alongside
         sub = subsample(len(x), size=setting.subsample, seed=seed, points=x)
         pool = ThreadPoolExecutor(1)
-        coarse_run = pool.submit(mesh_torus, x[sub], k=k, scale="none", cycles="exact",
-                                 seed=seed)
+        coarse_run = pool.submit(_subsample_attempt, x[sub], fold_x[sub], k, triangulation,
+                                 seed)
         pool.shutdown(wait=False)
     # 1. the neighbour graph and the co-closedness weights
     graph, edge_weights = _neighbour_graph(x, k, stage, diag, fold_x)
@@ -237,6 +238,15 @@ def _mesh_attempt(x, fold_x, setting, mode, triangulation, seed, stage) -> Attem
     else:
         meshed, loops = _mesh_exact(graph, edge_weights, triangulation, seed, stage, diag)
     return AttemptResult(k, meshed, loops, graph.edges, diag)
+
+
+def _subsample_attempt(x, fold_x, k, triangulation, seed) -> AttemptResult:
+    """The fast path's exact run on the subsample x (s, D): one attempt at exactly k (the
+    caller's attempts vary k and the subsample), its stage times in its diagnostics."""
+    stage = StageTimer()
+    out = _mesh_attempt(x, fold_x, Attempt(k), "exact", triangulation, seed, stage)
+    out.diagnostics["stage_seconds"] = stage.times
+    return out
 
 
 def _check_options(k, triangulation, cycles):
@@ -270,15 +280,15 @@ def _neighbour_graph(x, k, stage, diag, fold_x=None):
 
 def _mesh_fast(graph, edge_weights, sub, coarse_result, triangulation, seed, stage, diag):
     """Steps 2-7 on the fast path: the class of the subsample's (u, v) (``coarse_result()``
-    its TorusMesh) extended to all points, its co-closed representative, the mesh."""
+    its :class:`AttemptResult`) extended to all points, its co-closed representative, the mesh."""
     x, edges = graph.points, graph.edges
     with stage("cycles"):
         coarse = coarse_result()
-        uv0, nearest = extend_parameterization(x, sub, coarse.faces, coarse.uv)
+        uv0, nearest = extend_parameterization(x, sub, coarse.meshed.faces, coarse.meshed.uv)
         omega0 = wrapped_differences(uv0, edges)
         loop_vertices = [graph_loop(x, edges, graph.lengths, sub[c],
-                                    loop_region(coarse.faces, c, nearest))
-                         for c in (coarse.toroidal_cycle, coarse.poloidal_cycle)]
+                                    loop_region(coarse.meshed.faces, c, nearest))
+                         for c in (coarse.loops.toroidal, coarse.loops.poloidal)]
     diag.update(subsample_size=int(len(sub)),
                 subsample_stage_seconds=coarse.diagnostics["stage_seconds"])
     with stage("one_forms"):
@@ -299,7 +309,9 @@ def _mesh_exact(graph, edge_weights, triangulation, seed, stage, diag):
     with stage("cycles"):
         basis = minimum_cycle_basis(n, edges, graph.lengths)
         cw = np.array([c.weight for c in basis])
-        pairs, gap = loop_candidates(cw)
+        found = loop_candidates(cw, lambda i: hole_likeness(graph.points, graph.neighbours,
+                                                            basis[i].vertices))
+        pairs, gap = found.pairs, found.gap
     diag.update(n_cycles=len(basis), cycle_gap_ratio=gap, longest_local_cycle_length=float(cw[-3]),
                 cycle_length_histogram=np.bincount([len(c.vertices) for c in basis]).tolist())
     reasons = []
