@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from .errors import DisconnectedGraphError, InputError, TorusMeshError
 
 __all__ = ["Attempt", "AttemptLog", "TIME_FACTOR", "K_CANDIDATES", "SUBSAMPLE_CANDIDATES",
+           "SECTOR_POSITION", "SECTOR_K",
            "candidates", "run_attempts"]
 
 #: New attempts start only while the total stays within about this many first-attempt times.
@@ -20,19 +21,25 @@ TIME_FACTOR = 3.0
 #: Neighbourhood sizes in order of expected success: the default, then larger neighbourhoods
 #: (noise, trajectory strands far apart, sparse rows), then smaller ones (thin loops), then more.
 K_CANDIDATES = (10, 14, 8, 12, 18, 6)
+#: Where the sector graph (edges in every direction of the tangent plane: strands sampled
+#: far apart) enters the automatic list, and with which k.
+SECTOR_POSITION, SECTOR_K = 2, 10
 #: Fast path: subsample sizes; a thin loop needs more subsample points to be resolved.
 SUBSAMPLE_CANDIDATES = (1500, 3000, 5000)
 
 
 @dataclass(frozen=True)
 class Attempt:
-    """One setting of the pipeline: neighbours per point and (fast path) subsample size."""
+    """One setting of the pipeline: neighbours per point, the graph
+    (:func:`torus_core.graph.knn_graph` kind) and (fast path) the subsample size."""
 
     k: int
     subsample: int | None = None
+    graph: str = "knn"
 
     def label(self) -> str:
-        return f"k={self.k}" + (f", subsample {self.subsample}" if self.subsample else "")
+        return f"k={self.k}" + (" sector graph" if self.graph != "knn" else "") + \
+            (f", subsample {self.subsample}" if self.subsample else "")
 
 
 @dataclass
@@ -42,7 +49,7 @@ class AttemptLog:
     entries: list = field(default_factory=list)
 
     def as_list(self) -> list:
-        return [{"k": a.k, "subsample": a.subsample, "seconds": round(t, 3),
+        return [{"k": a.k, "graph": a.graph, "subsample": a.subsample, "seconds": round(t, 3),
                  "refused": None if why is None else why} for a, t, why in self.entries]
 
     def labels(self) -> str:
@@ -62,7 +69,10 @@ def candidates(k, fast) -> list[Attempt]:
     fast path still with growing subsamples, which do not change the user's k)."""
     ks = list(K_CANDIDATES) if k is None else [int(k)]
     if not fast:
-        return [Attempt(kk) for kk in ks]
+        out = [Attempt(kk) for kk in ks]
+        if k is None:
+            out.insert(SECTOR_POSITION, Attempt(SECTOR_K, graph="sectors"))
+        return out
     out = [Attempt(ks[0], SUBSAMPLE_CANDIDATES[0]), Attempt(ks[0], SUBSAMPLE_CANDIDATES[1])]
     out += [Attempt(kk, SUBSAMPLE_CANDIDATES[1]) for kk in ks[1:3]]
     out += [Attempt(ks[0], s) for s in SUBSAMPLE_CANDIDATES[2:]]

@@ -314,13 +314,54 @@ def _knn_edges(tree, points, k):
     return np.stack([src, g.indices.astype(np.int64)], axis=1)
 
 
-def knn_graph(points, k) -> tuple[np.ndarray, np.ndarray]:
+#: Sector graph: candidates per point (times k), and the angular sectors of the tangent plane.
+SECTOR_CANDIDATES = 3
+SECTORS = 8
+
+
+def _sector_edges(tree, points, k):
+    """Edges from every point to its k // 2 nearest neighbours and to the nearest candidate in
+    each of :data:`SECTORS` angular sectors of its tangent plane (PCA of its
+    ``SECTOR_CANDIDATES * k`` nearest neighbours)."""
+    n = len(points)
+    kc = min(SECTOR_CANDIDATES * k, n - 1)
+    dist, idx = tree.query(points, k=kc + 1, workers=min(2, os.cpu_count() or 1))
+    dist, idx = dist[:, 1:], idx[:, 1:]
+    rows, cols = [np.repeat(np.arange(n), k // 2)], [idx[:, :k // 2].reshape(-1)]
+
+    def work(r):
+        off = points[idx[r]] - points[r][:, None, :]
+        _, vecs = np.linalg.eigh(np.matmul(off.transpose(0, 2, 1), off))
+        t = np.matmul(off, vecs[:, :, -2:])  # (r, kc, 2) offsets in the tangent plane
+        sector = ((np.arctan2(t[..., 1], t[..., 0]) + np.pi) * (SECTORS / (2 * np.pi))).astype(
+            np.int64) % SECTORS
+        for s in range(SECTORS):
+            d = np.where(sector == s, dist[r], np.inf)
+            j = np.argmin(d, axis=1)
+            ok = np.isfinite(d[np.arange(len(j)), j])
+            rows.append(r[ok])
+            cols.append(idx[r][np.arange(len(j)), j][ok])
+
+    for start in range(0, n, 20000):
+        work(np.arange(start, min(n, start + 20000)))
+    rows, cols = np.concatenate(rows), np.concatenate(cols)
+    g = sp.csr_matrix((np.ones(len(rows), np.int8), (np.minimum(rows, cols),
+                                                     np.maximum(rows, cols))), shape=(n, n))
+    g.sum_duplicates()
+    src = np.repeat(np.arange(n, dtype=np.int64), np.diff(g.indptr))
+    return np.stack([src, g.indices.astype(np.int64)], axis=1)
+
+
+def knn_graph(points, k, kind="knn") -> tuple[np.ndarray, np.ndarray]:
     """Symmetric k-nearest-neighbour graph (an edge where either point is among the other's k).
 
     Parameters
     ----------
     points : (N, D) float64, already scaled
     k : int, neighbours per point (not counting the point itself)
+    kind : "knn" (the paper's graph) or "sectors" (k // 2 nearest plus the nearest in each of
+        :data:`SECTORS` directions of the tangent plane: a cloud sampled along strands whose
+        spacing across is several times the spacing along still gets edges across them)
 
     Returns
     -------
@@ -335,7 +376,7 @@ def knn_graph(points, k) -> tuple[np.ndarray, np.ndarray]:
         raise InputError(f"k = {k} neighbours is not usable for {n} points; use 3 <= k < N "
                          "(typical: 8 to 14)")
     tree = cKDTree(points)
-    edges = _knn_edges(tree, points, k)
+    edges = _knn_edges(tree, points, k) if kind == "knn" else _sector_edges(tree, points, k)
     ncomp, labels = graph_components(n, edges)
     if ncomp > 1:
         sizes = np.sort(np.bincount(labels))[::-1]

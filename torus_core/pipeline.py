@@ -230,7 +230,7 @@ def _mesh_attempt(x, fold_x, setting, mode, triangulation, seed, stage) -> Attem
                                  seed)
         pool.shutdown(wait=False)
     # 1. the neighbour graph and the co-closedness weights
-    graph, edge_weights = _neighbour_graph(x, k, stage, diag, fold_x)
+    graph, edge_weights = _neighbour_graph(x, k, stage, diag, fold_x, setting.graph)
     # 2. - 7. cycles, one-forms, (u, v), mesh, sidedness, validation
     if mode == "fast":
         meshed, loops = _mesh_fast(graph, edge_weights, sub, coarse_run.result, triangulation,
@@ -260,11 +260,11 @@ def _check_options(k, triangulation, cycles):
         raise InputError(f"cycles must be one of {', '.join(CYCLE_MODES)}, not {cycles!r}")
 
 
-def _neighbour_graph(x, k, stage, diag, fold_x=None):
+def _neighbour_graph(x, k, stage, diag, fold_x=None, kind="knn"):
     """Step 1: kNN graph, spanning tree, tangent planes and symmetric mean value weights.
     Returns (CloudGraph, edge weights (E,) float64)."""
     with stage("graph"):
-        edges, lengths = knn_graph(x, k)
+        edges, lengths = knn_graph(x, k, kind)
         nbr, eid, sgn = neighbour_table(len(x), edges)
         tree = spanning_tree(len(x), edges)
     with stage("tangent_planes"):
