@@ -85,12 +85,14 @@ def candidates(k, fast) -> list[Attempt]:
     return uniq
 
 
-def run_attempts(attempt_fn, settings, n_points, time_factor=TIME_FACTOR, automatic_k=True):
+def run_attempts(attempt_fn, settings, n_points, time_factor=TIME_FACTOR, automatic_k=True,
+                 hopeless=None):
     """Call ``attempt_fn(setting)`` for the settings in order until one returns.
 
     Retried: every TorusMeshError but InputError (a bad option stays bad). A disconnected graph
     moves on to the candidates with a larger k, first the smallest k that connects it (when
-    ``automatic_k``: the user did not fix k). Returns (result, AttemptLog). Raises the
+    ``automatic_k``: the user did not fix k). ``hopeless`` : optional callable(error) -> an
+    exception to raise instead of trying further (e.g. a cloud too sparse for any k), or None. Returns (result, AttemptLog). Raises the
     first attempt's error type with a message that lists what was tried.
     """
     log = AttemptLog()
@@ -111,6 +113,10 @@ def run_attempts(attempt_fn, settings, n_points, time_factor=TIME_FACTOR, automa
             log.entries.append((setting, dt, str(e)))
             first_error = first_error or e
             first_seconds = first_seconds or dt
+            verdict = hopeless(e) if hopeless is not None and len(log.entries) == 1 else None
+            if verdict is not None:
+                verdict.attempts = log
+                raise verdict from None
             if isinstance(e, DisconnectedGraphError):
                 # only a larger k can connect it; the smallest that does comes first
                 larger = [s for s in todo[i + 1:] if s.k > setting.k]

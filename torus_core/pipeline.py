@@ -34,7 +34,8 @@ import numpy as np
 
 from .coarse import extend_parameterization, graph_loop, loop_region, subsample
 from .cycles import cycle_incidence, minimum_cycle_basis
-from .errors import InputError, NonManifoldError, NotATorusError, ParameterizationFoldError
+from .errors import (InputError, NonManifoldError, NotATorusError, ParameterizationFoldError,
+                     TorusMeshError)
 from .attempts import K_CANDIDATES, Attempt, candidates, run_attempts
 from .graph import (auto_scale, check_points, knn_graph, merge_duplicates, merge_near_duplicates,
                     neighbour_table, scale_points, tangent_planes)
@@ -57,6 +58,9 @@ __all__ = ["DEFAULT_K", "TRIANGULATIONS", "CYCLE_MODES", "EXACT_MAX_POINTS", "HA
 DEFAULT_K = K_CANDIDATES[0]
 TRIANGULATIONS = ("periodic", "patch")
 CYCLE_MODES = ("auto", "exact", "fast")
+#: A refused cloud with fewer than this fraction of the points around its thinner loop that
+#: meshing needs is refused at once (no other neighbourhood size can resolve it).
+HOPELESS_FRACTION = 0.7
 #: ``cycles="auto"`` uses the exact minimum cycle basis up to this many points.
 EXACT_MAX_POINTS = 5000
 #: The timed stages, in order (keys of ``diagnostics["stage_seconds"]``).
@@ -181,18 +185,27 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
         tried.append(setting)
         return _mesh_attempt(x, fold_x, setting, mode, triangulation, seed, stage)
 
+    def under_sampled(e, margin=1.0):
+        """UnderSampledError when the refused cloud is a tube with too few points around
+        (a torus too thin for its sampling looks locally 3D or has no clear loops)."""
+        if not isinstance(e, (NotATorusError, ParameterizationFoldError, NonManifoldError)) \
+                or "one-dimensional" in str(e):
+            return None
+        thin = thin_loop_estimate(x, seed=seed)
+        if thin is None or thin.points_around >= margin * POINTS_AROUND_NEEDED:
+            return None
+        log = getattr(e, "attempts", None)
+        return under_sampled_error(thin, n, f" (tried {log.labels()})" if log else "")
+
     try:
+        # far below the need no other k helps: refuse after the first attempt
         out, log = run_attempts(attempt, candidates(k, mode == "fast"), n,
-                                automatic_k=k is None)
-    except (NotATorusError, ParameterizationFoldError, NonManifoldError) as e:
-        # a torus too thin for its sampling looks locally 3D or has no clear loops: say so
-        # in numbers when the cloud is a tube with too few points around it
-        if "one-dimensional" not in str(e):
-            thin = thin_loop_estimate(x, seed=seed)
-            if thin is not None and thin.points_around < POINTS_AROUND_NEEDED:
-                log = getattr(e, "attempts", None)
-                detail = f" (tried {log.labels()})" if log is not None else ""
-                raise under_sampled_error(thin, n, detail) from None
+                                automatic_k=k is None,
+                                hopeless=lambda e: under_sampled(e, HOPELESS_FRACTION))
+    except TorusMeshError as e:
+        verdict = under_sampled(e)
+        if verdict is not None:
+            raise verdict from None
         raise
     diag = {"n_input": int(len(raw)), "n_vertices": int(n), "dimension": int(x.shape[1]),
             "merged_duplicates": int(len(raw) - n), "duplicate_radius": radius,
