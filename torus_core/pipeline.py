@@ -2,7 +2,8 @@
 
 The paper's steps, one module each:
 
-0. the input: checked, exact duplicates merged, columns scaled (:mod:`torus_core.graph`);
+0. the input: checked, duplicates merged, columns scaled (:mod:`torus_core.graph`; the
+   default ``scale="auto"`` decides per cloud);
 1. the k-nearest-neighbour graph, tangent planes and co-closedness weights
    (:mod:`~torus_core.graph`, :func:`~torus_core.one_forms.mean_value_weights`);
 2. the minimum cycle basis and the two non-trivial loops (:mod:`~torus_core.cycles`,
@@ -15,7 +16,9 @@ The paper's steps, one module each:
 6. sidedness (:mod:`~torus_core.orientation`);
 7. validation (:mod:`~torus_core.validation`).
 
-``diagnostics["stage_seconds"]`` times them; the harmonic map on the first mesh (a one-form
+When a step refuses the cloud for a reason another neighbourhood size could fix, the next
+setting is tried (:mod:`torus_core.attempts`). ``diagnostics["stage_seconds"]`` times them
+(summed over attempts); the harmonic map on the first mesh (a one-form
 solve) counts as ``one_forms``, its triangulations as ``triangulation``. On the fast path the
 subsample's exact run starts in a second thread before the graph stage (it needs nothing from
 the full graph); ``cycles`` is the time spent waiting for it plus the extension to all points.
@@ -31,10 +34,14 @@ import numpy as np
 
 from .coarse import extend_parameterization, graph_loop, loop_region, subsample
 from .cycles import cycle_incidence, minimum_cycle_basis
-from .errors import InputError, NonManifoldError, NotATorusError, ParameterizationFoldError
-from .graph import (check_points, knn_graph, merge_duplicates, neighbour_table, scale_points,
-                    tangent_planes)
-from .homology import check_surface_dimension, loop_candidates, not_a_torus_after_tries
+from .errors import (InputError, NonManifoldError, NotATorusError, ParameterizationFoldError,
+                     TorusMeshError)
+from .attempts import K_CANDIDATES, Attempt, candidates, run_attempts
+from .graph import (auto_scale, check_points, knn_graph, merge_duplicates, merge_near_duplicates,
+                    neighbour_table, scale_points, tangent_planes)
+from .homology import (POINTS_AROUND_NEEDED, check_surface_dimension, hole_likeness,
+                       loop_candidates,
+                       not_a_torus_after_tries, thin_loop_estimate, under_sampled_error)
 from .one_forms import (coclosed_representative, harmonic_one_forms, mean_value_weights,
                         spanning_tree, symmetric_edge_weights)
 from .orientation import orient_faces
@@ -48,9 +55,12 @@ __all__ = ["DEFAULT_K", "TRIANGULATIONS", "CYCLE_MODES", "EXACT_MAX_POINTS", "HA
            "STAGES", "mesh_torus", "lengths_of_loop"]
 
 #: Default number of nearest neighbours (see README, "Choosing k").
-DEFAULT_K = 10
+DEFAULT_K = K_CANDIDATES[0]
 TRIANGULATIONS = ("periodic", "patch")
 CYCLE_MODES = ("auto", "exact", "fast")
+#: A refused cloud with fewer than this fraction of the points around its thinner loop that
+#: meshing needs is refused at once (no other neighbourhood size can resolve it).
+HOPELESS_FRACTION = 0.7
 #: ``cycles="auto"`` uses the exact minimum cycle basis up to this many points.
 EXACT_MAX_POINTS = 5000
 #: The timed stages, in order (keys of ``diagnostics["stage_seconds"]``).
@@ -99,15 +109,20 @@ class MeshedForms:
     diagnostics: dict
 
 
-def mesh_torus(points, *, k=None, scale="none", columns=None, triangulation="periodic",
+def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="periodic",
                cycles="auto", seed=0, progress=None) -> TorusMesh:
     """Mesh a point cloud sampled from a 2-torus in R^D.
 
     Parameters
     ----------
     points : (N, D) float array, D >= 3, N >= 50; every distinct point becomes a vertex
-    k : int, neighbours per point for the kNN graph (default :data:`DEFAULT_K`)
-    scale : "none", "standardize" or D positive weights, applied before distances
+    k : int, neighbours per point for the kNN graph. Default None: :data:`DEFAULT_K` first,
+        then the other candidates of :mod:`torus_core.attempts` when a refusal could be fixed
+        by another neighbourhood size (within about 3x the time of one attempt). An explicit k
+        means exactly that k.
+    scale : "auto" (default: :func:`torus_core.graph.auto_scale` brings unit groups such as km
+        and km/s to comparable spreads and leaves one-unit clouds alone), "none",
+        "standardize" or D positive weights, applied before distances
     columns : D coordinate names (default ``dim_0 ...``)
     triangulation : "periodic" (global Delaunay of the flat torus) or "patch" (the paper's
         BFS patches, merged)
@@ -120,66 +135,149 @@ def mesh_torus(points, *, k=None, scale="none", columns=None, triangulation="per
 
     Returns
     -------
-    TorusMesh with vertices (N, D) = the input points, faces (F, 3) consistently oriented,
-    uv (N, 2) in [0, 1), the two non-trivial cycles and diagnostics.
+    TorusMesh with vertices (M, D) = the distinct input points, faces (F, 3) consistently
+    oriented, uv (M, 2) in [0, 1), the two non-trivial cycles and diagnostics
+    (``diagnostics["scale"]``: what the scaling chose; ``diagnostics["attempts"]``: the
+    settings tried, with their refusals).
 
     Raises
     ------
     InputError (NaN, too few points, D < 3, bad options), DisconnectedGraphError,
-    NotATorusError (sphere, curve, higher genus, ...), ParameterizationFoldError.
-    Exact duplicate rows are merged (``input_index`` maps vertices to input rows and
-    ``diagnostics["merged_duplicates"]`` says how many).
+    NotATorusError (sphere, curve, higher genus, ...), ParameterizationFoldError; after
+    automatic attempts the message lists every setting tried.
+    Exact duplicate rows, and rows closer than :data:`torus_core.graph.DUPLICATE_TOLERANCE`
+    times the median nearest-neighbour spacing (in the scaled coordinates), are merged
+    (``input_index`` maps vertices to input rows, ``diagnostics["merged_duplicates"]`` says
+    how many, ``diagnostics["duplicate_radius"]`` within which distance).
     """
     stage = StageTimer(progress)
-    k = _check_options(k, triangulation, cycles)
+    _check_options(k, triangulation, cycles)
     # 0. the input
     raw, cols = check_points(points, columns)
     unique, kept, _ = merge_duplicates(raw)
     check_points(unique, cols)
-    x, factors = scale_points(unique, scale)
+    # folds are judged in the metric auto_scale picks, whatever ``scale`` is: a change of
+    # units cannot fold a surface, and neither can noise on a near-constant column
+    choice = auto_scale(unique, cols)
+    if isinstance(scale, str) and scale == "auto":
+        x, factors = unique * choice.factors, choice.factors
+        scale_note = f"auto: {choice.description}"
+    else:
+        x, factors = scale_points(unique, scale)
+        scale_note = scale if isinstance(scale, str) else "weights"
+    near, _, radius = merge_near_duplicates(x)
+    if len(near) < len(x):
+        unique, kept, x = unique[near], kept[near], x[near]
+        check_points(unique, cols)
+    fold_x = unique * choice.factors
     n = len(x)
+    if k is not None and not 3 <= k < n:
+        raise InputError(f"k = {k} neighbours is not usable for {n} points; use 3 <= k < N "
+                         "(typical: 8 to 14)")
     mode = cycles if cycles != "auto" else ("exact" if n <= EXACT_MAX_POINTS else "fast")
+    if progress and np.any(factors != 1.0):  # say what the scaling chose when it scaled
+        progress(f"scale {scale_note}", 0.0)
+    tried = []
+
+    def attempt(setting):
+        if progress and tried:
+            progress(f"retry with {setting.label()}", stage.fraction)
+        tried.append(setting)
+        return _mesh_attempt(x, fold_x, setting, mode, triangulation, seed, stage)
+
+    def under_sampled(e, margin=1.0):
+        """UnderSampledError when the refused cloud is a tube with too few points around
+        (a torus too thin for its sampling looks locally 3D or has no clear loops)."""
+        if not isinstance(e, (NotATorusError, ParameterizationFoldError, NonManifoldError)) \
+                or "one-dimensional" in str(e):
+            return None
+        thin = thin_loop_estimate(x, seed=seed)
+        if thin is None or thin.points_around >= margin * POINTS_AROUND_NEEDED:
+            return None
+        log = getattr(e, "attempts", None)
+        return under_sampled_error(thin, n, f" (tried {log.labels()})" if log else "")
+
+    try:
+        # far below the need no other k helps: refuse after the first attempt
+        out, log = run_attempts(attempt, candidates(k, mode == "fast"), n,
+                                automatic_k=k is None,
+                                hopeless=lambda e: under_sampled(e, HOPELESS_FRACTION))
+    except TorusMeshError as e:
+        verdict = under_sampled(e)
+        if verdict is not None:
+            raise verdict from None
+        raise
     diag = {"n_input": int(len(raw)), "n_vertices": int(n), "dimension": int(x.shape[1]),
-            "merged_duplicates": int(len(raw) - len(unique)), "k": k,
-            "scale_factors": factors.tolist(), "triangulation": triangulation, "cycles": mode}
+            "merged_duplicates": int(len(raw) - n), "duplicate_radius": radius,
+            "k": int(out.k), "scale": scale_note, "scale_factors": factors.tolist(),
+            "triangulation": triangulation, "cycles": mode, "attempts": log.as_list()}
+    diag.update(out.diagnostics)
+    diag["stage_seconds"] = stage.times
+    return TorusMesh(vertices=unique, faces=out.meshed.faces, uv=out.meshed.uv, columns=cols,
+                     toroidal_cycle=out.loops.toroidal, poloidal_cycle=out.loops.poloidal,
+                     graph_edges=out.graph_edges, input_index=kept, diagnostics=diag)
+
+
+@dataclass
+class AttemptResult:
+    """One successful attempt: its k, mesh, loops, graph edges (E, 2) int64, diagnostics."""
+
+    k: int
+    meshed: MeshedForms
+    loops: Loops
+    graph_edges: np.ndarray
+    diagnostics: dict
+
+
+def _mesh_attempt(x, fold_x, setting, mode, triangulation, seed, stage) -> AttemptResult:
+    """Steps 1-7 on the scaled, distinct points x (n, D) with the neighbourhood size (and
+    fast-path subsample size) of ``setting`` (:class:`torus_core.attempts.Attempt`); folds
+    judged on ``fold_x`` (n, D)."""
+    k = setting.k
+    diag = {}
     if mode == "fast":
         # the subsample's exact run needs nothing from the full graph: run it alongside
-        sub = subsample(n, seed=seed)
+        sub = subsample(len(x), size=setting.subsample, seed=seed, points=x)
         pool = ThreadPoolExecutor(1)
-        coarse_run = pool.submit(mesh_torus, x[sub], k=k, cycles="exact", seed=seed)
+        coarse_run = pool.submit(_subsample_attempt, x[sub], fold_x[sub], k, triangulation,
+                                 seed)
         pool.shutdown(wait=False)
     # 1. the neighbour graph and the co-closedness weights
-    graph, edge_weights = _neighbour_graph(x, k, stage, diag)
+    graph, edge_weights = _neighbour_graph(x, k, stage, diag, fold_x, setting.graph)
     # 2. - 7. cycles, one-forms, (u, v), mesh, sidedness, validation
     if mode == "fast":
         meshed, loops = _mesh_fast(graph, edge_weights, sub, coarse_run.result, triangulation,
                                    seed, stage, diag)
     else:
         meshed, loops = _mesh_exact(graph, edge_weights, triangulation, seed, stage, diag)
-    diag["stage_seconds"] = stage.times
-    return TorusMesh(vertices=unique, faces=meshed.faces, uv=meshed.uv, columns=cols,
-                     toroidal_cycle=loops.toroidal, poloidal_cycle=loops.poloidal,
-                     graph_edges=graph.edges, input_index=kept, diagnostics=diag)
+    return AttemptResult(k, meshed, loops, graph.edges, diag)
+
+
+def _subsample_attempt(x, fold_x, k, triangulation, seed) -> AttemptResult:
+    """The fast path's exact run on the subsample x (s, D): one attempt at exactly k (the
+    caller's attempts vary k and the subsample), its stage times in its diagnostics."""
+    stage = StageTimer()
+    out = _mesh_attempt(x, fold_x, Attempt(k), "exact", triangulation, seed, stage)
+    out.diagnostics["stage_seconds"] = stage.times
+    return out
 
 
 def _check_options(k, triangulation, cycles):
-    """The number of neighbours as an int; InputError for a bad option."""
-    k = DEFAULT_K if k is None else k
-    if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
+    """InputError for a bad option (k None: automatic)."""
+    if k is not None and (isinstance(k, bool) or not isinstance(k, (int, np.integer))):
         raise InputError(f"k must be an integer number of neighbours, not {k!r}")
     if triangulation not in TRIANGULATIONS:
         raise InputError(f"triangulation must be one of {', '.join(TRIANGULATIONS)}, not "
                          f"{triangulation!r}")
     if cycles not in CYCLE_MODES:
         raise InputError(f"cycles must be one of {', '.join(CYCLE_MODES)}, not {cycles!r}")
-    return int(k)
 
 
-def _neighbour_graph(x, k, stage, diag):
+def _neighbour_graph(x, k, stage, diag, fold_x=None, kind="knn"):
     """Step 1: kNN graph, spanning tree, tangent planes and symmetric mean value weights.
     Returns (CloudGraph, edge weights (E,) float64)."""
     with stage("graph"):
-        edges, lengths = knn_graph(x, k)
+        edges, lengths = knn_graph(x, k, kind)
         nbr, eid, sgn = neighbour_table(len(x), edges)
         tree = spanning_tree(len(x), edges)
     with stage("tangent_planes"):
@@ -189,21 +287,21 @@ def _neighbour_graph(x, k, stage, diag):
     diag.update(n_edges=int(len(edges)), median_edge_length=float(np.median(lengths)),
                 local_aspect=aspect)
     graph = CloudGraph(points=x, edges=edges, lengths=lengths, neighbours=nbr, edge_id=eid,
-                       edge_sign=sgn, tangent_offsets=offsets2d, tree=tree)
+                       edge_sign=sgn, tangent_offsets=offsets2d, tree=tree, fold_points=fold_x)
     return graph, edge_weights
 
 
 def _mesh_fast(graph, edge_weights, sub, coarse_result, triangulation, seed, stage, diag):
     """Steps 2-7 on the fast path: the class of the subsample's (u, v) (``coarse_result()``
-    its TorusMesh) extended to all points, its co-closed representative, the mesh."""
+    its :class:`AttemptResult`) extended to all points, its co-closed representative, the mesh."""
     x, edges = graph.points, graph.edges
     with stage("cycles"):
         coarse = coarse_result()
-        uv0, nearest = extend_parameterization(x, sub, coarse.faces, coarse.uv)
+        uv0, nearest = extend_parameterization(x, sub, coarse.meshed.faces, coarse.meshed.uv)
         omega0 = wrapped_differences(uv0, edges)
         loop_vertices = [graph_loop(x, edges, graph.lengths, sub[c],
-                                    loop_region(coarse.faces, c, nearest))
-                         for c in (coarse.toroidal_cycle, coarse.poloidal_cycle)]
+                                    loop_region(coarse.meshed.faces, c, nearest))
+                         for c in (coarse.loops.toroidal, coarse.loops.poloidal)]
     diag.update(subsample_size=int(len(sub)),
                 subsample_stage_seconds=coarse.diagnostics["stage_seconds"])
     with stage("one_forms"):
@@ -223,7 +321,9 @@ def _mesh_exact(graph, edge_weights, triangulation, seed, stage, diag):
     with stage("cycles"):
         basis = minimum_cycle_basis(n, edges, graph.lengths)
         cw = np.array([c.weight for c in basis])
-        pairs, gap = loop_candidates(cw)
+        found = loop_candidates(cw, lambda i: hole_likeness(graph.points, graph.neighbours,
+                                                            basis[i].vertices))
+        pairs, gap = found.pairs, found.gap
     diag.update(n_cycles=len(basis), cycle_gap_ratio=gap, longest_local_cycle_length=float(cw[-3]),
                 cycle_length_histogram=np.bincount([len(c.vertices) for c in basis]).tolist())
     reasons = []
@@ -265,7 +365,7 @@ def _mesh_from_forms(graph, omega, triangulation, seed, stage) -> MeshedForms:
     with stage("orientation"):
         faces, diag["parameter_folds_after_flips"] = _sidedness(mesh)
     with stage("validation"):
-        report = validate(graph.points, faces)
+        report = validate(graph.fold_metric_points(), faces, fold_scale=None)
     diag["validation"] = report.as_dict()
     _require_torus(report)
     return MeshedForms(faces=faces, uv=refined.uv, diagnostics=diag)

@@ -23,7 +23,7 @@ import numpy as np
 
 from .one_forms import harmonic_on_mesh
 from .parameterization import lattice_frame, parameter_metric, relocate_folded, wrapped_differences
-from .topology import Adjacency, folded_across
+from .topology import Adjacency, fold_metric, folded_across
 from .triangulation import (ambient_delaunay_flips, embedded_orientation, patch_delaunay,
                             periodic_delaunay, planar_delaunay_flips, retriangulate_around)
 
@@ -48,6 +48,8 @@ class CloudGraph:
     tangent_offsets : (n, m, 2) float64 neighbour offsets in the tangent planes
     tree : (parent, order, tree_edge), each (n,) int64, from
         :func:`torus_core.one_forms.spanning_tree`
+    fold_points : (n, D) float64, the points in the metric folds are judged in
+        (:func:`torus_core.topology.fold_metric`); None: ``points`` auto-scaled
     """
 
     points: np.ndarray
@@ -58,6 +60,11 @@ class CloudGraph:
     edge_sign: np.ndarray
     tangent_offsets: np.ndarray
     tree: tuple
+    fold_points: np.ndarray | None = None
+
+    def fold_metric_points(self) -> np.ndarray:
+        """(n, D) float64 points for the fold test, already in its metric."""
+        return fold_metric(self.points) if self.fold_points is None else self.fold_points
 
 
 @dataclass
@@ -124,20 +131,22 @@ def triangulate(graph: CloudGraph, uv, method="periodic", seed=0, previous=None,
             faces = patch_delaunay(n, graph.edges, du, np.linalg.cholesky(metric),
                                    graph.neighbours, graph.edge_id, graph.edge_sign, seed=seed)
         adj = Adjacency(faces, n)
-    faces, n_flips = ambient_delaunay_flips(graph.points, faces, adjacency=adj)
+    faces, n_flips = ambient_delaunay_flips(graph.points, faces, adjacency=adj,
+                                            fold_points=graph.fold_metric_points())
     return FlatTorusMesh(faces=faces, adjacency=adj, q=q, lattice=lattice, metric=metric,
                          ambient_flips=n_flips)
 
 
 def folded_pairs(points, mesh: FlatTorusMesh):
     """Twin half-edges (h1, h2), each (P,) int64, of the edges across which ``mesh`` folds in
-    R^D (:func:`torus_core.topology.folded_across`). Only the edges flips touched since the last
+    R^D (:func:`torus_core.topology.folded_across`; ``points`` (n, D) already in the fold
+    test's metric, :meth:`CloudGraph.fold_metric_points`). Only the edges flips touched since the last
     call on this mesh's adjacency, and the ones folded then, are tested again: the verdict
     depends on nothing else."""
     adj = mesh.adjacency
     h1 = adj.pending("fold")
     h2 = adj.twin[h1]
-    folded = folded_across(points, mesh.faces, h1, h2)
+    folded = folded_across(points, mesh.faces, h1, h2, fold_scale=None)
     adj.defer("fold", h1[folded])
     return h1[folded], h2[folded]
 
@@ -158,6 +167,7 @@ def refine(graph: CloudGraph, uv, method="periodic", seed=0, stage=None) -> Refi
     """
     stage = stage or (lambda name: nullcontext())
     x = graph.points
+    fx = graph.fold_metric_points()
     with stage("triangulation"):
         mesh = triangulate(graph, uv, method, seed)
     moved = 0
@@ -169,7 +179,7 @@ def refine(graph: CloudGraph, uv, method="periodic", seed=0, stage=None) -> Refi
             solvers.append(solver)
         with stage("triangulation"):
             mesh = triangulate(graph, uv, method, seed, previous=mesh)
-            h1, h2 = folded_pairs(x, mesh)
+            h1, h2 = folded_pairs(fx, mesh)
             if not len(h1):
                 break
             # swapped close pairs: re-place them by their surroundings; if that leaves folds,
@@ -179,7 +189,7 @@ def refine(graph: CloudGraph, uv, method="periodic", seed=0, stage=None) -> Refi
             moved += m
             mesh = triangulate(graph, uv, method, seed, previous=mesh,
                                moved=np.flatnonzero(np.any(uv != uv_before, axis=1)))
-            if not len(folded_pairs(x, mesh)[0]):
+            if not len(folded_pairs(fx, mesh)[0]):
                 break
     return RefinedMesh(mesh=mesh, uv=uv, fold_repair_vertices_moved=int(moved),
                        harmonic_solver=", ".join(solvers))

@@ -21,7 +21,7 @@ import numpy as np
 from .errors import InputError
 
 __all__ = ["check_faces", "MeshEdges", "mesh_edges", "half_edge_vertices", "Adjacency",
-           "fold_test", "folded_across", "folded_edges"]
+           "fold_test", "fold_metric", "folded_across", "folded_edges"]
 
 
 def check_faces(faces) -> np.ndarray:
@@ -173,29 +173,36 @@ def fold_test(points, a, b, c, d):
     return np.einsum("ij,ij->i", pc, pd) > 0
 
 
-def _unit_variance(v):
-    # a linear change of units cannot fold a surface, but units differing by orders of
-    # magnitude would dominate the dot products
-    sd = v.std(axis=0)
-    return v / np.where(sd > 0, sd, 1.0)
+def fold_metric(points, fold_scale="auto"):
+    """The points (N, D) float64 in the metric folds are judged in: ``fold_scale`` "auto"
+    scales them by :func:`torus_core.graph.auto_scale` (a change of units cannot fold a
+    surface, but units differing by orders of magnitude would dominate the dot products, and a
+    near-constant noise column must not be blown up to the size of the others, as unit
+    variance would); None: as given (already in that metric)."""
+    if fold_scale is None or len(points) < 3:
+        return points
+    from .graph import auto_scale
+
+    return points * auto_scale(points).factors
 
 
-def folded_across(points, faces, h1, h2):
+def folded_across(points, faces, h1, h2, fold_scale="auto"):
     """(P,) bool fold test (:func:`folded_edges`) across the twin half-edge pairs (h1, h2).
 
-    ``points`` (N, D) float64, ``faces`` (F, 3) int64 consistently oriented."""
+    ``points`` (N, D) float64, ``faces`` (F, 3) int64 consistently oriented; ``fold_scale``
+    as in :func:`fold_metric`."""
     a, b, c = half_edge_vertices(faces, h1)
     d = half_edge_vertices(faces, h2)[2]
-    return fold_test(_unit_variance(points), a, b, c, d)
+    return fold_test(fold_metric(points, fold_scale), a, b, c, d)
 
 
-def folded_edges(vertices, faces, f1=None, f2=None) -> np.ndarray:
+def folded_edges(vertices, faces, f1=None, f2=None, fold_scale="auto") -> np.ndarray:
     """Edges across which two consistently oriented faces fold over each other.
 
     Across an edge (a, b) shared by faces (a, b, c) and (b, a, d) the two opposite vertices
     must lie on opposite sides of the edge (:func:`fold_test`). Only distances in R^D are used,
     no tangent-plane estimate, so strongly curved but well-sampled regions are not mistaken for
-    folds. Columns are first scaled to unit variance.
+    folds. Columns are first scaled by :func:`fold_metric`.
 
     Parameters
     ----------
@@ -203,6 +210,7 @@ def folded_edges(vertices, faces, f1=None, f2=None) -> np.ndarray:
     faces : (F, 3) int array, consistently oriented
     f1, f2 : optional (P,) int arrays of adjacent face pairs (default: every interior edge,
         in the order of :func:`mesh_edges`)
+    fold_scale : as in :func:`fold_metric`
 
     Returns (P,) bool over the adjacent face pairs, True where folded.
     """
@@ -210,7 +218,7 @@ def folded_edges(vertices, faces, f1=None, f2=None) -> np.ndarray:
     f = check_faces(faces)
     if f1 is None:
         e = mesh_edges(f)
-        return folded_across(v, f, e.h1, e.h2)
+        return folded_across(v, f, e.h1, e.h2, fold_scale)
     if len(f1) == 0:
         return np.zeros(0, bool)
     t1, t2 = f[f1], f[f2]
@@ -218,5 +226,5 @@ def folded_edges(vertices, faces, f1=None, f2=None) -> np.ndarray:
     # the corner of each face that is not on the shared edge
     k1 = np.argmin((t1[:, :, None] == t2[:, None, :]).any(axis=2), axis=1)
     k2 = np.argmin((t2[:, :, None] == t1[:, None, :]).any(axis=2), axis=1)
-    return fold_test(_unit_variance(v), t1[r, (k1 + 1) % 3], t1[r, (k1 + 2) % 3], t1[r, k1],
+    return fold_test(fold_metric(v, fold_scale), t1[r, (k1 + 1) % 3], t1[r, (k1 + 2) % 3], t1[r, k1],
                      t2[r, k2])

@@ -121,13 +121,15 @@ def _vertex_manifold(f, n, h1, h2) -> bool:
     return bool(np.all(np.bincount(comp_owner, minlength=n) <= 1))
 
 
-def validate(vertices, faces) -> ValidationReport:
+def validate(vertices, faces, *, fold_scale="auto") -> ValidationReport:
     """Check a triangle mesh: closedness, manifoldness, orientation, components, genus, folds.
 
     Parameters
     ----------
     vertices : (N, D) float array (D >= 2); only used for the fold test and the vertex count
     faces : (F, 3) int array of indices into ``vertices``
+    fold_scale : "auto" (the fold test after :func:`torus_core.graph.auto_scale`) or None
+        (the vertices are already in the metric to judge folds in)
 
     Returns
     -------
@@ -180,7 +182,7 @@ def validate(vertices, faces) -> ValidationReport:
                 orientable = False
         if orientable:
             # the fold test only needs the two faces of each edge, not their orientation
-            folds = int(np.sum(folded_across(v, f, h1, h2)))
+            folds = int(np.sum(folded_across(v, f, h1, h2, fold_scale)))
     genus = None
     if closed and orientable and n_components == 1:
         genus = (2 - chi) // 2
