@@ -303,26 +303,37 @@ class _Forests:
 
         Returns (i, j, e, weight, cls) as in :meth:`candidates`, plus cls (K,) uint64.
         """
-        par = self.path_xor(label)
+        # par_v on the dense (sources, members) grid: 0 where unreached, which only matters for
+        # edges outside a source's component, never candidates of it (masked below)
+        par = np.zeros(self.index.shape, np.uint64)
+        par[self.row, self.local[self.vertex]] = self.path_xor(label)
         up = g.up_eid  # edges grouped by their smaller endpoint: the order of candidates()
-        i = self.pair_index(g.edges[up, 0])
-        j = self.pair_index(g.edges[up, 1])
-        cls = np.where(i >= 0, par[i] ^ par[j] ^ label[up], np.uint64(0))
+        x, y = self.local[g.edges[up, 0]], self.local[g.edges[up, 1]]
+        if (x < 0).any() or (y < 0).any():
+            raise ValueError("labelled_candidates needs full trees")
+        cls = par[:, x] ^ par[:, y] ^ label[up]
         rows, cols = np.nonzero(cls)
-        i, j, e, cls = i[rows, cols], j[rows, cols], up[cols], cls[rows, cols]
+        i, j = self.index[rows, x[cols]], self.index[rows, y[cols]]
+        seen = i >= 0  # the edge lies in the source's component
+        rows, cols, i, j = rows[seen], cols[seen], i[seen], j[seen]
+        e, cls = up[cols], cls[rows, cols]
         ok = (self.parent[j] != i) & (self.parent[i] != j) & (self.branch[i] != self.branch[j])
         i, j, e, cls = i[ok], j[ok], e[ok], cls[ok]
         return i, j, e, self.dist[i] + g.weights[e] + self.dist[j], cls
 
-    def cycles(self, i, j):
+    def cycles(self, i, j, e=None):
         """Vertex sequences of the candidates closed by edges (x_i, y_j).
 
         Returns (flat (sum L,) int64, lengths (K,) int64): each cycle starts at the source and
-        runs source -> ... -> x -> y -> ... -> (child of the source).
+        runs source -> ... -> x -> y -> ... -> (child of the source). With the closing edge ids
+        ``e`` (K,) also the edge ids (sum L,) int64 (the edge from each vertex to the next),
+        read off the trees: source -> x are the parent edges of the vertices after the source,
+        then e, then y -> source the parent edges of y ... (child of the source).
         """
         K = len(i)
         if K == 0:
-            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+            empty = np.zeros(0, np.int64)
+            return (empty, empty) if e is None else (empty, empty, empty)
 
         def climb(start):
             steps = [start]
@@ -339,7 +350,13 @@ class _Forests:
         left = px[:, ::-1]
         keep = np.concatenate([np.ones((K, 1), bool), left != root, py != root], axis=1)
         full = np.concatenate([root, left, py], axis=1)
-        return self.vertex[full[keep]], keep.sum(axis=1)
+        flat, lengths = self.vertex[full[keep]], keep.sum(axis=1)
+        if e is None:
+            return flat, lengths
+        ed = np.concatenate([self.parent_edge[left], np.asarray(e, np.int64)[:, None],
+                             self.parent_edge[py]], axis=1)
+        return flat, lengths, ed[np.concatenate([left != root, np.ones((K, 1), bool), py != root],
+                                                axis=1)]
 
 
 # --------------------------------------------------------------------------------------------
@@ -492,8 +509,7 @@ def _local_band(g, w_lo, w_hi, hashes, report, sources):
         first = np.ones(len(o), bool)
         first[1:] = (k1[o][1:] != k1[o][:-1]) | (k2[o][1:] != k2[o][:-1])
         o = o[first]
-        flat, lengths = f.cycles(i[o], j[o])
-        eids = _edge_ids_of_cycles(g, flat, lengths)
+        flat, lengths, eids = f.cycles(i[o], j[o], e[o])
         # a cycle with a chord shorter than both of its arcs is the sum of two lighter cycles:
         # greedy would reject it, so it is dropped before the (costly) elimination
         keep = ~_short_chord(g, flat, eids, lengths)
@@ -581,6 +597,37 @@ def _global_phase(g, basis: _Echelon, report, info):
     return chosen
 
 
+def _coordinate_rows(coords, lengths):
+    """The GF(2) rows of cycles given by their edges' T0 coordinates.
+
+    coords : (sum L,) int64 coordinate of every edge of every cycle (-1 on T0 edges)
+    lengths : (K,) int64 edges per cycle
+
+    Returns (rows, lows): two lists of K Python ints, the row of cycle t being the bitset
+    ``rows[t] << lows[t]`` (``lows[t]`` its lowest coordinate, so ``rows[t]`` is odd).
+    """
+    K = len(lengths)
+    if K == 0:
+        return [], []
+    starts = np.cumsum(lengths) - lengths
+    valid = coords >= 0
+    low = np.minimum.reduceat(np.where(valid, coords, np.iinfo(np.int64).max), starts)
+    high = np.maximum.reduceat(coords, starts)
+    shift = coords - np.repeat(low, lengths)
+    narrow = (high - low) < 64  # most local cycles: the row fits in one uint64
+    bit = np.where(valid & np.repeat(narrow, lengths), np.uint64(1) << np.minimum(
+        np.maximum(shift, 0), 63).astype(np.uint64), np.uint64(0))
+    rows = np.bitwise_or.reduceat(bit, starts).tolist()
+    cl = coords.tolist()
+    for t in np.flatnonzero(~narrow).tolist():
+        row = 0
+        for b in cl[starts[t]:starts[t] + lengths[t]]:
+            if b >= 0:
+                row |= 1 << (b - int(low[t]))
+        rows[t] = row
+    return rows, low.tolist()
+
+
 def _make_cycles(g, flat, lengths, eids) -> list[Cycle]:
     """Cycle objects of ragged vertex sequences (flat, lengths) with their edge ids."""
     flat = np.asarray(flat, np.int64)
@@ -650,22 +697,14 @@ def minimum_cycle_basis(n: int, edges: np.ndarray, weights: np.ndarray, progress
                                                         sources)
         t1 = time.perf_counter()
         # greedy over the band in weight order; a row is the cycle's set of T0 coordinates
-        cl = coord[eids].tolist()
-        ends = np.cumsum(lengths).tolist()
-        s0 = 0
+        rows, lows = _coordinate_rows(coord[eids], lengths)
         accepted = []
-        for t in range(len(band_weights)):
-            s1 = ends[t]
-            bits = [b for b in cl[s0:s1] if b >= 0]
-            low = min(bits)
-            row = 0
-            for b in bits:
-                row |= 1 << (b - low)
-            if basis.insert(row, low):
+        insert = basis.insert
+        for t, (row, low) in enumerate(zip(rows, lows)):
+            if insert(row, low):
                 accepted.append(t)
                 if len(cycles) + len(accepted) == g.dim:
                     break
-            s0 = s1
         flat, lengths, eids = _ragged_take(flat, lengths, np.asarray(accepted, np.int64), eids)
         cycles += _make_cycles(g, flat, lengths, eids)
         info["local_thresholds"].append(w_hi)
