@@ -38,7 +38,12 @@ represented by its edges outside one fixed spanning forest T0 (a bijection of th
 onto GF(2)^(E-n+c)); the highest set bit is the pivot, rows are stored shifted by their lowest
 bit. Coordinates follow a reverse Cuthill-McKee order so that local cycles stay local.
 If more than ``max_deficit`` basis cycles are still missing, W grows and phase 1 continues
-with the candidates of the new weight band (the accepted prefix stays valid).
+with the candidates of the new weight band (the accepted prefix stays valid). A band after the
+first only searches from the sources that phase 2 would use (below): a vertex cover of the
+edges carrying a non-zero cocycle of what is still missing, so it costs what is missing, not n
+balls again. Truncated searches run on the subgraph within the radius of the chunk's sources
+(every vertex of a shortest path no longer than the radius lies in it), so a chunk costs its
+balls, not S x n.
 
 *Phase 2, the last r cycles (for a torus: the two non-trivial loops, plus the few local
 cycles heavier than W).* From the echelon basis we compute r GF(2) cocycles phi_1..phi_r

@@ -45,7 +45,7 @@ from .parameterization import wrapped_differences
 from .topology import mesh_edges
 
 __all__ = ["mean_value_weights", "spanning_tree", "graph_laplacian", "PARDISO_MIN_UNKNOWNS",
-           "LaplacianSolution", "solve_laplacian", "pardiso_solver",
+           "LaplacianSolution", "solve_laplacian", "spd_lu", "pardiso_solver",
            "closed_form_with_periods", "symmetric_edge_weights", "coclosed_representative",
            "harmonic_one_forms", "cotangent_weights", "harmonic_on_mesh"]
 
@@ -178,14 +178,23 @@ def solve_laplacian(lap, rhs) -> LaplacianSolution:
                 return LaplacianSolution(f, "pardiso")
             error = "non-finite solution"
     try:
-        f[1:] = splu(a.tocsc()).solve(rhs[1:])
+        f[1:] = spd_lu(a).solve(rhs[1:])
     except RuntimeError:
         # "exactly singular": the graph is not connected (e.g. a triangulation that left a
         # vertex out). A tiny ridge pins every piece not holding vertex 0 to a constant; the
         # validation that follows refuses such a mesh with a message, instead of this error
         ridge = 1e-10 * max(float(np.abs(a.diagonal()).mean()), 1e-300)
-        f[1:] = splu((a + ridge * sp.identity(n - 1, format="csr")).tocsc()).solve(rhs[1:])
+        f[1:] = spd_lu(a + ridge * sp.identity(n - 1, format="csr")).solve(rhs[1:])
     return LaplacianSolution(f, "superlu", error)
+
+
+def spd_lu(a):
+    """SuperLU factorization of a symmetric positive definite matrix: a symmetric fill-reducing
+    ordering (minimum degree on A + A^T) and diagonal pivots, which SPD matrices allow. For
+    graph Laplacians this is 2x faster than the default (COLAMD with partial pivoting) at 2,000
+    unknowns and 7x at 20,000 (benchmarks/bench_solvers.py)."""
+    return splu(sp.csc_matrix(a), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                options={"SymmetricMode": True})
 
 
 _PARDISO = []

@@ -34,14 +34,29 @@ def farthest_point_thinning(points, n_keep, weights=None, start=0) -> np.ndarray
     if not 0 < n_keep <= n:
         raise InputError(f"cannot keep {n_keep} of {n} points")
     w = metric_weights(weights, x.shape[1])
+    # one contiguous array per coordinate: the squared distance is summed column by column, in
+    # the order np.sum(..., axis=1) adds them (same bits), without an (N, D) temporary per pick
     x = x * w
+    cols = [np.ascontiguousarray(c) for c in x.T]
+
+    def dist2(j):
+        if len(cols) >= 8:  # np.sum adds 8 or more terms pairwise: keep its order
+            return np.sum((x - x[j]) ** 2, axis=1)
+        d = cols[0] - cols[0][j]
+        d *= d
+        for c in cols[1:]:
+            t = c - c[j]
+            t *= t
+            d += t
+        return d
+
     keep = np.empty(n_keep, dtype=np.int64)
     keep[0] = start
-    d2 = np.sum((x - x[start]) ** 2, axis=1)
+    d2 = dist2(start)
     for i in range(1, n_keep):
         j = int(np.argmax(d2))
         keep[i] = j
-        np.minimum(d2, np.sum((x - x[j]) ** 2, axis=1), out=d2)
+        np.minimum(d2, dist2(j), out=d2)
     return keep
 
 
