@@ -87,6 +87,10 @@ MAX_DEFICIT = 60
 CHUNK_ENTRIES = 500_000
 #: Relative slack on distance / weight thresholds against floating-point rounding.
 _SLACK = 1e-9
+#: The triangle test below uses a dense (n + 1)^2 float32 weight matrix up to this many vertices.
+DENSE_MAX_VERTICES = 5000
+#: Relative margin of that test: float32 sums of three weights are within 3e-7 of the truth.
+_TRIANGLE_MARGIN = 1e-5
 
 
 @dataclass
@@ -470,6 +474,43 @@ def _short_chord(g, flat, eids, lengths):
     return bad
 
 
+def _sum_of_lighter_triangles(g, flat, lengths, weights):
+    """(K,) bool: the candidate is a triangle (a, b, c) with a common neighbour d whose three
+    triangles abd, bcd, cad are all lighter (by :data:`_TRIANGLE_MARGIN`). abc is their GF(2)
+    sum, and greedy has spanned every cycle lighter than abc when it reaches it, so it would
+    reject abc: skipping it changes nothing but the time. In a dense kNN graph (large k) most
+    of the ~n k^2 triangles are such sums, while the basis has only ~n k cycles.
+
+    Uses a dense (n + 1, n + 1) float32 weight matrix (0 = no edge; row n pads the neighbour
+    table), so callers keep n <= :data:`DENSE_MAX_VERTICES`.
+    """
+    out = np.zeros(len(lengths), bool)
+    tri = np.flatnonzero(lengths == 3)
+    if len(tri) == 0:
+        return out
+    n = g.n
+    adj = g.adj.tocsr()
+    dense = np.zeros((n + 1, n + 1), np.float32)
+    rows = np.repeat(np.arange(n), np.diff(adj.indptr))
+    dense[rows, adj.indices] = adj.data
+    deg = np.diff(adj.indptr)
+    nbr = np.full((n + 1, max(int(deg.max()), 1)), n, np.int64)
+    nbr[rows, np.arange(len(rows)) - np.repeat(adj.indptr[:-1], deg)] = adj.indices
+    starts = (np.cumsum(lengths) - lengths)[tri]
+    per = max(1, CHUNK_ENTRIES // nbr.shape[1])
+    for s0 in range(0, len(tri), per):
+        at = starts[s0:s0 + per]
+        a, b, c = flat[at], flat[at + 1], flat[at + 2]
+        d = nbr[a]
+        wad, wbd, wcd = dense[a[:, None], d], dense[b[:, None], d], dense[c[:, None], d]
+        w = (weights[tri[s0:s0 + per]] * (1 - _TRIANGLE_MARGIN)).astype(np.float32)[:, None]
+        wab, wbc, wca = (dense[p, q][:, None] for p, q in ((a, b), (b, c), (c, a)))
+        lighter = ((wad > 0) & (wbd > 0) & (wcd > 0) & (wab + wbd + wad < w)
+                   & (wbc + wcd + wbd < w) & (wca + wad + wcd < w))
+        out[tri[s0:s0 + per]] = lighter.any(axis=1)
+    return out
+
+
 def _edge_ids_of_cycles(g, flat, lengths):
     """Edge ids (sum L,) joining each vertex to the next one of its (closed) cycle."""
     ends = np.cumsum(lengths)
@@ -702,10 +743,19 @@ def minimum_cycle_basis(n: int, edges: np.ndarray, weights: np.ndarray, progress
                                                         sources)
         t1 = time.perf_counter()
         # greedy over the band in weight order; a row is the cycle's set of T0 coordinates
-        rows, lows = _coordinate_rows(coord[eids], lengths)
+        # triangles that are sums of lighter ones never enter: skip them before elimination
+        skip = (_sum_of_lighter_triangles(g, flat, lengths, band_weights)
+                if g.n <= DENSE_MAX_VERTICES else np.zeros(len(lengths), bool))
+        info["local_triangles_skipped"] = info.get("local_triangles_skipped", 0) + int(skip.sum())
+        take = np.flatnonzero(~skip)
+        if skip.any():
+            _, sub_lengths, sub_eids = _ragged_take(flat, lengths, take, eids)
+        else:
+            sub_lengths, sub_eids = lengths, eids
+        rows, lows = _coordinate_rows(coord[sub_eids], sub_lengths)
         accepted = []
         insert = basis.insert
-        for t, (row, low) in enumerate(zip(rows, lows)):
+        for t, row, low in zip(take.tolist(), rows, lows):
             if insert(row, low):
                 accepted.append(t)
                 if len(cycles) + len(accepted) == g.dim:
