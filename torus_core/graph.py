@@ -31,10 +31,22 @@ DUPLICATE_TOLERANCE = 1e-6
 #: ``scale="auto"``: column spreads that differ by more than this factor (after sorting) are taken
 #: to be in different units (km and km/s, m and mm); within a group the units are shared.
 UNIT_GAP = 100.0
-#: ``scale="auto"``: a column whose values jump between neighbours (in the largest-unit group)
-#: by more than this fraction of its spread, at the median point, is noise, not a coordinate
-#: of the surface (a smooth coordinate on a sampled surface scores ~0.05-0.2, noise ~1).
-NOISE_ROUGHNESS = 0.5
+#: ``scale="auto"``: a column is noise, not a coordinate of the surface, when adding it (at
+#: unit spread) to the largest-unit group's columns makes the cloud locally three-dimensional:
+#: median third / second neighbourhood eigenvalue above this (measured: noise 0.57-0.61, a
+#: smooth coordinate 0.01-0.2, a thin tube's third coordinate up to 0.35).
+NOISE_DIMENSION = 0.45
+
+
+def _added_dimension(probe, ref, w, j, sd_j, k=12):
+    """Median third / second eigenvalue of 12-neighbourhoods in the columns ``ref`` (weighted
+    by ``w``) plus column j at unit spread."""
+    cols = list(ref) + [j]
+    q = probe[:, cols] * np.r_[w[ref], 1.0 / sd_j]
+    _, nb = cKDTree(q).query(q, k=min(k + 1, len(q)))
+    off = q[nb[:, 1:]] - q[:, None, :]
+    lam = np.linalg.eigvalsh(np.matmul(off.transpose(0, 2, 1), off))[:, ::-1]
+    return float(np.median(lam[:, 2] / np.maximum(lam[:, 1], 1e-300)))
 
 
 def check_points(points, columns=None) -> tuple[np.ndarray, list[str]]:
@@ -132,11 +144,11 @@ def auto_scale(points, columns=None, sample=3000, seed=0) -> ScaleChoice:
     """Decide per cloud whether the coordinates need scaling (mixed units).
 
     Column spreads (standard deviations) are sorted; a jump by more than :data:`UNIT_GAP`
-    starts a new unit group. The largest group defines neighbourhoods (kNN on a subsample in its
-    columns); a column of another group is a coordinate of the surface when it varies smoothly
-    over those neighbourhoods, and is then scaled so its group's RMS spread matches the largest
-    group's; otherwise (roughness above :data:`NOISE_ROUGHNESS`: noise on a near-constant
-    column) it keeps the largest group's units, where it is negligible. One group: no scaling.
+    starts a new unit group. A column of another group than the largest is a coordinate of the
+    surface when, added at unit spread to the largest group's columns, the cloud stays locally
+    two-dimensional (:data:`NOISE_DIMENSION`), and its group is then scaled so its RMS spread
+    matches the largest group's; otherwise it is noise on a near-constant column and keeps the
+    largest group's units, where it is negligible. One group: no scaling.
     Invariant under a common change of units and under any change of units of one group.
 
     points : (N, D) float64, distinct rows
@@ -167,14 +179,15 @@ def auto_scale(points, columns=None, sample=3000, seed=0) -> ScaleChoice:
         ref += groups[gi]
         w[groups[gi]] = 1.0 / sd[groups[gi]]
         gi += 1
-    _, nb = cKDTree(probe * w).query(probe * w, k=min(9, len(probe)))
-    rough = np.median(np.abs(probe[nb[:, 1:]] - probe[:, None, :]), axis=(0, 1)) / np.where(
-        sd > 0, sd, 1.0)
+    added = {}
+    for grp in groups[1:]:
+        for j in grp:
+            added[j] = _added_dimension(probe, ref, w, j, sd[j])
     base_rms = np.sqrt(np.mean(sd[base] ** 2))
     kept_groups, parts = [base], []
     for g in groups[1:]:
-        smooth = [j for j in g if rough[j] <= NOISE_ROUGHNESS]
-        noise += [j for j in g if rough[j] > NOISE_ROUGHNESS]
+        smooth = [j for j in g if added[j] <= NOISE_DIMENSION]
+        noise += [j for j in g if added[j] > NOISE_DIMENSION]
         if smooth:
             factors[smooth] = base_rms / np.sqrt(np.mean(sd[smooth] ** 2))
             kept_groups.append(smooth)

@@ -1,0 +1,281 @@
+"""Robustness of the default settings (issue 11): families of realistic clouds, several seeds
+each, meshed with ``mesh_torus(points)`` and nothing else; folds are counted against the true
+angles of the generator. Heavy grids (10^4 points, all amplitudes) live in
+benchmarks/robustness.py."""
+import numpy as np
+import pytest
+
+from torus_core import (DisconnectedGraphError, InputError, NotATorusError, UnderSampledError,
+                        mesh_torus, validate)
+from torus_core.attempts import Attempt, candidates
+from torus_core.coarse import subsample
+from torus_core.datasets import clifford_torus, flat_torus, standard_torus
+from torus_core.graph import DUPLICATE_TOLERANCE, auto_scale, knn_graph, neighbour_table
+from torus_core.homology import POINTS_AROUND_NEEDED, hole_likeness, thin_loop_estimate
+from torus_core.one_forms import graph_laplacian, solve_laplacian
+from torus_core.validation import count_parameter_folds
+
+from _clouds import sphere
+
+KM = [1.0, 1.0, 1.0, 1e-7, 1e-7, 1e-7]  # positions ~1, velocities ~1e-7: spreads 10^7 apart
+SEEDS = (0, 1, 2)
+
+
+def assert_good_torus(mesh, points, angles):
+    """Closed, oriented, genus 1 on all distinct points, no fold against the true angles."""
+    report = validate(mesh.vertices, mesh.faces)
+    assert report.is_torus, report.summary()
+    assert mesh.n_vertices + mesh.diagnostics["merged_duplicates"] == len(points)
+    np.testing.assert_array_equal(mesh.vertices, np.asarray(points)[mesh.input_index])
+    assert count_parameter_folds(mesh.faces, angles[mesh.input_index]) == 0
+
+
+# --------------------------------------------------------------------------- scale="auto"
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_auto_scale_finds_unit_groups_and_is_invariant(seed):
+    p, _, _ = flat_torus(500, dim=6, seed=seed)
+    rng = np.random.default_rng(seed)
+    pos, vel = 10.0 ** rng.uniform(-3, 5, 2)
+    if abs(np.log10(pos / vel)) < 3:
+        vel = pos * 1e-5
+    q = p * np.r_[[pos] * 3, [vel] * 3]
+    choice = auto_scale(q)
+    assert sorted(map(sorted, choice.groups)) == [[0, 1, 2], [3, 4, 5]]
+    assert choice.noise == []
+    scaled = q * choice.factors
+    # a change of units of either group gives the same cloud up to one common factor
+    again = q * np.r_[[7.0] * 3, [0.5] * 3]
+    scaled2 = again * auto_scale(again).factors
+    ratio = scaled2 / scaled
+    np.testing.assert_allclose(ratio, ratio[0, 0], rtol=1e-9)
+    sd = scaled.std(axis=0)
+    assert sd.max() / sd.min() < 3  # the unit groups now have comparable spreads
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_auto_scale_leaves_one_unit_clouds_and_noise_columns_alone(seed):
+    # a thin torus: z spread ~40 times smaller than x, y, but the same unit
+    p, _, _ = standard_torus(800, R=1.0, r=0.05, sampling="area", seed=seed)
+    assert np.all(auto_scale(p).factors == 1.0)
+    p, _, _ = standard_torus(800, sampling="area", seed=seed)
+    noisy = np.c_[p, 5.0 + 1e-9 * np.random.default_rng(seed).normal(size=len(p))]
+    choice = auto_scale(noisy)
+    assert choice.noise == [3] and np.all(choice.factors == choice.factors[0])
+    assert "noise" in choice.description
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_mixed_units_mesh_with_defaults(seed):
+    p, a, _ = flat_torus(700, dim=6, scale=KM, seed=seed)
+    mesh = mesh_torus(p)
+    assert_good_torus(mesh, p, a)
+    assert mesh.diagnostics["scale"].startswith("auto: per-unit-group scaling")
+    f = np.array(mesh.diagnostics["scale_factors"])
+    assert 1e6 < f[3] / f[0] < 1e8
+
+
+def test_cr3bp_km_cloud_meshes_with_defaults(em_km):
+    for points, angles in em_km:
+        mesh = mesh_torus(points)
+        assert_good_torus(mesh, points, angles)
+        assert "per-unit-group" in mesh.diagnostics["scale"]
+
+
+def test_scale_none_still_available_and_reported():
+    p, a, _ = clifford_torus(500, seed=3)
+    mesh = mesh_torus(p, scale="none")
+    assert mesh.diagnostics["scale"] == "none"
+    with pytest.raises(InputError, match="auto"):
+        mesh_torus(p, scale="bogus")
+
+
+# --------------------------------------------------------------------------- duplicates, columns
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_near_duplicates_are_merged_within_the_stated_tolerance(seed):
+    p, a, _ = clifford_torus(700, seed=seed)
+    rng = np.random.default_rng(seed)
+    rows = rng.choice(len(p), 6, replace=False)
+    near = p[rows] + 1e-12 * rng.normal(size=(6, 4))  # far inside the tolerance
+    far = p[rows[:2]] + 1e-2 * rng.normal(size=(2, 4))  # outside it: real points
+    q = np.r_[p, near, p[rows[:1]], far]
+    ang = np.r_[a, a[rows], a[rows[:1]], a[rows[:2]]]
+    mesh = mesh_torus(q)
+    assert mesh.diagnostics["merged_duplicates"] == 7
+    assert 0 < mesh.diagnostics["duplicate_radius"] < 1e-4
+    assert set(mesh.input_index) >= set(range(len(p)))  # the first of each pair is kept
+    assert mesh.n_vertices == len(p) + 2
+    report = validate(mesh.vertices, mesh.faces)
+    assert report.is_torus
+    assert count_parameter_folds(mesh.faces, ang[mesh.input_index]) <= 4  # the 2 far extras
+    assert DUPLICATE_TOLERANCE <= 1e-5
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_near_constant_column_does_not_fold(seed):
+    p, a, _ = standard_torus(900, sampling="area", seed=seed)
+    q = np.c_[p, 5.0 + 1e-9 * np.random.default_rng(seed).normal(size=len(p))]
+    mesh = mesh_torus(q)
+    assert_good_torus(mesh, q, a)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_fold_test_is_scale_invariant(seed):
+    p, a, _ = standard_torus(600, sampling="area", seed=seed)
+    mesh = mesh_torus(p)
+    rng = np.random.default_rng(seed)
+    # changes of units: of everything, or of z alone by orders of magnitude (its own unit)
+    for factors in (np.r_[1.0, 1.0, 1e-6], np.r_[1e4, 1e4, 1e4], np.r_[1, 1, 10.0 ** rng.uniform(3, 6)]):
+        assert validate(mesh.vertices * factors, mesh.faces).folded_edges == 0
+    # a noise column blown up to the others' spread would fold; the auto metric leaves it alone
+    q = np.c_[p[mesh.input_index], 1e-9 * rng.normal(size=mesh.n_vertices)]
+    assert validate(q, mesh.faces).folded_edges == 0
+
+
+# --------------------------------------------------------------------------- sparse, thin, grids
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_sparse_standard_torus_uniform_in_angle(seed):
+    p, a, _ = standard_torus(400, sampling="angle", seed=seed)
+    assert_good_torus(mesh_torus(p), p, a)
+
+
+@pytest.mark.parametrize("seed", (0, 1))
+def test_sparse_4d_torus_of_revolution(seed):
+    rng = np.random.default_rng(seed)
+    a, b = rng.uniform(0, 2 * np.pi, (2, 1500))
+    p = np.column_stack([(2 + np.cos(b)) * np.cos(a), (2 + np.cos(b)) * np.sin(a), np.sin(b),
+                         np.cos(b)])
+    assert_good_torus(mesh_torus(p), p, np.column_stack([a, b]))
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_thin_torus(seed):
+    # about 15 points around the thinner loop
+    p, a, _ = standard_torus(1500, R=1.0, r=0.15, sampling="area", seed=seed)
+    assert_good_torus(mesh_torus(p), p, a)
+
+
+@pytest.mark.parametrize("seed", (0, 1))
+def test_regular_stride_subsample_of_a_grid(seed):
+    # every 2.5th point of a 100 x 50 angle grid: rows of 20 points, 4x closer along them
+    rng = np.random.default_rng(seed)
+    i = np.arange(5000)
+    a = 2 * np.pi * (i // 50) / 100 + rng.uniform(0, 1)
+    b = 2 * np.pi * (i % 50) / 50
+    keep = np.unique((np.arange(2000) * 2.5).astype(int))
+    p = np.column_stack([(2 + np.cos(b)) * np.cos(a), (2 + np.cos(b)) * np.sin(a), np.sin(b)])
+    with pytest.raises(DisconnectedGraphError):
+        mesh_torus(p[keep], k=10)  # the paper's graph alone falls apart into rows
+    mesh = mesh_torus(p[keep])
+    assert_good_torus(mesh, p[keep], np.column_stack([a, b])[keep])
+    assert mesh.diagnostics["attempts"][0]["refused"] and mesh.diagnostics["k"] > 10
+
+
+# --------------------------------------------------------------------------- attempts, refusals
+
+def test_explicit_k_means_exactly_that_k():
+    p, a, _ = clifford_torus(500, seed=4)
+    mesh = mesh_torus(p, k=12)
+    assert mesh.diagnostics["k"] == 12 and len(mesh.diagnostics["attempts"]) == 1
+    assert candidates(7, fast=False) == [Attempt(7)]
+    assert {s.k for s in candidates(7, fast=True)} == {7}  # only the subsample grows
+    with pytest.raises(NotATorusError) as e:
+        mesh_torus(sphere(600), k=10)
+    assert "tried" not in str(e.value)
+
+
+def test_refusal_lists_what_was_tried():
+    with pytest.raises(NotATorusError) as e:
+        mesh_torus(sphere(600))
+    msg = str(e.value)
+    assert "sphere" in msg and "tried" in msg and "k=10" in msg and "k=14" in msg
+
+
+@pytest.mark.parametrize("seed", (0, 1))
+def test_under_sampled_thin_torus_is_refused_in_numbers(seed):
+    # r / R = 0.02 at 1000 points: about 5 points around the tube
+    p, _, _ = standard_torus(1000, R=1.0, r=0.02, sampling="area", seed=seed)
+    est = thin_loop_estimate(p)
+    assert est is not None and 3 < est.points_around < 7
+    assert 2000 < est.points_needed < 8000  # (9 / 4.6)^2 x 1000 = 3,800 expected
+    with pytest.raises(UnderSampledError) as e:
+        mesh_torus(p)
+    msg = str(e.value)
+    assert f"needs about {POINTS_AROUND_NEEDED}" in msg and "points around" in msg
+    assert "locally three-dimensional" not in msg
+
+
+def test_thin_loop_estimate_is_none_for_well_sampled_and_volume_clouds():
+    p, _, _ = standard_torus(1500, sampling="area", seed=0)
+    assert thin_loop_estimate(p) is None
+    ball = np.random.default_rng(0).normal(size=(1500, 3))
+    assert thin_loop_estimate(ball) is None
+
+
+def test_hole_likeness_tells_a_loop_from_a_hole():
+    p, a, _ = standard_torus(3000, sampling="area", seed=5)
+    e, _ = knn_graph(p, 10)
+    nbr, _, _ = neighbour_table(len(p), e)
+    # a loop around the tube (near a = 0) and a ring of points around a spot on the outside
+    near = np.flatnonzero(np.abs(np.angle(np.exp(1j * a[:, 0]))) < 0.05)
+    loop = near[np.argsort(a[near, 1])]
+    centre = np.array([3.0, 0.0, 0.0])
+    d = np.linalg.norm(p - centre, axis=1)
+    ring = np.flatnonzero((d > 0.3) & (d < 0.4))
+    ring = ring[np.argsort(np.arctan2(p[ring, 2], p[ring, 1]))]
+    assert hole_likeness(p, nbr, loop) < 0.3
+    assert hole_likeness(p, nbr, ring) > 0.8
+
+
+def test_well_spaced_subsample_and_singular_laplacian():
+    p, _, _ = standard_torus(6000, sampling="area", seed=1)
+    from scipy.spatial import cKDTree
+
+    def min_gap(idx):
+        return cKDTree(p[idx]).query(p[idx], k=2)[0][:, 1].min()
+
+    spaced = subsample(len(p), 800, seed=2, points=p)
+    assert len(np.unique(spaced)) == 800
+    assert min_gap(spaced) > 3 * min_gap(subsample(len(p), 800, seed=2))
+    # a vertex without edges made SuperLU fail with "exactly singular"
+    lap = graph_laplacian(4, np.array([[0, 1], [1, 2]]), np.ones(2))
+    f = solve_laplacian(lap, np.array([[1.0], [0.0], [-1.0], [0.0]]))
+    assert np.all(np.isfinite(f)) and f[3, 0] == 0.0
+
+
+# --------------------------------------------------------------------------- CR3BP strands
+
+@pytest.fixture(scope="module")
+def em_circle():
+    from torus_core.datasets import get_system, halo_orbit, invariant_circle, monodromy
+    from torus_core.datasets.periodic import libration_distance
+    from torus_core.datasets.qp_torus import orbit_size
+
+    system = get_system("earth-moon")
+    orbit = halo_orbit(system, 2, 0.75 * libration_distance(system.mu, 2), "S")
+    monodromy(orbit)
+    return invariant_circle(orbit, 0.1 * orbit_size(orbit))
+
+
+@pytest.fixture(scope="module")
+def em_km(em_circle):
+    from torus_core.datasets import sample_torus
+
+    out = []
+    for theta0 in (0.3, 2.0):
+        s = sample_torus(em_circle, 1500, sampling="stroboscopic", theta0=theta0, units="km")
+        out.append((s.points, s.angles))
+    return out
+
+
+@pytest.mark.parametrize("theta0", (0.0, 2.5))
+def test_cr3bp_trajectory_strands(em_circle, theta0):
+    # Earth-Moon quasi-halo at 10 % amplitude, 3,000 points along strands: refused by the
+    # paper's k = 10 graph for these phases, meshed by the automatic attempts
+    from torus_core.datasets import sample_torus
+
+    s = sample_torus(em_circle, 3000, sampling="trajectory", theta0=theta0)
+    mesh = mesh_torus(s.points)
+    assert_good_torus(mesh, s.points, s.angles)
