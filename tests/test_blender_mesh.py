@@ -261,3 +261,20 @@ def test_mesh_operator_needs_an_active_cloud(scene):
     assert {e.identifier for e in props["triangulation"].enum_items} == {'PERIODIC', 'PATCH'}
     assert {e.identifier for e in props["scaling"].enum_items} == {'NONE', 'STANDARDIZE',
                                                                    'WEIGHTS'}
+
+
+def test_km_and_km_per_s_cloud_meshes_with_the_operator_defaults(addon, tmp_path):
+    # positions in km (~10^4), velocities in km/s (~10^-3): spreads 10^7 apart. The operator's
+    # default Scaling is Auto, the core's default: the unit groups are brought together
+    import bpy
+
+    from torus_core.datasets.synthetic import flat_torus
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    points, _, columns = flat_torus(600, dim=6, scale=[1e4] * 3 + [1e-3] * 3, seed=5)
+    _import(tmp_path, points, columns, name="km")
+    assert bpy.ops.object.torus_mesh() == {'FINISHED'}
+    mesh = bpy.context.active_object.data
+    report = torus_core.validate(_columns(mesh, columns), _faces(mesh))
+    assert report.is_torus, report.summary()
+    assert report.n_vertices == 600 and report.n_faces == 1200

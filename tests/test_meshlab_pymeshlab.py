@@ -204,6 +204,22 @@ def _case_duplicates(path):
     return measures, _layer_state(ms)
 
 
+def _case_mesh_with_defaults(path):
+    import pymeshlab
+
+    import plugin_meshlab as pm
+    from torus_core import validate
+
+    ms = pymeshlab.MeshSet()
+    pm.load_highdim_cloud(ms, path)
+    measures = pm.generate_toroidal_mesh(ms)  # every option at its default
+    state = _layer_state(ms)
+    table = np.column_stack([state["attributes"][c] for c in COLUMNS6])
+    report = validate(table, state["faces"])
+    mesh = pm.current_torus_mesh(ms)
+    return measures, state, report.is_torus, mesh.diagnostics.get("scale", "")
+
+
 def _case_register(path):
     import pymeshlab
 
@@ -395,6 +411,20 @@ def test_exact_duplicate_rows_become_one_vertex(meshlab, tmp_path):
     table = np.column_stack([layer["attributes"][c] for c in COLUMNS6])
     assert np.array_equal(np.unique(table, axis=0), np.unique(points, axis=0))
     assert np.array_equal(layer["vertices"], table[:, :3])
+
+
+def test_km_and_km_per_s_cloud_meshes_with_the_filter_defaults(meshlab, tmp_path):
+    # positions in km (~10^4), velocities in km/s (~10^-3): spreads 10^7 apart; the filter's
+    # default scale="auto" scales the two unit groups, as the core's default does
+    from torus_core.datasets.synthetic import flat_torus
+
+    points, _, columns = flat_torus(600, dim=6, scale=[1e4] * 3 + [1e-3] * 3, seed=5)
+    path = tmp_path / "km.csv"
+    np.savetxt(path, points, delimiter=",", header=",".join(columns), comments="", fmt="%.17g")
+    measures, layer, is_torus, _ = meshlab(_case_mesh_with_defaults, path)
+    assert is_torus and measures["vertices_number"] == 600
+    assert layer["topology"]["genus"] == 1 and layer["topology"]["unreferenced_vertices"] == 0
+    assert measures["faces_number"] == 1200
 
 
 def test_register_makes_the_filters_meshset_methods(meshlab, cloud_csv):
