@@ -241,7 +241,9 @@ def test_well_spaced_subsample_and_singular_laplacian():
     assert min_gap(spaced) > 3 * min_gap(subsample(len(p), 800, seed=2))
     # a vertex without edges made SuperLU fail with "exactly singular"
     lap = graph_laplacian(4, np.array([[0, 1], [1, 2]]), np.ones(2))
-    f = solve_laplacian(lap, np.array([[1.0], [0.0], [-1.0], [0.0]]))
+    sol = solve_laplacian(lap, np.array([[1.0], [0.0], [-1.0], [0.0]]))
+    f = sol.values
+    assert "ridge" in sol.solver
     assert np.all(np.isfinite(f)) and f[3, 0] == 0.0
 
 
