@@ -282,6 +282,7 @@ def summarise(cells, seeds, clouds, meshes, peers):
         infos = [clouds.get((cell.name, s), {}) for s in seeds]
         ms = [i.get("points_around_thinner_loop") for i in infos if "failed" not in i]
         m = min(ms) if ms and all(v is not None for v in ms) else None
+        flagged = sorted({i["unresolvable"] for i in infos if i.get("unresolvable")})
         res = [meshes.get((cell.name, s), {"failed": "not run"}) for s in seeds]
         valid = sum(bool(r.get("valid")) for r in res)
         zero = sum(bool(r.get("valid")) and r.get("folds") == 0 for r in res)
@@ -297,7 +298,8 @@ def summarise(cells, seeds, clouds, meshes, peers):
             elif r.get("folds"):
                 reasons[f"{r['folds']} folded triangles"] += 1
         row = {"cell": cell.name, "family": cell.family, "m": m,
-               "resolvable": m is not None and m >= RESOLVABLE_POINTS_AROUND,
+               "resolvable": m is not None and m >= RESOLVABLE_POINTS_AROUND and not flagged,
+               "unresolvable_because": flagged,
                "n_seeds": len(seeds), "valid": valid, "zero_fold": zero,
                "median_seconds": statistics.median(times) if times else None,
                "reasons": dict(reasons)}
@@ -344,7 +346,7 @@ def markdown(rows, label, argv, elapsed, peers):
         sep += "---:|---:|---:|---|"
     lines += [head, sep]
     for r in rows:
-        m = "-" if r["m"] is None else f"{r['m']:.1f}" + ("" if r["resolvable"] else " (u)")
+        m = ("-" if r["m"] is None else f"{r['m']:.1f}") + ("" if r["resolvable"] else " (u)")
         why = "; ".join(f"{n}x {k}" for k, n in r["reasons"].items()) or ""
         line = (f"| {r['cell']} | {m} | {r['valid']}/{r['n_seeds']} | "
                 f"{r['zero_fold']}/{r['n_seeds']} | {_fmt_s(r['median_seconds'])} | "
@@ -355,7 +357,11 @@ def markdown(rows, label, argv, elapsed, peers):
                      f"{r.get('peer_zero_fold', 0)}/{r.get('peer_runs', 0)} | "
                      f"{_fmt_s(r.get('peer_median_seconds'))} | {pw.replace('|', '/')} |")
         lines.append(line)
-    lines += ["", "(u): unresolvable cell (m < 9): an honest refusal is the expected outcome."]
+    lines += ["", "(u): unresolvable cell (m < 9, or flagged by its generator): an honest "
+              "refusal is the expected outcome."]
+    flagged = [r for r in rows if r.get("unresolvable_because")]
+    for r in flagged:
+        lines.append(f"- {r['cell']}: {'; '.join(r['unresolvable_because'])}")
     return "\n".join(lines) + "\n"
 
 

@@ -20,7 +20,9 @@ Resolvability (the issue's "about 9 points around the thinner loop"), defined nu
 :func:`points_around_thinner_loop`: m = L_thin / sqrt(A / N), with A the surface area and L_thin
 the length of the shortest closed loop among the angle classes (1, 0), (0, 1), (1, 1), (1, -1),
 both estimated from the points and their true angles. On an n1 x n2 angle grid of a flat torus
-with equal spacings, m = min(n1, n2). A cloud is resolvable when m >= RESOLVABLE_POINTS_AROUND = 9.
+with equal spacings, m = min(n1, n2). A cloud is resolvable when m >= RESOLVABLE_POINTS_AROUND = 9
+and its generator does not flag it (``info["unresolvable"]``: a standard-map orbit classified
+near-resonant at this length lines up on a few curves instead of covering its torus).
 
 Folds are judged against the true angles by :func:`torus_core.validation.count_parameter_folds`
 (a triangle folds when its signed area in the true-angle plane, unwrapped around its first
@@ -152,8 +154,10 @@ def make_cloud(cell: GridCell, seed: int, circle=None) -> GridCloud:
         InvariantCircle` of (system, a) (default: solved here by :func:`cr3bp_circle`, 1-15 s)
     """
     p = cell.p
-    rng = np.random.default_rng([int(seed), zlib.crc32(cell.name.encode())])
     fam = cell.family
+    # the noise levels of one seed perturb the same clean torus
+    key = f"noise n={p['n']}" if fam == "noise" else cell.name
+    rng = np.random.default_rng([int(seed), zlib.crc32(key.encode())])
     info = {"cell": cell.name, "seed": int(seed)}
     if fam in ("cr3bp", "units", "stride"):
         from .qp_torus import sample_torus
@@ -189,8 +193,12 @@ def make_cloud(cell: GridCell, seed: int, circle=None) -> GridCloud:
             from .standard_map import REGULAR_AMPLITUDES, standard_map_torus
 
             pts, cols, smi = standard_map_torus(p["n"], amplitudes=REGULAR_AMPLITUDES[
-                p["amplitudes"]], transient=int(seed) * 997)
-            nu = np.asarray(smi["classification"]["frequencies"], dtype=np.float64)
+                p["amplitudes"]], transient=int(seed) * 997, require_regular=False)
+            verdict = smi["classification"]
+            nu = np.asarray(verdict["frequencies"], dtype=np.float64)
+            if verdict["kind"] != "regular":
+                # e.g. near-resonant at this length: the points line up on a few curves
+                info["unresolvable"] = f"standard-map classifier: {verdict['message']}"
             # a regular orbit is the rotation n -> n nu on its torus: these are its angles (up
             # to a constant shift and a lattice change of basis, which fold counts ignore)
             ang = np.mod(TWO_PI * np.outer(np.arange(p["n"]), nu), TWO_PI)

@@ -1,0 +1,89 @@
+"""The robustness grid (torus_core.datasets.robustness): its cells, clouds, true angles and the
+resolvability criterion (points around the thinner loop)."""
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from torus_core.datasets import robustness
+from torus_core.datasets.synthetic import flat_torus
+
+
+def _cell(name):
+    return {c.name: c for c in robustness.robustness_grid("full")}[name]
+
+
+def test_grid_covers_the_issue_dimensions():
+    cells = robustness.robustness_grid("full")
+    names = {c.name for c in cells}
+    assert len(names) == len(cells)
+    cr = [c.p for c in cells if c.family == "cr3bp"]
+    assert {(p["system"], p["a"], p["sampling"], p["n"]) for p in cr} == {
+        (s, a, m, n) for s in ("earth-moon", "saturn-enceladus")
+        for a in (0.02, 0.03, 0.05, 0.1, 0.2, 0.3) for m in ("trajectory", "stroboscopic")
+        for n in (2000, 5000, 10000)}
+    assert {c.p["sigma"] for c in cells if c.family == "noise"} == {0.0, 0.1, 0.2, 0.3}
+    assert {c.p["rho"] for c in cells if c.family == "thin"} >= {1.0, 0.02}
+    sparse = {(c.p["shape"], c.p["n"]) for c in cells if c.family == "sparse"}
+    assert sparse >= {("standard", 400), ("revolution4d", 1500), ("standard-map", 500)}
+    assert {"units", "duplicates", "column", "stride"} <= {c.family for c in cells}
+    quick = robustness.robustness_grid("quick")
+    assert 0 < len(quick) < len(cells) and {c.family for c in quick} == {c.family for c in cells}
+
+
+def test_points_around_the_thinner_loop_on_an_angle_grid():
+    # 60 x 30 grid of a flat torus with radii 1 and 1/2: equal spacings 2 pi / 60 = pi / 30,
+    # so 30 points fit around the thinner loop
+    a, b = np.meshgrid(np.arange(60) * 2 * np.pi / 60, np.arange(30) * 2 * np.pi / 30,
+                       indexing="ij")
+    ang = np.column_stack([a.ravel(), b.ravel()])
+    pts = np.column_stack([np.cos(ang[:, 0]), np.sin(ang[:, 0]),
+                           0.5 * np.cos(ang[:, 1]), 0.5 * np.sin(ang[:, 1])])
+    assert robustness.points_around_thinner_loop(pts, ang) == pytest.approx(30, rel=0.01)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("rho", [0.5, 0.05, 0.02])
+def test_points_around_the_thinner_loop_of_thin_random_tori(rho, seed):
+    # flat torus with radii 1 and rho, uniform: m = 2 pi rho / sqrt(4 pi^2 rho / N) = sqrt(N rho)
+    pts, ang, _ = flat_torus(2000, dim=4, radii=[1.0, rho], seed=seed)
+    m = robustness.points_around_thinner_loop(pts, ang)
+    assert m == pytest.approx(np.sqrt(2000 * rho), rel=0.03)
+    assert (m >= robustness.RESOLVABLE_POINTS_AROUND) == (rho > 0.04)
+
+
+def test_noise_cells_keep_the_clean_angles():
+    clean = robustness.make_cloud(_cell("noise sigma=0.0 n=2000"), 1)
+    noisy = robustness.make_cloud(_cell("noise sigma=0.3 n=2000"), 1)
+    # same seed and size: the same clean torus under both
+    r = np.hypot(np.hypot(clean.points[:, 0], clean.points[:, 1]) - 2.0, clean.points[:, 2])
+    assert np.allclose(r, 1.0)
+    sigma = noisy.info["noise_sigma"]
+    spacing = np.median(cKDTree(clean.points).query(clean.points, 2)[0][:, 1])
+    assert sigma == pytest.approx(0.3 * spacing, rel=1e-12)
+    a, b = noisy.angles.T
+    ideal = np.column_stack([(2 + np.cos(b)) * np.cos(a), (2 + np.cos(b)) * np.sin(a), np.sin(b)])
+    dev = noisy.points - ideal
+    assert np.std(dev) == pytest.approx(sigma, rel=0.05)
+
+
+def test_duplicate_and_column_cells():
+    one = robustness.make_cloud(_cell("duplicates kind=one-row-1e-12 n=1500"), 0)
+    assert one.points.shape == (1501, 3)
+    d = np.linalg.norm(one.points[-1] - one.points[:-1], axis=1)
+    assert d.min() == pytest.approx(np.sqrt(3) * 1e-12, rel=1e-3)
+    assert np.array_equal(one.angles[-1], one.angles[np.argmin(d)])
+    col = robustness.make_cloud(_cell("column n=1500"), 0)
+    assert col.points.shape == (1500, 4) and np.ptp(col.points[:, 3]) < 1e-7
+
+
+def test_standard_map_angles_are_torus_coordinates():
+    """The frequency angles n nu are coordinates of the orbit's torus: points that are close in
+    angle are close in space (wrong frequencies would scramble this)."""
+    cloud = robustness.make_cloud(_cell("sparse shape=standard-map amplitudes=0 n=500"), 0)
+    x, th = cloud.points, cloud.angles
+    near_in_space = cKDTree(x).query(x, 2)[0][:, 1]
+    j = cKDTree(th, boxsize=2 * np.pi + 1e-9).query(th, 2)[1][:, 1]
+    near_in_angle = np.linalg.norm(x[j] - x, axis=1)
+    assert np.median(near_in_angle) < 3 * np.median(near_in_space)
+    shuffled = np.random.default_rng(0).permutation(len(x))
+    assert np.median(np.linalg.norm(x[shuffled] - x, axis=1)) > 10 * np.median(near_in_angle)
