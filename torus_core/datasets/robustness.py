@@ -231,31 +231,48 @@ def make_cloud(cell: GridCell, seed: int, circle=None) -> GridCloud:
 
 # --------------------------------------------------------------------------- judging
 
+def _jacobians(x, th, centre, idx):
+    """(M, 2, D) least-squares dx/dtheta at the points ``centre`` (M,) from their neighbours
+    ``idx`` (M, k):
+    rows of the fit dx ~ J dth + quadratic terms (without them the curvature of the long
+    direction leaks into the short one's derivative on thin tori); ``ok`` (N,) False where the
+    neighbours are too few lines of a grid for the quadratic fit."""
+    n, k = idx.shape
+    pairs = np.column_stack([np.repeat(centre, k), idx.ravel()])
+    dth = TWO_PI * wrapped_differences(th / TWO_PI, pairs).reshape(n, k, 2)
+    dx = x[idx] - x[centre][:, None, :]  # (M, k, D)
+    quad = np.concatenate([dth, dth[..., :1] ** 2, dth[..., :1] * dth[..., 1:],
+                           dth[..., 1:] ** 2], axis=-1)  # (N, k, 5)
+    ok = np.linalg.cond(np.einsum("nka,nkb->nab", quad, quad)) < 1e12
+    jt = np.zeros((n, 2, x.shape[1]))
+    if ok.any():
+        jt[ok] = (np.linalg.pinv(quad[ok]) @ dx[ok])[:, :2]
+    if (~ok).any():
+        jt[~ok] = np.linalg.pinv(dth[~ok]) @ dx[~ok]
+    return jt, ok
+
+
 def points_around_thinner_loop(points, angles, k=16) -> float:
     """m = L_thin / sqrt(A / N): about how many sample spacings fit around the thinner loop.
 
     points : (N, D), angles : (N, 2) true angles. At every point the Jacobian dx/dtheta is
     fitted (least squares, with quadratic terms) on its k nearest neighbours in the periodic
-    angle square; the angle area each point stands for is ~ its k-th neighbour distance squared (normalised to (2 pi)^2 in
-    total), so non-uniform samplings are weighted correctly. Then A = sum w |J^T J|^(1/2) and
-    the loop of class c has length sum w |J c| / (2 pi); L_thin is the shortest of the classes
-    (1, 0), (0, 1), (1, 1), (1, -1).
+    angle square (in space where those lie on too few grid lines; a linear fit where both
+    do); the angle area each point stands for is ~ its k-th angle-neighbour distance squared
+    (normalised to (2 pi)^2 in total), so non-uniform samplings are weighted correctly. Then
+    A = sum w |J^T J|^(1/2) and the loop of class c has length sum w |J c| / (2 pi); L_thin is
+    the shortest of the classes (1, 0), (0, 1), (1, 1), (1, -1).
     """
     x = np.asarray(points, dtype=np.float64)
     th = np.mod(np.asarray(angles, dtype=np.float64), TWO_PI)
     n = len(x)
-    tree = cKDTree(th, boxsize=TWO_PI * (1 + 1e-12))
-    dist, idx = tree.query(th, k + 1)
-    pairs = np.column_stack([np.repeat(np.arange(n), k), idx[:, 1:].ravel()])
-    dth = TWO_PI * wrapped_differences(th / TWO_PI, pairs).reshape(n, k, 2)
-    dx = x[idx[:, 1:]] - x[:, None, :]  # (N, k, D)
-    # dx ~ J dth + quadratic terms, per point (least squares): without the quadratic terms the
-    # curvature of the long direction leaks into the short one's derivative on thin tori
-    design = np.concatenate([dth, dth[..., :1] ** 2, dth[..., :1] * dth[..., 1:],
-                             dth[..., 1:] ** 2], axis=-1)  # (N, k, 5)
-    g = np.einsum("nka,nkb->nab", design, design)
-    rhs = np.einsum("nka,nkd->nad", design, dx)
-    jt = np.linalg.solve(g, rhs)[:, :2]  # (N, 2, D): rows d x / d theta_a
+    dist, idx = cKDTree(th, boxsize=TWO_PI * (1 + 1e-12)).query(th, k + 1)
+    jt, ok = _jacobians(x, th, np.arange(n), idx[:, 1:])
+    if not ok.all():
+        bad = np.flatnonzero(~ok)
+        near = cKDTree(x).query(x[bad], k + 1)[1][:, 1:]
+        jt_space, ok_space = _jacobians(x, th, bad, near)
+        jt[bad] = np.where(ok_space[:, None, None], jt_space, jt[bad])
     w = dist[:, -1] ** 2
     w = w * (TWO_PI ** 2 / w.sum())
     gram = np.einsum("nad,nbd->nab", jt, jt)
