@@ -311,7 +311,8 @@ def summarise(cells, seeds, clouds, meshes, peers):
             row["peer_zero_fold"] = sum(bool(p.get("valid")) and p.get("folds") == 0 for p in pr)
             pt = [p["seconds"] for p in pr if "seconds" in p and "failed" not in p]
             row["peer_median_seconds"] = statistics.median(pt) if pt else None
-            pw = Counter(p.get("invalid_because") or p.get("failed") or "folds" for p in pr
+            pw = Counter(p.get("invalid_because") or p.get("failed")
+                         or f"{p['folds']} folded triangles" for p in pr
                          if not (p.get("valid") and p.get("folds") == 0))
             row["peer_reasons"] = dict(pw)
         rows.append(row)
@@ -322,12 +323,12 @@ def _fmt_s(v):
     return "-" if v is None else (f"{v:.1f}" if v < 100 else f"{v:.0f}")
 
 
-def markdown(rows, label, argv, elapsed, peers):
+def markdown(rows, label, argv, elapsed, peers, code):
     res = [r for r in rows if r["resolvable"]]
     ok = [r for r in res if r["zero_fold"] == r["n_seeds"]]
     clouds = sum(r["n_seeds"] for r in rows)
     lines = [f"## Robustness grid: {label}", "",
-             f"`python benchmarks/robustness.py {' '.join(argv)}` -- code {code_version()}, "
+             f"`python benchmarks/robustness.py {' '.join(argv)}` -- code {code}, "
              f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, {elapsed / 60:.0f} min. "
              "Default settings (`mesh_torus(points)`). *valid*: closed, manifold, oriented, "
              "connected genus-1 mesh using every input point; *0-fold*: valid and no triangle "
@@ -362,6 +363,30 @@ def markdown(rows, label, argv, elapsed, peers):
     flagged = [r for r in rows if r.get("unresolvable_because")]
     for r in flagged:
         lines.append(f"- {r['cell']}: {'; '.join(r['unresolvable_because'])}")
+    return "\n".join(lines) + "\n"
+
+
+def comparison(cache, before, after):
+    """Markdown table: per cell of both runs, valid / 0-fold counts and median times."""
+    runs = []
+    for label in (before, after):
+        path = Path(cache) / f"results-{label}.json"
+        if not path.exists():
+            return f"(no results for '{label}' in {cache} to compare)\n"
+        runs.append({r["cell"]: r for r in json.loads(path.read_text())["rows"]})
+    a, b = runs
+    lines = [f"Before ({before}) / after ({after}), cells of both runs:", "",
+             "| cell | m | valid | 0-fold | median s | time ratio |", "|---|---:|---:|---:|---:|---:|"]
+    for name, rb in b.items():
+        ra = a.get(name)
+        if ra is None:
+            continue
+        ta, tb = ra["median_seconds"], rb["median_seconds"]
+        ratio = f"{tb / ta:.2f}" if ta and tb else "-"
+        m = "-" if rb["m"] is None else f"{rb['m']:.1f}" + ("" if rb["resolvable"] else " (u)")
+        lines.append(f"| {name} | {m} | {ra['valid']}/{ra['n_seeds']} -> {rb['valid']}/"
+                     f"{rb['n_seeds']} | {ra['zero_fold']}/{ra['n_seeds']} -> {rb['zero_fold']}/"
+                     f"{rb['n_seeds']} | {_fmt_s(ta)} -> {_fmt_s(tb)} | {ratio} |")
     return "\n".join(lines) + "\n"
 
 
@@ -404,6 +429,11 @@ def main(argv=None):
                     help="folder for generated clouds and peer results (not committed)")
     ap.add_argument("--label", default="latest", help="RESULTS.md section name")
     ap.add_argument("--no-write", action="store_true", help="print the table only")
+    ap.add_argument("--rerender", action="store_true",
+                    help="rebuild the table of --label from its saved results (and the peer "
+                         "cache) without running anything")
+    ap.add_argument("--compare", metavar="LABEL",
+                    help="add a before/after table against the results of an earlier --label")
     args = ap.parse_args(argv)
     level = args.level or "quick"
     sys.path.insert(0, str(ROOT))
@@ -413,6 +443,11 @@ def main(argv=None):
     seeds = list(range(args.seeds or (2 if level == "quick" else 3)))
     cache = Path(args.cache)
     t0 = time.perf_counter()
+    if args.rerender:
+        saved = json.loads((cache / f"results-{args.label}.json").read_text())
+        return render(args, cache, saved["argv"], saved["elapsed"],
+                      {(c, s): v for c, s, v in saved["clouds"]},
+                      {(c, s): v for c, s, v in saved["meshes"]}, saved.get("code"))
 
     need = sorted({(c.p["system"], c.p["a"]) for c in cells if "system" in c.p})
     circles = run_all([(k, ["circle", cache, *k], 1800) for k in need
@@ -434,35 +469,50 @@ def main(argv=None):
     meshes = run_all([(k, ["mesh", cache, *k], args.timeout) for k in have], args.jobs, "mesh")
     for k in set(clouds) - set(have):
         meshes[k] = {"failed": f"cloud not generated: {clouds[k]['failed']}"}
+    elapsed = time.perf_counter() - t0
+    return render(args, cache, argv, elapsed, clouds, meshes, code_version())
+
+
+def _peer_path(cache, key, time_limit):
+    return Path(cache) / "peers" / (_cloud_path(cache, *key).stem + f"_t{time_limit:g}.json")
+
+
+def render(args, cache, argv, elapsed, clouds, meshes, code):
+    """Run (or read from the cache) the peers, summarise, save and write the table."""
+    from torus_core.datasets.robustness import robustness_grid
+
+    level = args.level or "quick"
+    names = {k[0] for k in meshes}
+    cells = [c for c in robustness_grid("full") if c.name in names]
+    seeds = sorted({k[1] for k in meshes})
     peers = None
     if args.peers:
-        peers = {}
-        todo = []
+        peers, todo = {}, []
         for c in cells:
             for s in seeds[:args.peer_seeds]:
                 key = (c.name, s)
-                path = cache / "peers" / (_cloud_path(cache, c.name, s).stem
-                                          + f"_t{args.peer_time_limit:g}.json")
+                path = _peer_path(cache, key, args.peer_time_limit)
                 if path.exists():
                     peers[key] = json.loads(path.read_text())
-                elif key in have:
+                elif "failed" not in clouds.get(key, {"failed": "no cloud"}) \
+                        and not args.rerender:
                     todo.append((key, ["peer", cache, c.name, s, args.peer_time_limit],
                                  args.peer_time_limit * 3 + 120))
         fresh = run_all(todo, args.jobs, "gudhi")
         for key, r in fresh.items():
-            path = cache / "peers" / (_cloud_path(cache, *key).stem
-                                      + f"_t{args.peer_time_limit:g}.json")
+            path = _peer_path(cache, key, args.peer_time_limit)
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(json.dumps(r))
         peers.update(fresh)
     rows = summarise(cells, seeds, clouds, meshes, peers)
-    elapsed = time.perf_counter() - t0
-    raw = {"argv": argv, "code": code_version(), "rows": rows,
-           "meshes": {f"{k[0]} seed {k[1]}": v for k, v in meshes.items()},
-           "clouds": {f"{k[0]} seed {k[1]}": v for k, v in clouds.items()}}
+    raw = {"argv": argv, "code": code, "elapsed": elapsed, "level": level, "rows": rows,
+           "meshes": [[k[0], k[1], v] for k, v in meshes.items()],
+           "clouds": [[k[0], k[1], v] for k, v in clouds.items()]}
     cache.mkdir(parents=True, exist_ok=True)
     (cache / f"results-{args.label}.json").write_text(json.dumps(raw, indent=1, default=str))
-    text = markdown(rows, args.label, argv, elapsed, peers is not None)
+    text = markdown(rows, args.label, argv, elapsed, peers is not None, code)
+    if args.compare:
+        text += "\n" + comparison(cache, args.compare, args.label)
     print(text)
     if not args.no_write:
         write_section(text, args.label)
