@@ -323,13 +323,13 @@ def _fmt_s(v):
     return "-" if v is None else (f"{v:.1f}" if v < 100 else f"{v:.0f}")
 
 
-def markdown(rows, label, argv, elapsed, peers, code):
+def markdown(rows, label, argv, elapsed, peers, code, when):
     res = [r for r in rows if r["resolvable"]]
     ok = [r for r in res if r["zero_fold"] == r["n_seeds"]]
     clouds = sum(r["n_seeds"] for r in rows)
     lines = [f"## Robustness grid: {label}", "",
              f"`python benchmarks/robustness.py {' '.join(argv)}` -- code {code}, "
-             f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, {elapsed / 60:.0f} min. "
+             f"{when}, {elapsed / 60:.0f} min. "
              "Default settings (`mesh_torus(points)`). *valid*: closed, manifold, oriented, "
              "connected genus-1 mesh using every input point; *0-fold*: valid and no triangle "
              "folded against the true angles; *m*: points around the thinner loop (smallest "
@@ -447,7 +447,8 @@ def main(argv=None):
         saved = json.loads((cache / f"results-{args.label}.json").read_text())
         return render(args, cache, saved["argv"], saved["elapsed"],
                       {(c, s): v for c, s, v in saved["clouds"]},
-                      {(c, s): v for c, s, v in saved["meshes"]}, saved.get("code"))
+                      {(c, s): v for c, s, v in saved["meshes"]}, saved.get("code"),
+                      saved.get("when"))
 
     need = sorted({(c.p["system"], c.p["a"]) for c in cells if "system" in c.p})
     circles = run_all([(k, ["circle", cache, *k], 1800) for k in need
@@ -470,14 +471,15 @@ def main(argv=None):
     for k in set(clouds) - set(have):
         meshes[k] = {"failed": f"cloud not generated: {clouds[k]['failed']}"}
     elapsed = time.perf_counter() - t0
-    return render(args, cache, argv, elapsed, clouds, meshes, code_version())
+    return render(args, cache, argv, elapsed, clouds, meshes, code_version(),
+                  time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()))
 
 
 def _peer_path(cache, key, time_limit):
     return Path(cache) / "peers" / (_cloud_path(cache, *key).stem + f"_t{time_limit:g}.json")
 
 
-def render(args, cache, argv, elapsed, clouds, meshes, code):
+def render(args, cache, argv, elapsed, clouds, meshes, code, when):
     """Run (or read from the cache) the peers, summarise, save and write the table."""
     from torus_core.datasets.robustness import robustness_grid
 
@@ -505,12 +507,13 @@ def render(args, cache, argv, elapsed, clouds, meshes, code):
             path.write_text(json.dumps(r))
         peers.update(fresh)
     rows = summarise(cells, seeds, clouds, meshes, peers)
-    raw = {"argv": argv, "code": code, "elapsed": elapsed, "level": level, "rows": rows,
+    raw = {"argv": argv, "code": code, "elapsed": elapsed, "level": level, "when": when,
+           "rows": rows,
            "meshes": [[k[0], k[1], v] for k, v in meshes.items()],
            "clouds": [[k[0], k[1], v] for k, v in clouds.items()]}
     cache.mkdir(parents=True, exist_ok=True)
     (cache / f"results-{args.label}.json").write_text(json.dumps(raw, indent=1, default=str))
-    text = markdown(rows, args.label, argv, elapsed, peers is not None, code)
+    text = markdown(rows, args.label, argv, elapsed, peers is not None, code, when)
     if args.compare:
         text += "\n" + comparison(cache, args.compare, args.label)
     print(text)

@@ -21,8 +21,7 @@ Resolvability (the issue's "about 9 points around the thinner loop"), defined nu
 the length of the shortest closed loop among the angle classes (1, 0), (0, 1), (1, 1), (1, -1),
 both estimated from the points and their true angles. On an n1 x n2 angle grid of a flat torus
 with equal spacings, m = min(n1, n2). A cloud is resolvable when m >= RESOLVABLE_POINTS_AROUND = 9
-and its generator does not flag it (``info["unresolvable"]``: a standard-map orbit classified
-near-resonant at this length lines up on a few curves instead of covering its torus).
+and its generator does not flag it (``info["unresolvable"]``, a reason; none does so far).
 
 Folds are judged against the true angles by :func:`torus_core.validation.count_parameter_folds`
 (a triangle folds when its signed area in the true-angle plane, unwrapped around its first
@@ -196,9 +195,10 @@ def make_cloud(cell: GridCell, seed: int, circle=None) -> GridCloud:
                 p["amplitudes"]], transient=int(seed) * 997, require_regular=False)
             verdict = smi["classification"]
             nu = np.asarray(verdict["frequencies"], dtype=np.float64)
-            if verdict["kind"] != "regular":
-                # e.g. near-resonant at this length: the points line up on a few curves
-                info["unresolvable"] = f"standard-map classifier: {verdict['message']}"
+            # at 500 points the classifier's resonance test (the resonant angle turns < 4
+            # times) is conservative: it calls both regular tori "near-resonant" while the
+            # points still cover their torus (m ~ 15); recorded, not used as a verdict
+            info["classification"] = verdict["message"]
             # a regular orbit is the rotation n -> n nu on its torus: these are its angles (up
             # to a constant shift and a lattice change of basis, which fold counts ignore)
             ang = np.mod(TWO_PI * np.outer(np.arange(p["n"]), nu), TWO_PI)
