@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..coarse import wrapped_differences
+from ..parameterization import wrapped_differences
 from ..errors import InputError
 
 __all__ = ["GridCell", "GridCloud", "robustness_grid", "make_cloud", "cr3bp_circle",
