@@ -259,8 +259,9 @@ def test_mesh_operator_needs_an_active_cloud(scene):
     assert {'REGISTER', 'UNDO'} <= set(rna.bl_options)
     props = bpy.ops.object.torus_mesh.get_rna_type().properties
     assert {e.identifier for e in props["triangulation"].enum_items} == {'PERIODIC', 'PATCH'}
-    assert {e.identifier for e in props["scaling"].enum_items} == {'NONE', 'STANDARDIZE',
+    assert {e.identifier for e in props["scaling"].enum_items} == {'AUTO', 'NONE', 'STANDARDIZE',
                                                                    'WEIGHTS'}
+    assert props["scaling"].default == 'AUTO'  # the core's default
 
 
 def test_km_and_km_per_s_cloud_meshes_with_the_operator_defaults(addon, tmp_path):

@@ -175,8 +175,8 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
         raise InputError(f"k = {k} neighbours is not usable for {n} points; use 3 <= k < N "
                          "(typical: 8 to 14)")
     mode = cycles if cycles != "auto" else ("exact" if n <= EXACT_MAX_POINTS else "fast")
-    if progress and np.any(factors != 1.0):  # say what the scaling chose when it scaled
-        progress(f"scale {scale_note}", 0.0)
+    if progress and scale_note.startswith("auto") and np.any(factors != 1.0):
+        progress(f"scale {scale_note}", 0.0)  # what the automatic scaling chose, when it scaled
     tried = []
 
     def attempt(setting):
