@@ -132,7 +132,8 @@ class LaplacianSolution:
     """Result of :func:`solve_laplacian`.
 
     values : (n, k) float64 solution with ``values[0] == 0``
-    solver : "pardiso" or "superlu", the solver that produced ``values``
+    solver : "pardiso" or "superlu" (or "superlu with a ridge ..." for a disconnected graph),
+        the solver that produced ``values``
     pardiso_error : why PARDISO was tried and failed (then ``solver`` is "superlu"), else None
     """
 
@@ -177,6 +178,7 @@ def solve_laplacian(lap, rhs) -> LaplacianSolution:
             if np.isfinite(f).all():
                 return LaplacianSolution(f, "pardiso")
             error = "non-finite solution"
+    name = "superlu"
     try:
         f[1:] = spd_lu(a).solve(rhs[1:])
     except RuntimeError:
@@ -185,7 +187,8 @@ def solve_laplacian(lap, rhs) -> LaplacianSolution:
         # validation that follows refuses such a mesh with a message, instead of this error
         ridge = 1e-10 * max(float(np.abs(a.diagonal()).mean()), 1e-300)
         f[1:] = spd_lu(a + ridge * sp.identity(n - 1, format="csr")).solve(rhs[1:])
-    return LaplacianSolution(f, "superlu", error)
+        name = "superlu with a ridge (singular: disconnected graph)"
+    return LaplacianSolution(f, name, error)
 
 
 def spd_lu(a):
