@@ -2,23 +2,21 @@
 ``torus-mesh`` entry point (same options, same one-line errors and exit status 2)."""
 from __future__ import annotations
 
-import argparse
 import sys
 
-from torus_core.errors import TorusMeshError
+from torus_core.cli import ArgumentParser, run_command
 
 from .cli import register
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m plugin_meshlab")
+def _parser():
+    parser = ArgumentParser(prog="python -m plugin_meshlab")
     register(parser.add_subparsers(dest="command", metavar="COMMAND", required=True))
-    args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except TorusMeshError as e:
-        print(f"torus-mesh: error: {e}", file=sys.stderr)
-        return 2
+    return parser
+
+
+def main(argv=None) -> int:
+    return run_command(_parser, argv)
 
 
 if __name__ == "__main__":

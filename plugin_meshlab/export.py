@@ -18,15 +18,14 @@ MeshLab reads, float) and as ``u v`` (double, ignored by MeshLab, read by
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
-from torus_core.errors import FileFormatError, InputError
+from torus_core.errors import InputError
+from torus_core.io import OutputSet, write_bytes
 from torus_core.projection import face_sides, parse_projection, project
 from torus_core.result import TorusMesh
 
@@ -49,27 +48,6 @@ class MeshLabExport:
     scripts: list = field(default_factory=list)  # [(labels, Path), ...], first = <stem>.mlx
     channels: dict = field(default_factory=dict)  # column -> PLY channel
     attributes: dict = field(default_factory=dict)  # column -> MeshLab attribute name
-
-
-def _write_atomic(path: Path, data: bytes, protect=()):
-    """Write through a temporary file in the same folder, so a failure leaves no partial file;
-    refuse to overwrite any of the ``protect`` paths (the input)."""
-    path = Path(path)
-    for q in protect:
-        if q is not None and Path(q).exists() and path.exists() and os.path.samefile(q, path):
-            raise InputError(f"refusing to overwrite the input file {q}; choose another output")
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise FileFormatError(f"{folder}: output folder does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=path.suffix, dir=str(folder))
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def select_columns(mesh: TorusMesh, columns=None) -> tuple[np.ndarray, list[str]]:
@@ -144,7 +122,7 @@ def write_meshlab_ply(path, mesh: TorusMesh, columns=None, protect=()) -> dict:
     face["rgba"][:, 3] = 255
     face["side"] = side
     data = ("\n".join(header) + "\n").encode("ascii") + vert.tobytes() + face.tobytes()
-    _write_atomic(Path(path), data, protect)
+    write_bytes(Path(path), data, protect)
     return dict(zip(names, channels))
 
 
@@ -187,10 +165,12 @@ def export_meshlab(mesh: TorusMesh, path, projections: Sequence = (None,), colum
             tag = "_".join(attrs[j] for j in parse_projection(spec, names))
         target = path.with_suffix(".mlx") if i == 0 else path.with_name(f"{path.stem}.{tag}.mlx")
         jobs.append((labels, target, xml))
-    # the scripts are built (and every spec checked) before anything is written
-    mapping = write_meshlab_ply(path, mesh, names, protect)
-    out = MeshLabExport(ply=path, channels=mapping, attributes=dict(zip(names, attrs)))
-    for labels, target, xml in jobs:
-        _write_atomic(target, xml.encode("utf-8"), protect)
-        out.scripts.append((labels, target))
+    # the scripts are built (and every spec and path checked) before anything is written;
+    # the PLY and the scripts are renamed into place together (all or none)
+    with OutputSet([path] + [target for _, target, _ in jobs], inputs=protect):
+        mapping = write_meshlab_ply(path, mesh, names, protect)
+        out = MeshLabExport(ply=path, channels=mapping, attributes=dict(zip(names, attrs)))
+        for labels, target, xml in jobs:
+            write_bytes(target, xml.encode("utf-8"), protect)
+            out.scripts.append((labels, target))
     return out

@@ -41,8 +41,10 @@ def test_read_points_formats_agree(tmp_path):
 
 
 @pytest.mark.parametrize("content,match", [
-    ("x,y,z\n1,2,3\n4,5\n", "data row 3: 2 values where the header has 3"),
-    ("x,y,z\n1,2,3\n4,five,6\n", "data row 3, column 2: 'five' is not a number"),
+    ("x,y,z\n1,2,3\n4,5\n", r"data row 2 \(file line 3\): 2 values where the header has 3"),
+    ("x,y,z\n1,2,3\n4,five,6\n", r"data row 2 \(file line 3\), column 2: 'five' is not a number"),
+    ("# comment\nx,y,z\n\n1,2,3\n4,5\n", r"data row 2 \(file line 5\): 2 values"),
+    ("1,2,3\n4,5\n", r"data row 2 \(file line 2\): 2 values where the first row has 3"),
     ("", "no data rows"),
     ("x,y,z\n", "header but no data rows"),
 ])

@@ -16,22 +16,36 @@ read_points, read_mesh, write_mesh (torus_core.io)
 __version__ = "0.1.0"
 
 from .errors import (DisconnectedGraphError, FileFormatError, InputError, NonManifoldError,
-                     NonOrientableError, NotATorusError, ParameterizationFoldError,
+                     NonOrientableError, NotATorusError, OutputError, ParameterizationFoldError,
                      TorusMeshError)
-from .io import read_mesh, read_points, write_mesh
-from .orientation import orient_faces
-from .projection import face_sides, project
-from .result import TorusMesh
-from .validation import ValidationReport, validate
 
-try:  # the pipeline module lands with the meshing stages
-    from .pipeline import DEFAULT_K, mesh_torus
-except ImportError:  # pragma: no cover
-    pass
+# The rest is imported on first use (PEP 562), so ``torus-mesh`` starts its error guard before
+# numpy and scipy load (Ctrl-C during start-up is then one line, not a traceback).
+_LAZY = {
+    "read_mesh": "io", "read_points": "io", "write_mesh": "io", "orient_faces": "orientation",
+    "face_sides": "projection", "project": "projection", "TorusMesh": "result",
+    "ValidationReport": "validation", "validate": "validation", "DEFAULT_K": "pipeline",
+    "mesh_torus": "pipeline",
+}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __all__ = [
     "mesh_torus", "DEFAULT_K", "TorusMesh", "validate", "ValidationReport", "orient_faces",
     "project", "face_sides", "read_points", "read_mesh", "write_mesh", "TorusMeshError",
-    "InputError", "FileFormatError", "DisconnectedGraphError", "NotATorusError",
+    "InputError", "FileFormatError", "OutputError", "DisconnectedGraphError", "NotATorusError",
     "ParameterizationFoldError", "NonOrientableError", "NonManifoldError",
 ]

@@ -1,8 +1,11 @@
 """Exception types of torus-mesh.
 
 Every error a user can cause (bad input, a cloud that is not a torus, a parameterization that
-folds) is raised as a subclass of :class:`TorusMeshError` with a message that names the problem
-and gives a hint. The CLI and the plugins print ``str(error)`` as one line.
+folds, an output that cannot be written) is raised as a subclass of :class:`TorusMeshError` with
+a message that names the problem and gives a hint. The CLI and the plugins print ``str(error)``
+as one line. :class:`InputError` and its subclass :class:`FileFormatError` are also
+``ValueError`` subclasses, so ``except ValueError`` written against older versions still works.
+:class:`Terminated` is not an error but how SIGTERM reaches the code (see ``docs/errors.md``).
 """
 
 
@@ -16,6 +19,11 @@ class InputError(TorusMeshError, ValueError):
 
 class FileFormatError(InputError):
     """A file could not be read or does not hold what was expected."""
+
+
+class OutputError(TorusMeshError):
+    """An output file cannot be written: its folder is missing or read-only, the path is a folder,
+    the disk is full, ... Raised before the work starts whenever the problem is visible then."""
 
 
 class DisconnectedGraphError(TorusMeshError):
@@ -36,3 +44,8 @@ class NonOrientableError(TorusMeshError):
 
 class NonManifoldError(TorusMeshError):
     """A triangle mesh has an edge shared by more than two faces."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread like Ctrl-C raises KeyboardInterrupt, so the same
+    clean-up (temporary files removed, previous outputs untouched) runs for both."""

@@ -476,7 +476,7 @@ def render_mesh_figure(mesh: TorusMesh, path, projection="0,1,2", view=DEFAULT_V
     written atomically and never over one of the ``protect`` paths (the input mesh).
     See :func:`mesh_figure` for the parameters. Returns the path written.
     """
-    from .io import _AtomicWriter
+    from .io import AtomicWriter
 
     out = Path(path)
     suffix = out.suffix.lower()
@@ -492,6 +492,6 @@ def render_mesh_figure(mesh: TorusMesh, path, projection="0,1,2", view=DEFAULT_V
                          "Producer": None}}[suffix]
     with matplotlib.rc_context({"svg.hashsalt": "torus-mesh", "svg.fonttype": "path",
                                 "pdf.compression": 6}):
-        with _AtomicWriter(out, protect) as fh:
+        with AtomicWriter(out, protect) as fh:
             fig.savefig(fh, format=suffix[1:], dpi=dpi, metadata=metadata)
     return out

@@ -16,9 +16,11 @@ from scipy.spatial import cKDTree
 from ._chunks import for_row_chunks
 from .errors import DisconnectedGraphError, InputError
 
-__all__ = ["MIN_POINTS", "check_points", "merge_duplicates", "scale_points", "knn_graph",
+__all__ = ["MIN_POINTS", "MAX_COORDINATE", "check_points", "merge_duplicates", "scale_points", "knn_graph",
            "graph_components", "neighbour_table", "tangent_planes"]
 
+#: Largest coordinate magnitude accepted (and 1 / it the smallest extent of the cloud).
+MAX_COORDINATE = 1e150
 #: Fewest points a cloud may have; below this a kNN graph cannot resolve a surface with two loops.
 MIN_POINTS = 50
 
@@ -28,22 +30,41 @@ def check_points(points, columns=None) -> tuple[np.ndarray, list[str]]:
 
     Returns (points as float64 C-contiguous, columns). Raises InputError naming the problem.
     """
+    if np.iscomplexobj(points):
+        raise InputError("points must be real numbers, not complex; store real and imaginary "
+                         "parts as separate coordinates")
     try:
         p = np.asarray(points, dtype=np.float64)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InputError("points must be a numeric (N, D) array") from None
     if p.ndim != 2:
         raise InputError(f"points must be a 2D array (N points x D coordinates), got shape {p.shape}")
     n, d = p.shape
     if d < 3:
-        raise InputError(f"points have D = {d} coordinates; torus-mesh needs D >= 3 (a 2-torus "
-                         "cannot be sampled in fewer dimensions). Did the file lose columns?")
+        raise InputError(f"points have D = {d} coordinates; torus-mesh needs at least 3 "
+                         "coordinates (D >= 3: a 2-torus cannot be sampled in fewer dimensions). "
+                         "Did the file lose columns?")
     bad = ~np.isfinite(p)
     if bad.any():
         r, c = np.argwhere(bad)[0]
         name = columns[c] if columns is not None and c < len(columns) else f"column {c}"
         raise InputError(f"{int(bad.any(axis=1).sum())} point(s) have NaN or infinite values "
                          f"(first: row {r}, {name} = {p[r, c]}); remove or fix those rows")
+    if n:
+        # distances are compared squared: beyond 1e150 the squares overflow float64, below
+        # 1e-150 they underflow to zero, and the mesh would fail for a misleading reason
+        big = np.abs(p)
+        r, c = np.unravel_index(np.argmax(big), big.shape)
+        if big[r, c] > MAX_COORDINATE:
+            name = columns[c] if columns is not None and c < len(columns) else f"column {c}"
+            raise InputError(f"coordinates as large as {p[r, c]:.3g} (row {r}, {name}): above "
+                             f"{MAX_COORDINATE:.0e} squared distances overflow float64; "
+                             "rescale the data (e.g. other units)")
+        extent = float((p.max(axis=0) - p.min(axis=0)).max())
+        if 0 < extent < 1 / MAX_COORDINATE:
+            raise InputError(f"the cloud spans only {extent:.3g} in every coordinate: below "
+                             f"{1 / MAX_COORDINATE:.0e} squared distances underflow to zero; "
+                             "rescale the data (e.g. other units)")
     if n < MIN_POINTS:
         raise InputError(f"only {n} points; torus-mesh needs at least {MIN_POINTS} (a few hundred "
                          "or more for a good mesh)")

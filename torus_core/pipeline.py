@@ -34,12 +34,14 @@ from .triangulation import (Adjacency, _orientation, ambient_delaunay_flips,
                             planar_delaunay_flips, retriangulate_around)
 from .validation import _folded_across, validate
 
-__all__ = ["DEFAULT_K", "TRIANGULATIONS", "CYCLE_MODES", "EXACT_MAX_POINTS", "mesh_torus"]
+__all__ = ["DEFAULT_K", "MAX_K", "TRIANGULATIONS", "CYCLE_MODES", "EXACT_MAX_POINTS", "mesh_torus"]
 
 #: Default number of nearest neighbours (see README, "Choosing k").
 DEFAULT_K = 10
 TRIANGULATIONS = ("periodic", "patch")
 CYCLE_MODES = ("auto", "exact", "fast")
+#: Largest k accepted: the cycle stage grows like k^2 (1,500 points: 2 s at k = 10, 17 s at 40).
+MAX_K = 40
 #: ``cycles="auto"`` uses the exact minimum cycle basis up to this many points.
 EXACT_MAX_POINTS = 5000
 #: At most this many rounds of "harmonic map on the current mesh, re-triangulate, repair folds"
@@ -105,6 +107,12 @@ def mesh_torus(points, *, k=None, scale="none", columns=None, triangulation="per
     k = DEFAULT_K if k is None else k
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
         raise InputError(f"k must be an integer number of neighbours, not {k!r}")
+    if k > MAX_K:
+        raise InputError(f"k = {k} is above {MAX_K}: the exact cycle basis costs about k^2 "
+                         f"(k = 40 already takes ~8x the time of k = 10); k = 10 to 20 suits "
+                         f"most clouds, denser sampling helps more than a larger k")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError(f"seed must be a non-negative integer, not {seed!r}")
     if triangulation not in TRIANGULATIONS:
         raise InputError(f"triangulation must be one of {', '.join(TRIANGULATIONS)}, not "
                          f"{triangulation!r}")

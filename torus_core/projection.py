@@ -42,6 +42,9 @@ def parse_projection(spec, columns: Sequence[str]) -> list[int] | str:
             out.append(cols.index(it))
         else:
             raise InputError(f"unknown coordinate {it!r} in projection; available: {', '.join(cols)}")
+    if len(set(out)) < 3:  # the picture would be flat, silently
+        raise InputError(f"the projection {','.join(map(str, items))} names coordinate "
+                         f"{cols[max(out, key=out.count)]!r} twice; choose three different ones")
     return out
 
 

@@ -128,12 +128,12 @@ def write_viewer_html(mesh: TorusMesh, path, projection="0,1,2", view=DEFAULT_VI
     Returns the path written. The file is written atomically; it opens from disk with no
     network and handles 10^5 triangles (about 3 MB per 10^5 triangles in 4D).
     """
-    from .io import _AtomicWriter
+    from .io import AtomicWriter
 
     out = Path(path)
     if out.suffix.lower() not in VIEWER_SUFFIXES:
         raise InputError(f"{out}: the viewer is an HTML page; name it with .html")
     text = viewer_html(mesh, projection=projection, view=view, title=title, dataset=dataset)
-    with _AtomicWriter(out, protect) as fh:
+    with AtomicWriter(out, protect) as fh:
         fh.write(text.encode("utf-8"))
     return out

@@ -94,28 +94,30 @@ def _length(text, system, what):
         raise InputError(f"{what} must be a number, optionally with 'km', got {text!r}") from None
 
 
-def _json_default(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, complex):
-        return [o.real, o.imag]
-    if isinstance(o, np.bool_):
-        return bool(o)
-    raise TypeError(f"not JSON serializable: {type(o).__name__}")
+def _with_outputs(run):
+    """Run a generator with its outputs (OUT and OUT.json, and whatever else it writes) checked
+    before the work and renamed into place together at the end (all or none)."""
+    def checked(args):
+        from ..io import OutputSet
+
+        out = getattr(args, "output", None)
+        paths = [out, out + ".json"] if out and run is not _run_libration else [out]
+        with OutputSet(paths, inputs=[getattr(args, "catalogue", None)]):
+            return run(args)
+
+    return checked
 
 
 def _write(args, points, columns, metadata, extras=None, angles=None):
     """Write points (+ extras) to args.output (.csv/.tsv/.npz) and OUT.json with metadata."""
-    from ..io import write_points
+    from ..io import json_default, write_bytes, write_points
 
     out = Path(args.output)
     suffix = out.suffix.lower()
     if suffix not in (".csv", ".tsv", ".txt", ".npz"):
         raise InputError(f"{out}: write .csv, .tsv or .npz, not {suffix or 'no suffix'!r}")
     extras = extras or {}
-    meta_text = json.dumps(metadata, default=_json_default, indent=1)
+    meta_text = json.dumps(metadata, default=json_default, indent=1)
     if suffix == ".npz":
         arrays = {k: np.asarray(v) for k, v in extras.items()}
         if angles is not None:
@@ -129,7 +131,7 @@ def _write(args, points, columns, metadata, extras=None, angles=None):
             cols += [{"time": "t"}.get(k, k) for k in extras]
         write_points(out, pts, cols)
     meta_path = out.with_name(out.name + ".json")
-    meta_path.write_text(meta_text + "\n")
+    write_bytes(meta_path, (meta_text + "\n").encode())
     return out, meta_path
 
 
@@ -286,7 +288,9 @@ def _run_libration(args):
                       for i in range(5)}}
     text = json.dumps(doc, indent=1)
     if args.output:
-        Path(args.output).write_text(text + "\n")
+        from ..io import write_bytes
+
+        write_bytes(args.output, (text + "\n").encode())
         print(f"wrote {args.output}", file=sys.stderr)
     else:
         print(text)
@@ -361,7 +365,7 @@ def register(subparsers):
     s.add_argument("--scale", metavar="W1,...,WD", help="per-column scale factors")
     s.add_argument("--seed", type=int, default=0, help="random seed")
     _add_output(s)
-    s.set_defaults(func=_run_synthetic)
+    s.set_defaults(func=_with_outputs(_run_synthetic))
 
     m = sub.add_parser("standard-map", help="4D coupled standard-map torus (q1 q2 p1 p2)",
                        formatter_class=fmt,
@@ -384,7 +388,7 @@ def register(subparsers):
     m.add_argument("--allow-irregular", action="store_true",
                    help="write the orbit even when it is chaotic or near-resonant")
     _add_output(m)
-    m.set_defaults(func=_run_standard_map)
+    m.set_defaults(func=_with_outputs(_run_standard_map))
 
     c = sub.add_parser("cr3bp", help="6D quasi-periodic CR3BP torus (x y z vx vy vz)",
                        formatter_class=fmt,
@@ -420,7 +424,7 @@ def register(subparsers):
                    help="CSV: append the Jacobi constant and time columns (jacobi, t)")
     g.add_argument("--progress", action="store_true", help="report progress on stderr")
     _add_output(c)
-    c.set_defaults(func=_run_cr3bp)
+    c.set_defaults(func=_with_outputs(_run_cr3bp))
 
     d = sub.add_parser("default", help="the demo cloud: Saturn-Enceladus southern L2 halo torus",
                        formatter_class=fmt,
@@ -436,7 +440,7 @@ def register(subparsers):
     d.add_argument("--extra-columns", action="store_true",
                    help="CSV: append the Jacobi constant and time columns (jacobi, t)")
     _add_output(d)
-    d.set_defaults(func=_run_default)
+    d.set_defaults(func=_with_outputs(_run_default))
 
     o = sub.add_parser("orbit", help="a periodic orbit sampled over one period",
                        formatter_class=fmt,
@@ -450,12 +454,12 @@ def register(subparsers):
     o.add_argument("--extra-columns", action="store_true",
                    help="CSV: append the Jacobi constant and time columns (jacobi, t)")
     _add_output(o)
-    o.set_defaults(func=_run_orbit)
+    o.set_defaults(func=_with_outputs(_run_orbit))
 
     lib = sub.add_parser("libration", help="L1..L5 positions and Jacobi constants (JSON)",
                          formatter_class=fmt)
     lib.add_argument("--system", default="earth-moon",
                      help="preset name or mass parameter mu")
     _add_output(lib, required=False)
-    lib.set_defaults(func=_run_libration)
+    lib.set_defaults(func=_with_outputs(_run_libration))
     return p

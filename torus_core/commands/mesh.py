@@ -93,27 +93,34 @@ def _report(mesh, inputs: dict, outputs: list[str]) -> dict:
             "diagnostics": mesh.diagnostics}
 
 
-def _write_json(path, data, protect=()):
-    from ..io import _AtomicWriter, _json_default
+def _check_columns(columns, args, output):
+    """What would fail only after the meshing, checked before it: at least 3 coordinates, the
+    projection, PLY property names that stay distinct."""
+    from ..io import ply_property_names
+    from ..projection import parse_projection
 
-    with _AtomicWriter(path, protect) as fh:
-        fh.write(json.dumps(data, indent=2, default=_json_default).encode())
+    if len(columns) < 3:
+        raise InputError(f"{args.input}: {len(columns)} coordinate column(s) "
+                         f"({', '.join(columns)}); torus-mesh needs at least 3 coordinates")
+    parse_projection(args.project, columns)
+    if output.suffix.lower() == ".ply":
+        ply_property_names(columns)
 
 
 def cmd_mesh(args):
-    from ..io import MESH_SUFFIXES, read_points, write_mesh
-    from ..projection import parse_projection
+    from ..io import MESH_SUFFIXES, OutputSet, read_points, write_json, write_mesh
 
     out = Path(args.output)
     if out.suffix.lower() not in MESH_SUFFIXES:
         raise InputError(f"{out}: output must end in .ply, .obj or .npz")
-    points, columns = read_points(args.input, delimiter=args.delimiter, header=args.header)
-    parse_projection(args.project, columns)  # fail before the long work, not after
-    mesh = _run_pipeline(points, columns, args)
-    write_mesh(out, mesh, projection=args.project, ascii=args.ascii, protect=[args.input])
-    if args.report:
-        _write_json(args.report, _report(mesh, {"path": str(args.input)}, [str(out)]),
-                    protect=[args.input])
+    with OutputSet([out, args.report], inputs=[args.input]):  # all checked before the work
+        points, columns = read_points(args.input, delimiter=args.delimiter, header=args.header)
+        _check_columns(columns, args, out)
+        mesh = _run_pipeline(points, columns, args)
+        write_mesh(out, mesh, projection=args.project, ascii=args.ascii, protect=[args.input])
+        if args.report:
+            write_json(args.report, _report(mesh, {"path": str(args.input)}, [str(out)]),
+                       protect=[args.input])
     if not args.quiet:
         d = mesh.diagnostics
         print(f"{out}: {mesh.n_vertices} vertices, {len(mesh.faces)} faces, genus 1, "
@@ -135,23 +142,48 @@ def cmd_check(args):
 
 
 def cmd_demo(args):
-    from ..io import write_mesh
+    from ..io import OutputSet, write_json, write_mesh
 
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    points, columns, meta = default_cloud(args.n)
-    mesh = _run_pipeline(points, columns, args)
-    files = [out / "torus.ply", out / "torus.npz"]
-    write_mesh(files[0], mesh, projection=args.project)
-    write_mesh(files[1], mesh)
-    files += _demo_pictures(mesh, out, args.project, meta.get("name", "built-in torus"),
-                            quiet=args.quiet)
-    report = _report(mesh, meta, [str(f) for f in files] + [str(out / "report.json")])
-    _write_json(out / "report.json", report)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: is a file; --out names the folder to write the demo into")
+    created = _make_folder(out)
+    try:
+        pictures = _demo_picture_paths(out, quiet=args.quiet)
+        files = [out / "torus.ply", out / "torus.npz"] + pictures
+        report_path = out / "report.json"
+        with OutputSet(files + [report_path]):  # all checked before the work
+            points, columns, meta = default_cloud(args.n)
+            mesh = _run_pipeline(points, columns, args)
+            write_mesh(files[0], mesh, projection=args.project)
+            write_mesh(files[1], mesh)
+            if pictures:
+                _demo_pictures(mesh, out, args.project, meta.get("name", "built-in torus"))
+            report = _report(mesh, meta, [str(f) for f in files] + [str(report_path)])
+            write_json(report_path, report)
+    except BaseException:
+        for folder in created:  # leave no empty folder behind a failed demo
+            try:
+                folder.rmdir()
+            except OSError:
+                pass
+        raise
     if not args.quiet:
-        print(f"wrote {', '.join(str(f) for f in files)} and {out / 'report.json'}",
-              file=sys.stderr)
+        print(f"wrote {', '.join(str(f) for f in files)} and {report_path}", file=sys.stderr)
     return 0
+
+
+def _make_folder(out: Path) -> list[Path]:
+    """Create ``out`` and missing parents; returns the folders created, innermost first."""
+    from ..errors import OutputError
+    from ..io import os_error_message
+
+    missing = [f for f in [out, *out.parents] if not f.exists()]
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputError(os_error_message(e, out, "create the folder")) from None
+    return missing
 
 
 def default_cloud(n=None):
@@ -170,30 +202,27 @@ def default_cloud(n=None):
     return pts, cols, {"dataset": "flat_torus", "n": n, "dim": 6, "seed": 0}
 
 
-def _demo_pictures(mesh, out, projection, dataset, quiet):
-    """PNG figures and the HTML viewer next to the PLY, when matplotlib is installed."""
+def _demo_picture_paths(out: Path, quiet: bool) -> list[Path]:
+    """The PNG figures and the HTML viewer the demo writes: none without matplotlib."""
     import importlib.util
 
-    try:
-        from .. import figures, viewer
-    except ImportError:
-        return []
     if importlib.util.find_spec("matplotlib") is None:
         if not quiet:
             print("torus-mesh: pictures skipped: matplotlib is not installed "
                   "(pip install 'torus-mesh[render]')", file=sys.stderr)
         return []
-    written = []
+    return [out / "torus-mesh.png", out / "torus-cycles.png", out / "torus-viewer.html"]
+
+
+def _demo_pictures(mesh, out, projection, dataset):
+    """Write the files :func:`_demo_picture_paths` lists."""
+    from .. import figures, viewer
+
     for style in ("mesh", "cycles"):
-        path = out / f"torus-{style}.png"
-        figures.render_mesh_figure(mesh, path, projection=projection, style=style,
-                                   dataset=dataset, size=(1200, 900))
-        written.append(path)
-    path = out / "torus-viewer.html"
-    viewer.write_viewer_html(mesh, path, dataset=dataset,
+        figures.render_mesh_figure(mesh, out / f"torus-{style}.png", projection=projection,
+                                   style=style, dataset=dataset, size=(1200, 900))
+    viewer.write_viewer_html(mesh, out / "torus-viewer.html", dataset=dataset,
                              projection="0,1,2" if projection == "pca" else projection)
-    written.append(path)
-    return written
 
 
 def register(sub):

@@ -6,6 +6,9 @@ from pathlib import Path
 
 from ..errors import InputError
 
+#: Largest picture side in pixels (matplotlib refuses pictures above 2^16 pixels a side).
+MAX_PIXELS = 10000
+
 
 def _size(text: str) -> tuple[int, int]:
     try:
@@ -13,6 +16,9 @@ def _size(text: str) -> tuple[int, int]:
     except ValueError:
         raise argparse.ArgumentTypeError(f"size is WIDTHxHEIGHT in pixels, e.g. 1200x900, "
                                          f"not {text!r}") from None
+    if not (0 < w <= MAX_PIXELS and 0 < h <= MAX_PIXELS):
+        raise argparse.ArgumentTypeError(f"size {text!r}: width and height must be 1 to "
+                                         f"{MAX_PIXELS} pixels")
     return w, h
 
 
@@ -79,28 +85,32 @@ def _dataset(args, mesh, src: Path) -> str:
 
 def run_render(args) -> int:
     from ..figures import render_mesh_figure
+    from ..io import OutputSet
 
     src = Path(args.mesh)
     out = Path(args.output) if args.output else src.with_name(f"{src.stem}-{args.style}.png")
-    if args.dpi <= 0:
-        raise InputError(f"--dpi must be positive, got {args.dpi}")
-    mesh = _read(src)
-    render_mesh_figure(mesh, out, projection=args.project, view=args.view, style=args.style,
-                       title=args.title, dataset=_dataset(args, mesh, src), size=args.size,
-                       dpi=args.dpi,
-                       legend=not args.no_legend, aspect=args.aspect, edges=args.edges,
-                       points=args.points, protect=(src,))
+    if not 0 < args.dpi <= 2400:
+        raise InputError(f"--dpi must be 1 to 2400, got {args.dpi}")
+    with OutputSet([out], inputs=[src]):  # checked before the mesh is read
+        mesh = _read(src)
+        render_mesh_figure(mesh, out, projection=args.project, view=args.view, style=args.style,
+                           title=args.title, dataset=_dataset(args, mesh, src), size=args.size,
+                           dpi=args.dpi,
+                           legend=not args.no_legend, aspect=args.aspect, edges=args.edges,
+                           points=args.points, protect=(src,))
     print(f"wrote {out}")
     return 0
 
 
 def run_view(args) -> int:
+    from ..io import OutputSet
     from ..viewer import write_viewer_html
 
     src = Path(args.mesh)
     out = Path(args.output) if args.output else src.with_suffix(".html")
-    mesh = _read(src)
-    write_viewer_html(mesh, out, projection=args.project, view=args.view, title=args.title,
-                      dataset=_dataset(args, mesh, src), protect=(src,))
+    with OutputSet([out], inputs=[src]):
+        mesh = _read(src)
+        write_viewer_html(mesh, out, projection=args.project, view=args.view, title=args.title,
+                          dataset=_dataset(args, mesh, src), protect=(src,))
     print(f"wrote {out}")
     return 0
