@@ -106,7 +106,7 @@ def _read_text(path: Path, delimiter, header) -> tuple[np.ndarray, list[str]]:
         for i, toks in enumerate(rows):
             for j, t in enumerate(toks):
                 if not _is_number(t):
-                    raise FileFormatError(f"{where(i)}, column {j + 1}: {t!r} is not a number "
+                    raise FileFormatError(f"{where(i)}, column {j + 1}: {t[:40]!r} is not a number "
                                           "(is the header or delimiter right?)") from None
         raise FileFormatError(f"{path}: the values are not all numbers") from None
     return arr, columns or default_columns(arr.shape[1])
@@ -204,14 +204,14 @@ TEMP_PREFIX = ".tmp-"
 
 _OS_HINTS = {
     errno.ENOSPC: "the disk is full; free some space or write elsewhere",
-    errno.EDQUOT: "the disk quota is exhausted; free some space or write elsewhere",
-    errno.EROFS: "the file system is read-only; write to another folder",
-    errno.EACCES: "permission denied; check the folder's permissions or write elsewhere",
-    errno.EPERM: "operation not permitted; check the folder's permissions or write elsewhere",
-    errno.EISDIR: "that is a folder; name a file",
+    errno.EDQUOT: "the disk quota is used up; free some space or write elsewhere",
+    errno.EROFS: "write to another folder",
+    errno.EACCES: "check the permissions or write elsewhere",
+    errno.EPERM: "check the permissions or write elsewhere",
+    errno.EISDIR: "name a file, not a folder",
     errno.ENOTDIR: "a part of the path is a file, not a folder",
-    errno.ENOENT: "no such file or folder",
-    errno.ENAMETOOLONG: "the file name is too long",
+    errno.ENOENT: "check the path",
+    errno.ENAMETOOLONG: "choose a shorter name",
 }
 
 
@@ -263,7 +263,7 @@ def check_output_paths(paths, inputs=()) -> list[Path]:
             os.close(fd)
             os.unlink(probe)
         except OSError as e:
-            raise OutputError(os_error_message(e, folder, "write in")) from None
+            raise OutputError(os_error_message(e, folder, "create files in")) from None
     return outs
 
 
@@ -869,8 +869,9 @@ def _checked_mesh(p, vertices, faces, uv, columns, toroidal=None, poloidal=None,
     v = v.astype(np.float64)
     bad = ~np.isfinite(v).all(axis=1)
     if bad.any():
-        raise damaged(f"{int(bad.sum())} vertices have NaN or infinite coordinates (first: vertex "
-                      f"{int(np.argmax(bad))})")
+        count = int(bad.sum())
+        raise damaged(f"{count} {'vertex has' if count == 1 else 'vertices have'} NaN or infinite "
+                      f"coordinates (first: vertex {int(np.argmax(bad))})")
 
     def indices(a, name, width=None, allow_empty=True):
         a = np.asarray(a)

@@ -94,6 +94,32 @@ def _length(text, system, what):
         raise InputError(f"{what} must be a number, optionally with 'km', got {text!r}") from None
 
 
+def _count(text):
+    """argparse type of --n: a positive whole number."""
+    import argparse
+
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number of points, not {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"the number of points must be at least 1, not {n}")
+    return n
+
+
+def _non_negative(text):
+    """argparse type of --noise: a number >= 0."""
+    import argparse
+
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, not {text!r}") from None
+    if not x >= 0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more, not {text}")
+    return x
+
+
 def _with_outputs(run):
     """Run a generator with its outputs (OUT and OUT.json, and whatever else it writes) checked
     before the work and renamed into place together at the end (all or none)."""
@@ -354,13 +380,13 @@ def register(subparsers):
                                    "array 'angles' or OUT.angles.csv).")
     s.add_argument("--shape", choices=["standard", "clifford", "flat"], default="standard",
                    help="standard: torus of revolution in R^3; clifford: in R^4; flat: in R^D")
-    s.add_argument("--n", type=int, default=1000, help="number of points")
+    s.add_argument("--n", type=_count, default=1000, help="number of points")
     s.add_argument("--dim", type=int, default=6, help="flat torus dimension D (even, >= 4)")
     s.add_argument("--R", type=float, default=2.0, help="standard torus: major radius")
     s.add_argument("--r", type=float, default=1.0, help="standard torus: minor radius")
     s.add_argument("--sampling", choices=["angle", "area"], default="angle",
                    help="standard torus: uniform in the angles or in surface area")
-    s.add_argument("--noise", type=float, default=0.0,
+    s.add_argument("--noise", type=_non_negative, default=0.0,
                    help="Gaussian noise standard deviation, in coordinate units")
     s.add_argument("--scale", metavar="W1,...,WD", help="per-column scale factors")
     s.add_argument("--seed", type=int, default=0, help="random seed")
@@ -373,7 +399,7 @@ def register(subparsers):
                                    "p_i' = p_i + K_i/(2 pi) sin(2 pi q_i) + xi/(2 pi) "
                                    "sin(2 pi (q1 + q2)), q_i' = q_i + p_i' (mod 1). "
                                    "Coordinates are dimensionless (units of the period 1).")
-    m.add_argument("--n", type=int, default=2000, help="number of points (iterations)")
+    m.add_argument("--n", type=_count, default=2000, help="number of points (iterations)")
     m.add_argument("--K1", type=float, default=-2.25, help="kick strength K1")
     m.add_argument("--K2", type=float, default=-3.0, help="kick strength K2")
     m.add_argument("--xi", type=float, default=1.0, help="coupling xi")
@@ -409,7 +435,7 @@ def register(subparsers):
                         "solved for) or the stroboscopic time T")
     g.add_argument("--nodes", type=int, default=25, help="invariant-circle nodes (odd)")
     g = c.add_argument_group("sampling")
-    g.add_argument("--n", type=int, default=3000, help="number of points (approximate)")
+    g.add_argument("--n", type=_count, default=3000, help="number of points (approximate)")
     g.add_argument("--sampling", choices=["trajectory", "stroboscopic"], default="trajectory",
                    help="uniform time steps along one trajectory, or the invariant circle at "
                         "many stroboscopic phases")
@@ -430,7 +456,7 @@ def register(subparsers):
                        formatter_class=fmt,
                        description="The built-in Saturn-Enceladus quasi-periodic torus (6D), "
                                    "from the shipped invariant-circle seed.")
-    d.add_argument("--n", type=int, default=3000, help="number of points (approximate)")
+    d.add_argument("--n", type=_count, default=3000, help="number of points (approximate)")
     d.add_argument("--sampling", choices=["trajectory", "stroboscopic"], default="trajectory",
                    help="trajectory arcs or stroboscopic circles")
     d.add_argument("--units", choices=["nondimensional", "km"], default="nondimensional",
@@ -448,7 +474,7 @@ def register(subparsers):
                                    "prints the period, closure error and stability index and "
                                    "stores the monodromy eigenvalues in the metadata.")
     _add_orbit_options(o, family=True)
-    o.add_argument("--n", type=int, default=500, help="samples over one period")
+    o.add_argument("--n", type=_count, default=500, help="samples over one period")
     o.add_argument("--units", choices=["nondimensional", "km"], default="nondimensional",
                    help="nondimensional, or km, km/s and s")
     o.add_argument("--extra-columns", action="store_true",
