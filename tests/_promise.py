@@ -47,7 +47,8 @@ def snapshot(folder) -> dict:
             if p.is_dir():
                 state[rel + "/"] = "dir"
             else:
-                data = p.read_bytes()
+                with open(p, "rb") as fh:  # not Path.read_bytes: a test may patch that
+                    data = fh.read()
                 state[rel] = (len(data), hashlib.sha256(data).hexdigest(), p.stat().st_mtime_ns)
     return state
 

@@ -30,12 +30,15 @@ def check_points(points, columns=None) -> tuple[np.ndarray, list[str]]:
 
     Returns (points as float64 C-contiguous, columns). Raises InputError naming the problem.
     """
-    if np.iscomplexobj(points):
-        raise InputError("points must be real numbers, not complex; store real and imaginary "
-                         "parts as separate coordinates")
     try:
-        p = np.asarray(points, dtype=np.float64)
-    except (TypeError, ValueError, OverflowError):
+        raw = np.asarray(points)
+        if np.iscomplexobj(raw):
+            raise InputError("points must be real numbers, not complex; store real and imaginary "
+                             "parts as separate coordinates")
+        p = np.asarray(raw, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError) as e:
+        if isinstance(e, InputError):
+            raise
         raise InputError("points must be a numeric (N, D) array") from None
     if p.ndim != 2:
         raise InputError(f"points must be a 2D array (N points x D coordinates), got shape {p.shape}")
