@@ -375,7 +375,7 @@ def test_bad_input_raises_the_core_errors(meshlab, tmp_path):
     (load, load_type, load_msg, _), (s_step, s_type, s_msg, _), (f_step, f_type, f_msg, _) = \
         meshlab(_case_bad_input, bad, sphere, few)
     assert load_type == "FileFormatError"
-    assert "data row 3, column 2: 'oops' is not a number" in load_msg
+    assert "data row 2 (file line 3), column 2: 'oops' is not a number" in load_msg
     assert s_type in ("NotATorusError", "DisconnectedGraphError"), (s_type, s_msg)
     assert f_type == "InputError", (f_type, f_msg)
     for msg in (load_msg, s_msg, f_msg):

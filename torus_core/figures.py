@@ -23,6 +23,7 @@ from .result import TorusMesh
 __all__ = [
     "render_mesh_figure", "mesh_figure", "parse_view", "view_direction", "box_coordinates",
     "visible_sides", "unique_edges", "STYLES", "IMAGE_SUFFIXES", "DEFAULT_VIEW", "PALETTE",
+    "check_picture_path",
 ]
 
 STYLES = ("mesh", "cycles")
@@ -466,6 +467,16 @@ def mesh_figure(mesh: TorusMesh, projection="0,1,2", view=DEFAULT_VIEW, style="m
     return fig
 
 
+def check_picture_path(path) -> Path:
+    """``path`` as a Path if its extension is a picture format, else InputError."""
+    out = Path(path)
+    suffix = out.suffix.lower()
+    if suffix not in IMAGE_SUFFIXES:
+        raise InputError(f"{out}: cannot write a picture as {suffix or 'no extension'!r}; "
+                         f"use {', '.join(IMAGE_SUFFIXES)}")
+    return out
+
+
 def render_mesh_figure(mesh: TorusMesh, path, projection="0,1,2", view=DEFAULT_VIEW, style="mesh",
                        title=None, dataset=None, size=(1000, 750), dpi=100, legend=True,
                        aspect="auto", edges="auto", points="auto", protect=()) -> Path:
@@ -478,11 +489,8 @@ def render_mesh_figure(mesh: TorusMesh, path, projection="0,1,2", view=DEFAULT_V
     """
     from .io import AtomicWriter
 
-    out = Path(path)
+    out = check_picture_path(path)
     suffix = out.suffix.lower()
-    if suffix not in IMAGE_SUFFIXES:
-        raise InputError(f"{out}: cannot write a picture as {suffix or 'no extension'!r}; "
-                         f"use {', '.join(IMAGE_SUFFIXES)}")
     matplotlib, _ = _require_matplotlib()
     fig = mesh_figure(mesh, projection=projection, view=view, style=style, title=title,
                       dataset=dataset, size=size, dpi=dpi, legend=legend, aspect=aspect,

@@ -23,7 +23,7 @@ from .figures import DEFAULT_VIEW, PALETTE, parse_view
 from .projection import parse_projection
 from .result import TorusMesh
 
-__all__ = ["viewer_html", "write_viewer_html", "viewer_payload", "VIEWER_SUFFIXES"]
+__all__ = ["viewer_html", "write_viewer_html", "check_viewer_path", "viewer_payload", "VIEWER_SUFFIXES"]
 
 VIEWER_SUFFIXES = (".html", ".htm")
 
@@ -112,6 +112,14 @@ def viewer_html(mesh: TorusMesh, projection="0,1,2", view=DEFAULT_VIEW, title=No
     return before + data + head + script + tail
 
 
+def check_viewer_path(path) -> Path:
+    """``path`` as a Path if it names an HTML file, else InputError."""
+    out = Path(path)
+    if out.suffix.lower() not in VIEWER_SUFFIXES:
+        raise InputError(f"{out}: the viewer is an HTML page; name it with .html")
+    return out
+
+
 def write_viewer_html(mesh: TorusMesh, path, projection="0,1,2", view=DEFAULT_VIEW, title=None,
                       dataset=None, protect=()) -> Path:
     """Write the interactive viewer of ``mesh`` to ``path`` (.html).
@@ -130,9 +138,7 @@ def write_viewer_html(mesh: TorusMesh, path, projection="0,1,2", view=DEFAULT_VI
     """
     from .io import AtomicWriter
 
-    out = Path(path)
-    if out.suffix.lower() not in VIEWER_SUFFIXES:
-        raise InputError(f"{out}: the viewer is an HTML page; name it with .html")
+    out = check_viewer_path(path)
     text = viewer_html(mesh, projection=projection, view=view, title=title, dataset=dataset)
     with AtomicWriter(out, protect) as fh:
         fh.write(text.encode("utf-8"))

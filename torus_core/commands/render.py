@@ -84,13 +84,14 @@ def _dataset(args, mesh, src: Path) -> str:
 
 
 def run_render(args) -> int:
-    from ..figures import render_mesh_figure
+    from ..figures import check_picture_path, render_mesh_figure
     from ..io import OutputSet
 
     src = Path(args.mesh)
     out = Path(args.output) if args.output else src.with_name(f"{src.stem}-{args.style}.png")
     if not 0 < args.dpi <= 2400:
         raise InputError(f"--dpi must be 1 to 2400, got {args.dpi}")
+    check_picture_path(out)
     with OutputSet([out], inputs=[src]):  # checked before the mesh is read
         mesh = _read(src)
         render_mesh_figure(mesh, out, projection=args.project, view=args.view, style=args.style,
@@ -104,10 +105,11 @@ def run_render(args) -> int:
 
 def run_view(args) -> int:
     from ..io import OutputSet
-    from ..viewer import write_viewer_html
+    from ..viewer import check_viewer_path, write_viewer_html
 
     src = Path(args.mesh)
     out = Path(args.output) if args.output else src.with_suffix(".html")
+    check_viewer_path(out)
     with OutputSet([out], inputs=[src]):
         mesh = _read(src)
         write_viewer_html(mesh, out, projection=args.project, view=args.view, title=args.title,
