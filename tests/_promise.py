@@ -13,6 +13,25 @@ from pathlib import Path
 from torus_core.cli import main
 from torus_core.io import TEMP_PREFIX
 
+#: What a test leaves in an output path to prove a failed run did not touch it.
+PREVIOUS = b"previous output, must survive\n"
+
+
+def write_inputs(folder, n=400):
+    """in.csv (a Clifford torus of n points), mesh.npz and mesh.ply of it in ``folder``.
+    Returns (points, columns, mesh)."""
+    from torus_core import mesh_torus
+    from torus_core.io import write_mesh, write_points
+
+    from _clouds import cloud
+
+    p, _, c, _ = cloud("clifford", n)
+    write_points(Path(folder) / "in.csv", p, c)
+    mesh = mesh_torus(p, columns=c)
+    write_mesh(Path(folder) / "mesh.npz", mesh)
+    write_mesh(Path(folder) / "mesh.ply", mesh)
+    return p, c, mesh
+
 
 class Run:
     def __init__(self, rc, out, err):

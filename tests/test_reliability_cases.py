@@ -8,27 +8,21 @@ import re
 import numpy as np
 import pytest
 
-from torus_core import (FileFormatError, InputError, NotATorusError, TorusMeshError, mesh_torus,
+from torus_core import (InputError, NotATorusError, TorusMeshError, mesh_torus,
                         read_mesh, validate)
 from torus_core.io import (AtomicWriter, OutputSet, json_default, read_ply, write_mesh,
                            write_points)
 from torus_core.pipeline import MAX_K
 
 from _clouds import cloud
-from _promise import assert_error_promise, assert_one_error_line, run_cli, snapshot, temp_files
-
-PREVIOUS = b"previous output\n"
+from _promise import (PREVIOUS, assert_error_promise, run_cli, snapshot, temp_files,
+                      write_inputs)
 
 
 @pytest.fixture(scope="module")
 def base(tmp_path_factory):
     d = tmp_path_factory.mktemp("cases")
-    p, _, c, _ = cloud("clifford", 400)
-    write_points(d / "in.csv", p, c)
-    mesh = mesh_torus(p, columns=c)
-    write_mesh(d / "mesh.npz", mesh)
-    write_mesh(d / "mesh.ply", mesh)
-    return d, p, c, mesh
+    return (d, *write_inputs(d))
 
 
 @pytest.fixture

@@ -14,26 +14,20 @@ import textwrap
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from torus_core import mesh_torus
-from torus_core.io import write_mesh, write_points
+from torus_core.io import write_points
 
 from _clouds import cloud
-from _promise import assert_error_promise, run_cli, snapshot, temp_files
+from _promise import PREVIOUS, assert_error_promise, run_cli, snapshot, temp_files, write_inputs
 
 ROOT = Path(__file__).resolve().parents[1]
-PREVIOUS = b"previous output, must survive\n"
 
 
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
     d = tmp_path_factory.mktemp("faults")
-    p, _, c, _ = cloud("clifford", 400)
-    write_points(d / "in.csv", p, c)
-    mesh = mesh_torus(p, columns=c)
-    write_mesh(d / "mesh.npz", mesh)
+    write_inputs(d)
     big, _, cb, _ = cloud("clifford", 1500)  # a few seconds of work: time to interrupt it
     write_points(d / "big.csv", big, cb)
     return d

@@ -8,16 +8,14 @@ the same) or, for input that is still legitimate, a valid result (a closed genus
 ``check`` accepts, a picture, a viewer page). Cases marked "either" may go both ways (a flipped
 digit is still a number); the others must go the stated way.
 """
-import json
 import shutil
-import zlib
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from torus_core import mesh_torus, read_mesh, validate
-from torus_core.io import read_points, write_mesh, write_points
+from torus_core.io import write_mesh, write_points
 
 from _clouds import cloud
 from _promise import assert_error_promise, run_cli, snapshot, temp_files
