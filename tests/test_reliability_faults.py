@@ -90,7 +90,7 @@ def test_read_only_file_system(files, tmpfs, command):
     subprocess.run(["mount", "-o", "remount,ro", str(d)], check=True)
     before = snapshot(d)
     run = run_cli(_commands(files, d)[command])
-    assert_error_promise(run, before, d, match="read-only")
+    assert_error_promise(run, before, d, match="(?i)read-only")
     assert (d / "out.ply").read_bytes() == PREVIOUS
     assert not (files / "never.npz").exists()
 

@@ -263,7 +263,7 @@ def check_output_paths(paths, inputs=()) -> list[Path]:
             os.close(fd)
             os.unlink(probe)
         except OSError as e:
-            raise OutputError(os_error_message(e, folder, "create files in")) from None
+            raise OutputError(os_error_message(e, folder, "create files in this folder")) from None
     return outs
 
 
