@@ -45,12 +45,24 @@ class Run:
         return f"Run(rc={self.rc}, err={self.err!r}, out={self.out[:200]!r})"
 
 
+def _entry_point_installed() -> bool:
+    """Whether export-meshlab reaches ``torus-mesh`` (the package is installed, not only on
+    PYTHONPATH)."""
+    from importlib.metadata import entry_points
+
+    return any(ep.name == "export-meshlab" for ep in entry_points(group="torus_mesh.commands"))
+
+
 def run_cli(argv) -> Run:
     """``torus-mesh ARGV`` in this process: (exit status, stdout, stderr)."""
+    argv = [str(a) for a in argv]
+    run = main
+    if argv[:1] == ["export-meshlab"] and not _entry_point_installed():
+        from plugin_meshlab.__main__ import main as run  # same command, same runner
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         try:
-            rc = main([str(a) for a in argv])
+            rc = run(argv)
         except SystemExit as e:  # --help / --version
             rc = e.code
     return Run(rc, out.getvalue(), err.getvalue())

@@ -1,6 +1,7 @@
 """Every case listed in issue 12, one test each (the fuzz suite and the fault tests cover the
 rest of the space): the CLI keeps the error promise and the Python API raises only
 TorusMeshError subclasses for bad input."""
+import importlib.util
 import os
 import pathlib
 import re
@@ -73,7 +74,8 @@ def test_column_named_end_header_round_trips(base, work):
     assert ply["columns"] == ["end_header", "b", "c", "d"]
     assert np.array_equal(ply["points"], p)
     assert run_cli(["check", work / "eh.ply"]).rc == 0
-    assert run_cli(["render", work / "eh.ply", "-o", work / "eh.png"]).rc == 0
+    if importlib.util.find_spec("matplotlib"):
+        assert run_cli(["render", work / "eh.ply", "-o", work / "eh.png"]).rc == 0
     assert run_cli(["view", work / "eh.ply", "-o", work / "eh.html"]).rc == 0
     assert run_cli(["export-meshlab", work / "eh.ply", "-o", work / "ml.ply"]).rc == 0
     assert read_mesh(work / "ml.ply").columns == ["end_header", "b", "c", "d"]

@@ -98,6 +98,8 @@ def test_read_only_file_system(files, tmpfs, command):
 @pytest.mark.parametrize("command", ["mesh", "render", "view", "export-meshlab", "generate",
                                      "demo"])
 def test_disk_full(files, tmpfs, command):
+    if command == "render":
+        pytest.importorskip("matplotlib")
     d = tmpfs("size=64k")
     (d / "out.ply").write_bytes(PREVIOUS)
     # leave a few kilobytes: every output here is larger

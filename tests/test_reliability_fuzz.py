@@ -329,6 +329,7 @@ case("generate-suffix", "error", gen_case("synthetic", "--n", "300", "-o", "OUT.
 case("generate-odd-dim", "error", gen_case("synthetic", "--shape", "flat", "--dim", "5", "-o",
                                            "OUT.csv"))
 case("generate-amplitudes", "error", gen_case("standard-map", "--amplitudes", "a,b", "-o", "OUT.csv"))
+case("generate-no-dataset", "error", gen_case())
 case("generate-unknown-dataset", "error", gen_case("spheres", "-o", "OUT.csv"))
 
 
@@ -367,6 +368,8 @@ def _valid_outputs(argv, outputs, run):
 @pytest.mark.parametrize("build,expect", CASES)
 def test_error_promise(src, tmp_path, build, expect):
     argv, outputs = build(src, tmp_path)
+    if argv[:1] == ["render"] and expect != "error":
+        pytest.importorskip("matplotlib")
     before = snapshot(tmp_path)
     run = run_cli(argv)
     assert not temp_files(tmp_path), temp_files(tmp_path)

@@ -296,7 +296,8 @@ class OutputSet:
     def __init__(self, paths, inputs=()):
         self.inputs = [Path(q) for q in inputs if q is not None]
         self.paths = check_output_paths(paths, self.inputs)
-        self._pending: list[tuple[str, Path]] = []  # (temporary file, target)
+        self._pending: list[tuple[str, Path]] = []  # (complete temporary file, target)
+        self._temps: set[str] = set()  # every temporary file, complete or not
         self._token = self._parent = None
 
     def __enter__(self):
@@ -322,16 +323,19 @@ class OutputSet:
 
     def discard(self):
         """Remove every temporary file written so far."""
-        for tmp, _ in self._pending:
+        for tmp in self._temps | {tmp for tmp, _ in self._pending}:
             _remove_quietly(tmp)
         self._pending.clear()
+        self._temps.clear()
 
     def _commit(self):
         if self._parent is not None:
             for path in self.paths:
                 self._parent._join(path)
             self._parent._pending.extend(self._pending)
+            self._parent._temps |= self._temps
             self._pending.clear()
+            self._temps.clear()
             return
         # the renames are not interrupted half-way: a signal waits until all are done
         blocked = _block_signals()
@@ -345,6 +349,7 @@ class OutputSet:
                     self._pending.clear()
                     raise OutputError(os_error_message(e, target)) from None
             self._pending.clear()
+            self._temps.clear()
         finally:
             _unblock_signals(blocked)
 
@@ -398,6 +403,8 @@ class AtomicWriter:
                                             dir=str(self.path.parent))
         except OSError as e:
             raise OutputError(os_error_message(e, self.path)) from None
+        if self.outputs is not None:  # removed with the set even if interrupted right here
+            self.outputs._temps.add(self.tmp)
         try:
             os.chmod(self.tmp, _sharing_mode())
         except OSError:

@@ -361,6 +361,11 @@ def _add_orbit_options(p, family=True):
                    help="catalogue orbit nearest this period (nondimensional)")
 
 
+def _no_dataset(args):
+    raise InputError("choose a dataset: synthetic, standard-map, cr3bp, default, orbit or "
+                     "libration (see 'torus-mesh generate --help')")
+
+
 def register(subparsers):
     """Add ``generate`` to the torus-mesh CLI."""
     epilog = GENERATE_EPILOG.replace("{systems}", _systems_table())
@@ -371,7 +376,7 @@ def register(subparsers):
                     "(the paper's data sources), as CSV or NPZ with named columns.",
         epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="dataset", metavar="DATASET")
-    p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+    p.set_defaults(func=_no_dataset)
     fmt = argparse.ArgumentDefaultsHelpFormatter
 
     s = sub.add_parser("synthetic", help="standard / Clifford / flat torus with known angles",
