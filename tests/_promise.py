@@ -8,6 +8,7 @@ import contextlib
 import hashlib
 import io
 import os
+import warnings
 from pathlib import Path
 
 from torus_core.cli import main
@@ -60,12 +61,20 @@ def run_cli(argv) -> Run:
     if argv[:1] == ["export-meshlab"] and not _entry_point_installed():
         from plugin_meshlab.__main__ import main as run  # same command, same runner
     out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+    # warnings count as stderr lines, as a user would see them (pytest would swallow them)
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), \
+            warnings.catch_warnings(record=True) as caught:
+        warnings.resetwarnings()  # Python's default filters: what a user of the CLI sees
+        warnings.simplefilter("default")
+        for hidden in (DeprecationWarning, PendingDeprecationWarning, ImportWarning,
+                       ResourceWarning):
+            warnings.simplefilter("ignore", hidden)  # inserted in front: these win
         try:
             rc = run(argv)
         except SystemExit as e:  # --help / --version
             rc = e.code
-    return Run(rc, out.getvalue(), err.getvalue())
+    shown = "".join(f"{w.category.__name__}: {w.message}\n" for w in caught)
+    return Run(rc, out.getvalue(), err.getvalue() + shown)
 
 
 def snapshot(folder) -> dict:

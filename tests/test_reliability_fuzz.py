@@ -168,6 +168,9 @@ for value in ("1e160", "-1e200", "1e300", "nan", "inf", "abc", "0x12", ""):
 case("mesh-csv-tiny-extent", "error",
      mesh_case("cloud.csv", text_cloud(lambda ls: "\n".join(
          [ls[0]] + [",".join(f"{float(t) * 1e-200:.17g}" for t in ln.split(",")) for ln in ls[1:]]))))
+case("mesh-csv-scaled-1e100", "either",  # floating-point warnings must not add stderr lines
+     mesh_case("cloud.csv", text_cloud(lambda ls: "\n".join(
+         [ls[0]] + [",".join(f"{float(t) * 1e100:.17g}" for t in ln.split(",")) for ln in ls[1:]]))))
 case("mesh-npy-complex", "error", mesh_case("cloud.npy", _npy_of(lambda p: p.astype(complex))))
 case("mesh-npy-1d", "error", mesh_case("cloud.npy", _npy_of(lambda p: p[:, 0])))
 case("mesh-npy-3d", "error", mesh_case("cloud.npy", _npy_of(lambda p: p[None])))

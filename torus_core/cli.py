@@ -17,6 +17,7 @@ import os
 import signal
 import sys
 import threading
+import warnings
 
 from .errors import InputError, Terminated, TorusMeshError
 
@@ -95,7 +96,10 @@ def run_command(make_parser, argv=None) -> int:
     error promise. Returns the exit status: the command's, 2 on any error, 130 on Ctrl-C, 143
     on SIGTERM."""
     try:
-        with _sigterm_raises():
+        # numpy's floating-point RuntimeWarnings are internal: the stages check their results
+        # and raise a TorusMeshError that says what went wrong, in one line
+        with _sigterm_raises(), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
             parser = make_parser()
             args = parser.parse_args(argv)
             if not getattr(args, "func", None):

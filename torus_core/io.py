@@ -142,13 +142,14 @@ def _read_points(p: Path, delimiter, header):
     suffix = p.suffix.lower()
     if suffix == ".npy":
         try:
-            arr = np.load(p, allow_pickle=False)
+            with open(p, "rb") as fh:
+                arr = np.load(fh, allow_pickle=False)
         except Exception as e:  # numpy raises several types for corrupt files
             raise FileFormatError(f"{p}: not a readable .npy file ({e})") from None
         columns = None
     elif suffix == ".npz":
         try:
-            with np.load(p, allow_pickle=False) as z:
+            with open(p, "rb") as fh, np.load(fh, allow_pickle=False) as z:  # closed on errors too
                 names = list(z.files)
                 key = "points" if "points" in names else ("vertices" if "vertices" in names else None)
                 if key is None:
@@ -824,7 +825,7 @@ def read_mesh(path) -> TorusMesh:
     suffix = p.suffix.lower()
     if suffix == ".npz":
         try:
-            with np.load(p, allow_pickle=False) as z:
+            with open(p, "rb") as fh, np.load(fh, allow_pickle=False) as z:
                 missing = [k for k in ("vertices", "faces") if k not in z.files]
                 if missing:
                     raise FileFormatError(f"{p}: not a torus-mesh NPZ (missing {', '.join(missing)})")
