@@ -125,7 +125,7 @@ def test_column_named_like_a_builtin_attribute_is_kept_under_another_name(scene,
 
 
 @pytest.mark.parametrize("content, message", [
-    ("x,y,z\n1,2\n", "data row 2: 2 values where the header has 3"),
+    ("x,y,z\n1,2\n", "data row 1 (file line 2): 2 values where the header has 3"),
     ("x,y\n1,2\n3,4\n", "2 column"),
     ("x,y,z\n1,2,nan\n4,5,6\n", "NaN"),
     (b"\x89PNG\r\n\x1a\n\x00\x00binary", "not a text file"),
