@@ -30,16 +30,18 @@ def check_points(points, columns=None) -> tuple[np.ndarray, list[str]]:
 
     Returns (points as float64 C-contiguous, columns). Raises InputError naming the problem.
     """
+    not_numeric = InputError("points must be a numeric (N, D) array")
     try:
         raw = np.asarray(points)
-        if np.iscomplexobj(raw):
-            raise InputError("points must be real numbers, not complex; store real and imaginary "
-                             "parts as separate coordinates")
+    except (TypeError, ValueError):  # e.g. rows of different lengths
+        raise not_numeric from None
+    if np.iscomplexobj(raw):
+        raise InputError("points must be real numbers, not complex; store real and imaginary "
+                         "parts as separate coordinates")
+    try:
         p = np.asarray(raw, dtype=np.float64)
-    except (TypeError, ValueError, OverflowError) as e:
-        if isinstance(e, InputError):
-            raise
-        raise InputError("points must be a numeric (N, D) array") from None
+    except (TypeError, ValueError, OverflowError):
+        raise not_numeric from None
     if p.ndim != 2:
         raise InputError(f"points must be a 2D array (N points x D coordinates), got shape {p.shape}")
     n, d = p.shape
@@ -50,19 +52,19 @@ def check_points(points, columns=None) -> tuple[np.ndarray, list[str]]:
     bad = ~np.isfinite(p)
     if bad.any():
         r, c = np.argwhere(bad)[0]
-        name = columns[c] if columns is not None and c < len(columns) else f"column {c}"
+        name = _column_name(columns, c)
         raise InputError(f"{int(bad.any(axis=1).sum())} point(s) have NaN or infinite values "
-                         f"(first: row {r}, {name} = {p[r, c]}); remove or fix those rows")
+                         f"(first: row {r}, {name} = {p[r, c]}; rows count from 0); remove or fix "
+                         "those rows")
     if n:
         # distances are compared squared: beyond 1e150 the squares overflow float64, below
         # 1e-150 they underflow to zero, and the mesh would fail for a misleading reason
         big = np.abs(p)
         r, c = np.unravel_index(np.argmax(big), big.shape)
         if big[r, c] > MAX_COORDINATE:
-            name = columns[c] if columns is not None and c < len(columns) else f"column {c}"
-            raise InputError(f"coordinates as large as {p[r, c]:.3g} (row {r}, {name}): above "
-                             f"{MAX_COORDINATE:.0e} squared distances overflow float64; "
-                             "rescale the data (e.g. other units)")
+            raise InputError(f"coordinates as large as {p[r, c]:.3g} (row {r} counting from 0, "
+                             f"{_column_name(columns, c)}): above {MAX_COORDINATE:.0e} squared "
+                             "distances overflow float64; rescale the data (e.g. other units)")
         extent = float((p.max(axis=0) - p.min(axis=0)).max())
         if 0 < extent < 1 / MAX_COORDINATE:
             raise InputError(f"the cloud spans only {extent:.3g} in every coordinate: below "
@@ -75,6 +77,10 @@ def check_points(points, columns=None) -> tuple[np.ndarray, list[str]]:
     if len(cols) != d:
         raise InputError(f"{len(cols)} column names for {d} coordinates")
     return np.ascontiguousarray(p), [str(c) for c in cols]
+
+
+def _column_name(columns, c) -> str:
+    return str(columns[c]) if columns is not None and c < len(columns) else f"column {c}"
 
 
 def merge_duplicates(points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
