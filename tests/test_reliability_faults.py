@@ -117,7 +117,7 @@ def test_disk_full(files, tmpfs, command):
 
 # --------------------------------------------------------------------------- signals
 
-# Runs the CLI like the console script does. SLOW_WRITE=name makes the write of that output
+# Runs the CLI as the torus-mesh executable does. SLOW_WRITE=name makes the write of that output
 # stop after its first bytes (printing "writing NAME" on stderr) so a signal lands mid-write;
 # SLOW_IMPORT=module stalls that import (printing "importing MODULE") for a start-up signal.
 HARNESS = textwrap.dedent("""
@@ -131,7 +131,7 @@ HARNESS = textwrap.dedent("""
                     time.sleep(60)
                 return None
         sys.meta_path.insert(0, Stall())
-    from torus_core.cli import main
+    from torus_core.cli import console_main
     slow = os.environ.get("SLOW_WRITE")
     if slow:
         import torus_core.io as tio
@@ -151,7 +151,7 @@ HARNESS = textwrap.dedent("""
             return Slow()
         tio.AtomicWriter.__enter__ = slow_enter
     print("ready", file=sys.stderr, flush=True)
-    sys.exit(main(sys.argv[1:]))
+    console_main()  # what the torus-mesh executable runs
 """)
 
 
@@ -218,6 +218,18 @@ def test_signal_mid_write(files, tmp_path, signum):
     _assert_one_signal_line(rc, lines, signum)
     assert (tmp_path / "out.ply").read_bytes() == PREVIOUS
     assert sorted(os.listdir(tmp_path)) == ["out.ply"]
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_signal_on_the_fast_path_exits_at_once(tmp_path, signum):
+    # above 5,000 points a worker thread meshes a subsample alongside: the process must not
+    # wait for it (nor crash finalizing around it)
+    p, _, c, _ = cloud("clifford", 6000)
+    write_points(tmp_path / "in.csv", p, c)
+    proc = _start(["mesh", tmp_path / "in.csv", "-o", tmp_path / "out.ply"])
+    rc, lines = _signal_when(proc, "torus-mesh: graph", signum, timeout=20)
+    _assert_one_signal_line(rc, lines, signum)
+    assert sorted(os.listdir(tmp_path)) == ["in.csv"]
 
 
 def test_ctrl_c_during_start_up(tmp_path):

@@ -136,5 +136,20 @@ def main(argv=None) -> int:
     return run_command(build_parser, argv)
 
 
+def console_main() -> None:
+    """The ``torus-mesh`` executable: :func:`main`, then exit with its status.
+
+    After Ctrl-C or SIGTERM the outputs are already cleaned up, but worker threads of the
+    meshing may still be computing; waiting for them takes seconds and finalizing the
+    interpreter around them can crash, so the process then ends at once.
+    """
+    status = main()
+    if status in (128 + signal.SIGINT, 128 + signal.SIGTERM) and threading.active_count() > 1:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
+    sys.exit(status)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()
