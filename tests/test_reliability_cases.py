@@ -63,7 +63,8 @@ def test_report_over_the_input_is_refused(work):
 
 def test_export_meshlab_with_mlx_folder_writes_no_ply(work):
     (work / "e.mlx").mkdir()
-    _promise(work, ["export-meshlab", work / "mesh.npz", "-o", work / "e.ply"], "e.mlx: is a folder")
+    _promise(work, ["export-meshlab", work / "mesh.npz", "-o", work / "e.ply"],
+             "e.mlx: is a folder")
 
 
 def test_column_named_end_header_round_trips(base, work):

@@ -158,8 +158,8 @@ HARNESS = textwrap.dedent("""
 def _start(argv, **env):
     if os.name != "posix":
         pytest.skip("POSIX signals")
-    environment = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
-                       **env)
+    path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
+    environment = dict(os.environ, PYTHONPATH=path, **env)
     return subprocess.Popen(
         [sys.executable, "-c", HARNESS, *map(str, argv)], stderr=subprocess.PIPE,
         stdout=subprocess.PIPE, text=True, env=environment,

@@ -96,6 +96,14 @@ def _csv_with(header=None, scale_col=None, value=None, drop_cols=None):
     return text_cloud(transform)
 
 
+def _csv_scaled(factor):
+    """The valid CSV with every value multiplied by ``factor``."""
+    def transform(lines):
+        rows = [",".join(f"{float(t) * factor:.17g}" for t in ln.split(",")) for ln in lines[1:]]
+        return "\n".join([lines[0]] + rows) + "\n"
+    return text_cloud(transform)
+
+
 def _npy_of(array_fn):
     def data(raw):
         import io
@@ -164,13 +172,11 @@ case("mesh-csv-one-column", "error", mesh_case("cloud.csv", _csv_with(drop_cols=
 case("mesh-csv-two-columns", "error", mesh_case("cloud.csv", _csv_with(drop_cols=2)))
 case("mesh-csv-not-utf8", "error", mesh_case("cloud.csv", lambda raw: b"\xff\xfe" + raw))
 for value in ("1e160", "-1e200", "1e300", "nan", "inf", "abc", "0x12", ""):
-    case(f"mesh-csv-value-{value or 'empty'}", "error", mesh_case("cloud.csv", _csv_with(value=value)))
-case("mesh-csv-tiny-extent", "error",
-     mesh_case("cloud.csv", text_cloud(lambda ls: "\n".join(
-         [ls[0]] + [",".join(f"{float(t) * 1e-200:.17g}" for t in ln.split(",")) for ln in ls[1:]]))))
+    case(f"mesh-csv-value-{value or 'empty'}", "error",
+         mesh_case("cloud.csv", _csv_with(value=value)))
+case("mesh-csv-tiny-extent", "error", mesh_case("cloud.csv", _csv_scaled(1e-200)))
 case("mesh-csv-scaled-1e100", "either",  # floating-point warnings must not add stderr lines
-     mesh_case("cloud.csv", text_cloud(lambda ls: "\n".join(
-         [ls[0]] + [",".join(f"{float(t) * 1e100:.17g}" for t in ln.split(",")) for ln in ls[1:]]))))
+     mesh_case("cloud.csv", _csv_scaled(1e100)))
 case("mesh-npy-complex", "error", mesh_case("cloud.npy", _npy_of(lambda p: p.astype(complex))))
 case("mesh-npy-1d", "error", mesh_case("cloud.npy", _npy_of(lambda p: p[:, 0])))
 case("mesh-npy-3d", "error", mesh_case("cloud.npy", _npy_of(lambda p: p[None])))
