@@ -232,6 +232,20 @@ def test_signal_on_the_fast_path_exits_at_once(tmp_path, signum):
     assert sorted(os.listdir(tmp_path)) == ["in.csv"]
 
 
+def test_a_later_run_removes_what_sigkill_left(files, tmp_path):
+    # SIGKILL cannot be caught: the killed run leaves its temporary file; the next run that
+    # writes the same output removes it (its process is gone)
+    (tmp_path / "out.ply").write_bytes(PREVIOUS)
+    proc = _start(["mesh", files / "in.csv", "-o", tmp_path / "out.ply", "--quiet"],
+                  SLOW_WRITE="out.ply")
+    rc, _ = _signal_when(proc, "writing out.ply", signal.SIGKILL)
+    assert rc == -signal.SIGKILL
+    assert len(temp_files(tmp_path)) == 1 and (tmp_path / "out.ply").read_bytes() == PREVIOUS
+    assert run_cli(["mesh", files / "in.csv", "-o", tmp_path / "out.ply", "--quiet"]).rc == 0
+    assert sorted(os.listdir(tmp_path)) == ["out.ply"]
+    assert (tmp_path / "out.ply").read_bytes() != PREVIOUS
+
+
 def test_ctrl_c_during_start_up(tmp_path):
     proc = _start(["mesh", tmp_path / "in.csv", "-o", tmp_path / "out.ply"], SLOW_IMPORT="numpy")
     rc, lines = _signal_when(proc, "importing numpy", signal.SIGINT)

@@ -26,7 +26,7 @@ __all__ = [
     "read_points", "write_points", "write_mesh", "read_mesh", "write_ply", "read_ply",
     "write_obj", "write_npz", "POINT_SUFFIXES", "MESH_SUFFIXES", "AtomicWriter", "OutputSet",
     "check_output_paths", "write_bytes", "write_json", "json_default", "os_error_message",
-    "ply_property_names", "check_column_names", "TEMP_PREFIX",
+    "ply_property_names", "check_column_names", "remove_stale_temporaries", "TEMP_PREFIX",
 ]
 
 POINT_SUFFIXES = (".csv", ".tsv", ".txt", ".dat", ".xyz", ".npy", ".npz", ".ply")
@@ -192,7 +192,8 @@ def check_column_names(columns, source=None):
     seen = {}
     for j, c in enumerate(columns):
         if c in seen:
-            raise FileFormatError(f"{str(source) + ': ' if source else ''}column name {c!r} appears "
+            where = f"{source}: " if source else ""
+            raise FileFormatError(f"{where}column name {c!r} appears "
                                   f"twice (columns {seen[c] + 1} and {j + 1}); give every column "
                                   "its own name")
         seen[c] = j
@@ -234,6 +235,12 @@ def _same_path(a: Path, b: Path) -> bool:
         return False
 
 
+def _refuse_inputs(path: Path, inputs):
+    for q in inputs:
+        if _same_path(path, q):
+            raise InputError(f"refusing to overwrite the input file {q}; choose another output")
+
+
 def check_output_paths(paths, inputs=()) -> list[Path]:
     """Check every output path of a command before the work starts.
 
@@ -245,14 +252,13 @@ def check_output_paths(paths, inputs=()) -> list[Path]:
     outs = [Path(p) for p in paths if p is not None]
     ins = [Path(q) for q in inputs if q is not None]
     for i, p in enumerate(outs):
-        for q in ins:
-            if _same_path(p, q):
-                raise InputError(f"refusing to overwrite the input file {q}; choose another output")
+        _refuse_inputs(p, ins)
         for other in outs[:i]:
             if _same_path(p, other):
                 raise InputError(f"two outputs name the same file {p}; give each its own path")
         if p.is_dir():
-            raise OutputError(f"{p}: is a folder; name a file to write (e.g. {p / ('out' + p.suffix)})")
+            example = p / ("out" + p.suffix)
+            raise OutputError(f"{p}: is a folder; name a file to write (e.g. {example})")
         folder = p.parent
         if not folder.exists():
             raise OutputError(f"{folder}: output folder does not exist; create it first")
@@ -297,6 +303,8 @@ class OutputSet:
     def __init__(self, paths, inputs=()):
         self.inputs = [Path(q) for q in inputs if q is not None]
         self.paths = check_output_paths(paths, self.inputs)
+        for path in self.paths:  # what a killed earlier run left behind
+            remove_stale_temporaries(path)
         self._pending: list[tuple[str, Path]] = []  # (complete temporary file, target)
         self._temps: set[str] = set()  # every temporary file, complete or not
         self._token = self._parent = None
@@ -355,6 +363,44 @@ class OutputSet:
             _unblock_signals(blocked)
 
 
+def _temp_prefix(target: Path) -> str:
+    """Temporary files of ``target`` are ``.tmp-NAME-PID-RANDOM`` in its folder."""
+    return f"{TEMP_PREFIX}{target.name}-"
+
+
+def remove_stale_temporaries(target) -> list[Path]:
+    """Remove the temporary files of ``target`` left by runs that were killed (SIGKILL, power
+    loss): those whose process no longer exists. Returns the files removed."""
+    target = Path(target)
+    prefix = _temp_prefix(target)
+    removed = []
+    try:
+        names = os.listdir(target.parent)
+    except OSError:
+        return removed
+    for name in names:
+        pid = name[len(prefix):].partition("-")[0] if name.startswith(prefix) else ""
+        if pid.isdigit() and not _process_exists(int(pid)):
+            try:
+                os.unlink(target.parent / name)
+                removed.append(target.parent / name)
+            except OSError:
+                pass
+    return removed
+
+
+def _process_exists(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # e.g. another user's process
+        return True
+    return True
+
+
 def _remove_quietly(path):
     try:
         os.unlink(path)
@@ -366,7 +412,8 @@ def _block_signals():
     import signal
     import threading
 
-    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+    if not hasattr(signal, "pthread_sigmask") or \
+            threading.current_thread() is not threading.main_thread():
         return None
     return signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
 
@@ -390,9 +437,7 @@ class AtomicWriter:
         self.path = Path(path)
         self.outputs = _ACTIVE_OUTPUTS.get()
         if self.outputs is not None:
-            for q in protect:
-                if q is not None and _same_path(self.path, Path(q)):
-                    raise InputError(f"refusing to overwrite the input file {q}; choose another output")
+            _refuse_inputs(self.path, [Path(q) for q in protect if q is not None])
             self.outputs._join(self.path)
         else:
             check_output_paths([self.path], protect)
@@ -400,7 +445,7 @@ class AtomicWriter:
 
     def __enter__(self):
         try:
-            fd, self.tmp = tempfile.mkstemp(prefix=TEMP_PREFIX + self.path.name + "-",
+            fd, self.tmp = tempfile.mkstemp(prefix=_temp_prefix(self.path) + f"{os.getpid()}-",
                                             dir=str(self.path.parent))
         except OSError as e:
             raise OutputError(os_error_message(e, self.path)) from None
@@ -566,6 +611,7 @@ def write_ply(path, mesh: TorusMesh, projection="0,1,2", ascii: bool = False, pr
             fh.write(face.tobytes())
 
 
+_PLY_FORMATS = ("ascii", "binary_little_endian", "binary_big_endian")
 _PLY_INTEGER_TYPES = {t for t, code in _PLY_TYPES.items() if code[0] in "iu"}
 
 
@@ -581,7 +627,8 @@ def _ply_header(raw: bytes, p: Path):
     while True:
         nl = raw.find(b"\n", pos)
         if nl < 0:
-            raise FileFormatError(f"{p}: PLY header has no end_header line (is the file cut short?)")
+            raise FileFormatError(f"{p}: PLY header has no end_header line (is the file cut "
+                                  "short?)")
         line = raw[pos:nl].decode("ascii", errors="replace").strip()
         pos, lineno = nl + 1, lineno + 1
         tok = line.split()
@@ -601,7 +648,7 @@ def _ply_header(raw: bytes, p: Path):
             if tok[0] == "comment":
                 comments.append(line[len("comment"):].strip())
         elif tok[0] == "format":
-            if len(tok) != 3 or tok[1] not in ("ascii", "binary_little_endian", "binary_big_endian"):
+            if len(tok) != 3 or tok[1] not in _PLY_FORMATS:
                 raise bad("expected 'format ascii|binary_little_endian|binary_big_endian 1.0'")
             fmt = tok[1]
         elif tok[0] == "element":
@@ -742,7 +789,8 @@ def read_ply(path) -> dict:
                 "texture_u", "texture_v"}
         order += [nm for nm in vnames if nm not in order and nm not in skip]
         columns = order
-        points = np.column_stack([props[nm] for nm in order]) if order else np.zeros((vel["count"], 0))
+        points = np.column_stack([props[nm] for nm in order]) if order else \
+            np.zeros((vel["count"], 0))
     faces = None
     if "face" in data:
         el, arr = data["face"]
