@@ -51,8 +51,8 @@ from .result import TorusMesh
 from .triangulation import flat_torus_areas
 from .validation import ValidationReport, validate
 
-__all__ = ["DEFAULT_K", "TRIANGULATIONS", "CYCLE_MODES", "EXACT_MAX_POINTS", "HARMONIC_ROUNDS",
-           "STAGES", "mesh_torus", "lengths_of_loop"]
+__all__ = ["DEFAULT_K", "MAX_K", "TRIANGULATIONS", "CYCLE_MODES", "EXACT_MAX_POINTS",
+           "HARMONIC_ROUNDS", "STAGES", "mesh_torus", "lengths_of_loop"]
 
 #: Default number of nearest neighbours (see README, "Choosing k").
 DEFAULT_K = K_CANDIDATES[0]
@@ -61,6 +61,8 @@ CYCLE_MODES = ("auto", "exact", "fast")
 #: A refused cloud with fewer than this fraction of the points around its thinner loop that
 #: meshing needs is refused at once (no other neighbourhood size can resolve it).
 HOPELESS_FRACTION = 0.7
+#: Largest k accepted: the cycle stage grows like k^2 (1,500 points: 2 s at k = 10, 17 s at 40).
+MAX_K = 40
 #: ``cycles="auto"`` uses the exact minimum cycle basis up to this many points.
 EXACT_MAX_POINTS = 5000
 #: The timed stages, in order (keys of ``diagnostics["stage_seconds"]``).
@@ -151,7 +153,7 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
     how many, ``diagnostics["duplicate_radius"]`` within which distance).
     """
     stage = StageTimer(progress)
-    _check_options(k, triangulation, cycles)
+    _check_options(k, triangulation, cycles, seed)
     # 0. the input
     raw, cols = check_points(points, columns)
     unique, kept, _ = merge_duplicates(raw)
@@ -262,10 +264,18 @@ def _subsample_attempt(x, fold_x, k, triangulation, seed) -> AttemptResult:
     return out
 
 
-def _check_options(k, triangulation, cycles):
+def _check_options(k, triangulation, cycles, seed):
     """InputError for a bad option (k None: automatic)."""
-    if k is not None and (isinstance(k, bool) or not isinstance(k, (int, np.integer))):
+    if k is None:
+        k = DEFAULT_K
+    elif isinstance(k, bool) or not isinstance(k, (int, np.integer)):
         raise InputError(f"k must be an integer number of neighbours, not {k!r}")
+    if k > MAX_K:
+        raise InputError(f"k = {k} is above {MAX_K}: the exact cycle basis costs about k^2 "
+                         f"(k = 40 already takes ~8x the time of k = 10); k = 10 to 20 suits "
+                         f"most clouds, denser sampling helps more than a larger k")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError(f"seed must be a non-negative integer, not {seed!r}")
     if triangulation not in TRIANGULATIONS:
         raise InputError(f"triangulation must be one of {', '.join(TRIANGULATIONS)}, not "
                          f"{triangulation!r}")
