@@ -94,28 +94,56 @@ def _length(text, system, what):
         raise InputError(f"{what} must be a number, optionally with 'km', got {text!r}") from None
 
 
-def _json_default(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, complex):
-        return [o.real, o.imag]
-    if isinstance(o, np.bool_):
-        return bool(o)
-    raise TypeError(f"not JSON serializable: {type(o).__name__}")
+def _count(text):
+    """argparse type of --n: a positive whole number."""
+    import argparse
+
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number of points, not {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"the number of points must be at least 1, not {n}")
+    return n
+
+
+def _non_negative(text):
+    """argparse type of --noise: a number >= 0."""
+    import argparse
+
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, not {text!r}") from None
+    if not x >= 0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more, not {text}")
+    return x
+
+
+def _with_outputs(run):
+    """Run a generator with its outputs (OUT and OUT.json, and whatever else it writes) checked
+    before the work and renamed into place together at the end (all or none)."""
+    def checked(args):
+        from ..io import OutputSet
+
+        out = getattr(args, "output", None)
+        paths = [out, out + ".json"] if out and run is not _run_libration else [out]
+        with OutputSet(paths, inputs=[getattr(args, "catalogue", None)]):
+            return run(args)
+
+    return checked
 
 
 def _write(args, points, columns, metadata, extras=None, angles=None):
     """Write points (+ extras) to args.output (.csv/.tsv/.npz) and OUT.json with metadata."""
-    from ..io import write_points
+    from ..io import json_default, write_bytes, write_points
 
     out = Path(args.output)
     suffix = out.suffix.lower()
     if suffix not in (".csv", ".tsv", ".txt", ".npz"):
         raise InputError(f"{out}: write .csv, .tsv or .npz, not {suffix or 'no suffix'!r}")
     extras = extras or {}
-    meta_text = json.dumps(metadata, default=_json_default, indent=1)
+    meta_text = json.dumps(metadata, default=json_default, indent=1)
     if suffix == ".npz":
         arrays = {k: np.asarray(v) for k, v in extras.items()}
         if angles is not None:
@@ -129,7 +157,7 @@ def _write(args, points, columns, metadata, extras=None, angles=None):
             cols += [{"time": "t"}.get(k, k) for k in extras]
         write_points(out, pts, cols)
     meta_path = out.with_name(out.name + ".json")
-    meta_path.write_text(meta_text + "\n")
+    write_bytes(meta_path, (meta_text + "\n").encode())
     return out, meta_path
 
 
@@ -286,7 +314,9 @@ def _run_libration(args):
                       for i in range(5)}}
     text = json.dumps(doc, indent=1)
     if args.output:
-        Path(args.output).write_text(text + "\n")
+        from ..io import write_bytes
+
+        write_bytes(args.output, (text + "\n").encode())
         print(f"wrote {args.output}", file=sys.stderr)
     else:
         print(text)
@@ -331,6 +361,11 @@ def _add_orbit_options(p, family=True):
                    help="catalogue orbit nearest this period (nondimensional)")
 
 
+def _no_dataset(args):
+    raise InputError("choose a dataset: synthetic, standard-map, cr3bp, default, orbit or "
+                     "libration (see 'torus-mesh generate --help')")
+
+
 def register(subparsers):
     """Add ``generate`` to the torus-mesh CLI."""
     epilog = GENERATE_EPILOG.replace("{systems}", _systems_table())
@@ -341,7 +376,7 @@ def register(subparsers):
                     "(the paper's data sources), as CSV or NPZ with named columns.",
         epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="dataset", metavar="DATASET")
-    p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+    p.set_defaults(func=_no_dataset)
     fmt = argparse.ArgumentDefaultsHelpFormatter
 
     s = sub.add_parser("synthetic", help="standard / Clifford / flat torus with known angles",
@@ -350,18 +385,18 @@ def register(subparsers):
                                    "array 'angles' or OUT.angles.csv).")
     s.add_argument("--shape", choices=["standard", "clifford", "flat"], default="standard",
                    help="standard: torus of revolution in R^3; clifford: in R^4; flat: in R^D")
-    s.add_argument("--n", type=int, default=1000, help="number of points")
+    s.add_argument("--n", type=_count, default=1000, help="number of points")
     s.add_argument("--dim", type=int, default=6, help="flat torus dimension D (even, >= 4)")
     s.add_argument("--R", type=float, default=2.0, help="standard torus: major radius")
     s.add_argument("--r", type=float, default=1.0, help="standard torus: minor radius")
     s.add_argument("--sampling", choices=["angle", "area"], default="angle",
                    help="standard torus: uniform in the angles or in surface area")
-    s.add_argument("--noise", type=float, default=0.0,
+    s.add_argument("--noise", type=_non_negative, default=0.0,
                    help="Gaussian noise standard deviation, in coordinate units")
     s.add_argument("--scale", metavar="W1,...,WD", help="per-column scale factors")
     s.add_argument("--seed", type=int, default=0, help="random seed")
     _add_output(s)
-    s.set_defaults(func=_run_synthetic)
+    s.set_defaults(func=_with_outputs(_run_synthetic))
 
     m = sub.add_parser("standard-map", help="4D coupled standard-map torus (q1 q2 p1 p2)",
                        formatter_class=fmt,
@@ -369,7 +404,7 @@ def register(subparsers):
                                    "p_i' = p_i + K_i/(2 pi) sin(2 pi q_i) + xi/(2 pi) "
                                    "sin(2 pi (q1 + q2)), q_i' = q_i + p_i' (mod 1). "
                                    "Coordinates are dimensionless (units of the period 1).")
-    m.add_argument("--n", type=int, default=2000, help="number of points (iterations)")
+    m.add_argument("--n", type=_count, default=2000, help="number of points (iterations)")
     m.add_argument("--K1", type=float, default=-2.25, help="kick strength K1")
     m.add_argument("--K2", type=float, default=-3.0, help="kick strength K2")
     m.add_argument("--xi", type=float, default=1.0, help="coupling xi")
@@ -384,7 +419,7 @@ def register(subparsers):
     m.add_argument("--allow-irregular", action="store_true",
                    help="write the orbit even when it is chaotic or near-resonant")
     _add_output(m)
-    m.set_defaults(func=_run_standard_map)
+    m.set_defaults(func=_with_outputs(_run_standard_map))
 
     c = sub.add_parser("cr3bp", help="6D quasi-periodic CR3BP torus (x y z vx vy vz)",
                        formatter_class=fmt,
@@ -405,7 +440,7 @@ def register(subparsers):
                         "solved for) or the stroboscopic time T")
     g.add_argument("--nodes", type=int, default=25, help="invariant-circle nodes (odd)")
     g = c.add_argument_group("sampling")
-    g.add_argument("--n", type=int, default=3000, help="number of points (approximate)")
+    g.add_argument("--n", type=_count, default=3000, help="number of points (approximate)")
     g.add_argument("--sampling", choices=["trajectory", "stroboscopic"], default="trajectory",
                    help="uniform time steps along one trajectory, or the invariant circle at "
                         "many stroboscopic phases")
@@ -420,13 +455,13 @@ def register(subparsers):
                    help="CSV: append the Jacobi constant and time columns (jacobi, t)")
     g.add_argument("--progress", action="store_true", help="report progress on stderr")
     _add_output(c)
-    c.set_defaults(func=_run_cr3bp)
+    c.set_defaults(func=_with_outputs(_run_cr3bp))
 
     d = sub.add_parser("default", help="the demo cloud: Saturn-Enceladus southern L2 halo torus",
                        formatter_class=fmt,
                        description="The built-in Saturn-Enceladus quasi-periodic torus (6D), "
                                    "from the shipped invariant-circle seed.")
-    d.add_argument("--n", type=int, default=3000, help="number of points (approximate)")
+    d.add_argument("--n", type=_count, default=3000, help="number of points (approximate)")
     d.add_argument("--sampling", choices=["trajectory", "stroboscopic"], default="trajectory",
                    help="trajectory arcs or stroboscopic circles")
     d.add_argument("--units", choices=["nondimensional", "km"], default="nondimensional",
@@ -436,7 +471,7 @@ def register(subparsers):
     d.add_argument("--extra-columns", action="store_true",
                    help="CSV: append the Jacobi constant and time columns (jacobi, t)")
     _add_output(d)
-    d.set_defaults(func=_run_default)
+    d.set_defaults(func=_with_outputs(_run_default))
 
     o = sub.add_parser("orbit", help="a periodic orbit sampled over one period",
                        formatter_class=fmt,
@@ -444,18 +479,18 @@ def register(subparsers):
                                    "prints the period, closure error and stability index and "
                                    "stores the monodromy eigenvalues in the metadata.")
     _add_orbit_options(o, family=True)
-    o.add_argument("--n", type=int, default=500, help="samples over one period")
+    o.add_argument("--n", type=_count, default=500, help="samples over one period")
     o.add_argument("--units", choices=["nondimensional", "km"], default="nondimensional",
                    help="nondimensional, or km, km/s and s")
     o.add_argument("--extra-columns", action="store_true",
                    help="CSV: append the Jacobi constant and time columns (jacobi, t)")
     _add_output(o)
-    o.set_defaults(func=_run_orbit)
+    o.set_defaults(func=_with_outputs(_run_orbit))
 
     lib = sub.add_parser("libration", help="L1..L5 positions and Jacobi constants (JSON)",
                          formatter_class=fmt)
     lib.add_argument("--system", default="earth-moon",
                      help="preset name or mass parameter mu")
     _add_output(lib, required=False)
-    lib.set_defaults(func=_run_libration)
+    lib.set_defaults(func=_with_outputs(_run_libration))
     return p
