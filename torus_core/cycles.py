@@ -279,12 +279,13 @@ class _Forests:
         acc[has] = edge_values[self.parent_edge[has]]
         return path_to_root_reduce(self.parent, acc, op="xor")
 
-    def candidates(self, g: _Graph):
-        """All Horton candidates of these trees.
+    def candidates(self, g: _Graph, w_lo=-np.inf, w_hi=np.inf):
+        """The Horton candidates of these trees with w_lo < weight <= w_hi.
 
         Returns (i, j, e, weight): pair indices of the endpoints x < y of edge e in the same
         row, and the candidate weight d(v, x) + w(e) + d(v, y); only non-tree edges whose
-        endpoints lie in different branches.
+        endpoints lie in different branches. The weight filter runs first (d(v, x) + w(e)
+        already bounds it from below), so the other tests touch the band only.
         """
         x = self.vertex
         cnt = g.up_ptr[x + 1] - g.up_ptr[x]
@@ -293,13 +294,18 @@ class _Forests:
         start = np.cumsum(cnt) - cnt
         pos = np.arange(total) - np.repeat(start - g.up_ptr[x], cnt)
         e = g.up_eid[pos]
+        if np.isfinite(w_hi):
+            near = self.dist[owner] + g.weights[e] <= w_hi
+            owner, e = owner[near], e[near]
         ly = self.local[g.edges[e, 1]]
         j = np.where(ly >= 0, self.index[self.row[owner], ly], -1)
         ok = j >= 0
         i, j, e = owner[ok], j[ok], e[ok]
+        w = self.dist[i] + g.weights[e] + self.dist[j]
+        ok = (w > w_lo) & (w <= w_hi)
+        i, j, e, w = i[ok], j[ok], e[ok], w[ok]
         ok = (self.parent[j] != i) & (self.parent[i] != j) & (self.branch[i] != self.branch[j])
-        i, j, e = i[ok], j[ok], e[ok]
-        return i, j, e, self.dist[i] + g.weights[e] + self.dist[j]
+        return i[ok], j[ok], e[ok], w[ok]
 
     def labelled_candidates(self, g: _Graph, label):
         """The candidates of :meth:`candidates` whose class ``phi(C)`` is not zero, in the same
@@ -543,9 +549,7 @@ def _local_band(g, w_lo, w_hi, hashes, report, sources):
     n_chunks = -(-len(sources) // per)
     for c, src in enumerate(_chunks(sources, per)):
         f = _Forests(g, src, limit)
-        i, j, e, w = f.candidates(g)
-        ok = (w > w_lo) & (w <= w_hi * (1 + _SLACK))
-        i, j, e, w = i[ok], j[ok], e[ok], w[ok]
+        i, j, e, w = f.candidates(g, w_lo, w_hi * (1 + _SLACK))
         a1 = f.path_xor(h1)
         a2 = f.path_xor(h2)
         k1 = a1[i] ^ a1[j] ^ h1[e]
