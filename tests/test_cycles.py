@@ -304,3 +304,19 @@ def test_bad_input_raises_input_error(edges, weights, message):
     with pytest.raises(InputError, match=message) as info:
         minimum_cycle_basis(3, edges, weights)
     assert isinstance(info.value, TorusMeshError)
+
+
+@pytest.mark.parametrize("name,n,k,seed", [("clifford", 120, 16, 8), ("flat6", 130, 14, 9)])
+def test_dense_graphs_and_restricted_bands_match_brute_force_horton(name, n, k, seed):
+    """Large k: most triangles are sums of lighter ones and skip the elimination; a small first
+    threshold: later bands search only from the cover of the unspanned edges. Neither may
+    change the basis."""
+    _, _, edges, weights = torus_graph(name, n, k, seed)
+    expected = horton_reference(n, edges, weights)
+    stats = {}
+    basis = minimum_cycle_basis(n, edges, weights, stats=stats,
+                                local_weight=2.2 * np.median(weights))
+    assert_valid_basis(n, edges, weights, basis)
+    np.testing.assert_allclose(weights_of(basis), expected, rtol=1e-9)
+    assert stats["local_triangles_skipped"] > len(basis)  # most candidates never eliminated
+    assert len(stats["local_sources"]) >= 2 and min(stats["local_sources"][1:]) < n
