@@ -12,12 +12,15 @@ from dataclasses import dataclass, field
 
 from .errors import DisconnectedGraphError, InputError, TorusMeshError
 
-__all__ = ["Attempt", "AttemptLog", "TIME_FACTOR", "K_CANDIDATES", "SUBSAMPLE_CANDIDATES",
+__all__ = ["Attempt", "AttemptLog", "TIME_FACTOR", "MIN_ATTEMPTS", "K_CANDIDATES", "SUBSAMPLE_CANDIDATES",
            "SECTOR_POSITION", "SECTOR_K",
            "candidates", "run_attempts"]
 
 #: New attempts start only while the total stays within about this many first-attempt times.
 TIME_FACTOR = 3.0
+#: ... but at least this many are made: a refused attempt often stops early (at the loop test
+#: or the first triangulation), so its time underestimates that of one that meshes.
+MIN_ATTEMPTS = 3
 #: Neighbourhood sizes in order of expected success: the default, then larger neighbourhoods
 #: (noise, trajectory strands far apart, sparse rows), then smaller ones (thin loops), then more.
 K_CANDIDATES = (10, 14, 8, 12, 18, 6)
@@ -128,7 +131,7 @@ def run_attempts(attempt_fn, settings, n_points, time_factor=TIME_FACTOR, automa
                 todo = todo[:i + 1] + larger
             elapsed = time.perf_counter() - start
             mean = elapsed / len(log.entries)
-            if i + 1 < len(todo) and len(log.entries) >= 2 and \
+            if i + 1 < len(todo) and len(log.entries) >= MIN_ATTEMPTS and \
                     elapsed + mean > time_factor * 1.1 * first_seconds:
                 break
             i += 1
