@@ -20,7 +20,7 @@ __all__ = ["Attempt", "AttemptLog", "TIME_FACTOR", "MIN_ATTEMPTS", "K_CANDIDATES
 TIME_FACTOR = 3.0
 #: ... but at least this many are made: a refused attempt often stops early (at the loop test
 #: or the first triangulation), so its time underestimates that of one that meshes.
-MIN_ATTEMPTS = 3
+MIN_ATTEMPTS = 4
 #: Neighbourhood sizes in order of expected success: the default, then larger neighbourhoods
 #: (noise, trajectory strands far apart, sparse rows), then smaller ones (thin loops), then more.
 K_CANDIDATES = (10, 14, 8, 12, 18, 6)
@@ -76,10 +76,11 @@ def candidates(k, fast) -> list[Attempt]:
         if k is None:
             out.insert(SECTOR_POSITION, Attempt(SECTOR_K, graph="sectors"))
         return out
-    out = [Attempt(ks[0], SUBSAMPLE_CANDIDATES[0]), Attempt(ks[0], SUBSAMPLE_CANDIDATES[1])]
-    out += [Attempt(kk, SUBSAMPLE_CANDIDATES[1]) for kk in ks[1:3]]
-    out += [Attempt(ks[0], s) for s in SUBSAMPLE_CANDIDATES[2:]]
-    out += [Attempt(kk, SUBSAMPLE_CANDIDATES[-1]) for kk in ks[1:]]
+    # the subsample first (a thin loop needs more subsample points), then k
+    big, bigger = SUBSAMPLE_CANDIDATES[1], SUBSAMPLE_CANDIDATES[-1]
+    out = [Attempt(ks[0], SUBSAMPLE_CANDIDATES[0]), Attempt(ks[0], big)]
+    out += [Attempt(kk, big) for kk in ks[1:2]] + [Attempt(ks[0], bigger)]
+    out += [Attempt(kk, big) for kk in ks[2:3]] + [Attempt(kk, bigger) for kk in ks[1:]]
     seen, uniq = set(), []
     for a in out:
         if a not in seen:
