@@ -28,7 +28,8 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("-p", "--project", action="append", metavar="SPEC",
                    help="a projection to write a script for: three column names or indices "
                         "(x,vy,z) or 'pca'; repeat for more (OUT.<a>_<b>_<c>.mlx). "
-                        "Default: the first three columns")
+                        "Default: the projection recorded in MESH by 'mesh --project', else "
+                        "the first three columns")
     p.add_argument("--columns", metavar="LIST",
                    help="comma-separated columns to export (default all; at most 7)")
     p.set_defaults(func=run)
@@ -41,7 +42,7 @@ def run(args) -> int:
     from .export import export_meshlab
 
     mesh = read_mesh(args.mesh)
-    result = export_meshlab(mesh, Path(args.output), projections=args.project or [None],
+    result = export_meshlab(mesh, Path(args.output), projections=args.project or [mesh.projection],
                             columns=args.columns, protect=[args.mesh])
     print(f"wrote {result.ply}: {mesh.n_vertices} vertices, {len(mesh.faces)} faces")
     for column, channel in result.channels.items():

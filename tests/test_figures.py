@@ -1,8 +1,9 @@
 """Static figures (torus_core.figures, ``torus-mesh render``): pixels, sidedness, formats, CLI.
 
 Colour classes are defined here by hue, independently of the code under test (the palette is
-part of the documented look: front blue ~212 deg, back red ~352, edges yellow ~50, graph
-orange ~30, toroidal green ~130, poloidal blue ~225).
+part of the documented look: front blue ~212 deg, back red ~352, edges a light tint of the side
+colour (the same hue, saturation well under the faces'), graph orange ~30, toroidal green ~130,
+poloidal blue ~225).
 """
 from __future__ import annotations
 
@@ -20,8 +21,8 @@ from torus_core import TorusMesh, mesh_torus
 from torus_core.cli import main
 from torus_core.datasets import clifford_torus
 from torus_core.errors import InputError
-from torus_core.figures import (box_coordinates, mesh_figure, render_mesh_figure,
-                                visible_sides)
+from torus_core.figures import (axis_ticks, box_coordinates, mesh_figure,
+                                render_mesh_figure, visible_sides)
 from torus_core.io import read_mesh, write_mesh
 
 # ----------------------------------------------------------------------------- test meshes
@@ -87,7 +88,7 @@ def flipped(mesh: TorusMesh) -> TorusMesh:
 # ----------------------------------------------------------------------------- pixel classes
 
 HUES = {  # (lowest, highest) hue in degrees; red wraps around 0
-    "front": (195, 222), "back": (335, 10), "edge": (42, 58), "graph": (20, 36),
+    "front": (195, 222), "back": (335, 10), "graph": (20, 36),
     "toroidal": (115, 145), "poloidal": (218, 234),
 }
 
@@ -105,7 +106,11 @@ def colour_masks(image) -> dict:
     for name, (lo, hi) in HUES.items():
         in_range = (hue >= lo) & (hue <= hi) if lo <= hi else (hue >= lo) | (hue <= hi)
         out[name] = vivid & in_range
-    out["edge"] &= val > 0.7
+    # triangle edges: a side's hue, pale (mixed with white) and bright; the silhouette's
+    # anti-aliasing against the light panes lands here too, so tests compare with edges off
+    pale = (sat > 0.1) & (sat <= 0.45) & (val > 0.7)
+    side_hue = ((hue >= 195) & (hue <= 222)) | (hue >= 335) | (hue <= 10)
+    out["edge"] = pale & side_hue
     out["black"] = val < 0.15
     return out
 
@@ -224,12 +229,42 @@ def test_far_offset_coordinates_are_labelled_relative_to_a_round_offset():
     mesh.vertices = mesh.vertices * 1e-4 + np.array([1.003, 0.0, 0.0, 0.0])
     fig = mesh_figure(mesh, projection="x,y,w")
     ax = fig.axes[0]
-    assert ax.get_xlabel() == "x \u2212 1.003" and ax.get_ylabel() == "y"
+    # the spread (3e-4) is written in units of 10^-3, named in the label too
+    assert ax.get_xlabel() == "x \u2212 1.003 (10\u207b\u00b3)"
+    assert ax.get_ylabel() == "y (10\u207b\u00b3)"
+    fig.draw_without_rendering()
+    ticks = [t.get_text() for t in ax.xaxis.get_ticklabels()]
+    assert "\u22120.2" in ticks and "0.2" in ticks, ticks   # a true minus sign
+    assert ax.xaxis.get_offset_text().get_text() == ""      # no floating "1e-3" text
     lo, hi = ax.get_xlim3d()
     assert -5e-4 < lo < 0 < hi < 5e-4
     # a translation changes nothing about which side is seen
     shifted = visible_sides(mesh.vertices[:, [0, 1, 3]] - [1.003, 0, 0], mesh.faces)
     assert np.array_equal(visible_sides(mesh.vertices[:, [0, 1, 3]], mesh.faces), shifted)
+
+
+def test_tick_labels_have_true_minus_signs_and_powers_in_the_title():
+    ticks, labels, exponent = axis_ticks(-50000.0, 50000.0)
+    assert exponent == 0 and "\u221250000" in labels and "50000" in labels and "0" in labels
+    ticks, labels, exponent = axis_ticks(-2.4e6, 1.1e6)
+    assert exponent == 6 and labels[0].startswith("\u2212") and "0" in labels
+    assert all(float(t.replace("\u2212", "-")) * 1e6 == pytest.approx(v)
+               for t, v in zip(labels, ticks))
+
+
+def test_cr3bp_axis_labels_carry_the_units_of_the_metadata():
+    mesh = grid_torus_mesh(20, 12)
+    mesh.columns = ["x", "y", "z", "vx"]
+    mesh.diagnostics["units"] = {"position": "km", "velocity": "km/s", "time": "s"}
+    ax = mesh_figure(mesh, projection="x,y,vx").axes[0]
+    assert (ax.get_xlabel(), ax.get_ylabel(), ax.get_zlabel()) == ("x (km)", "y (km)",
+                                                                   "vx (km/s)")
+    mesh.diagnostics["units"] = {"position": "nondimensional (primaries' distance)",
+                                 "velocity": "nondimensional"}
+    ax = mesh_figure(mesh, projection="x,y,vx").axes[0]
+    assert ax.get_xlabel() == "x (nondim.)" and ax.get_zlabel() == "vx (nondim.)"
+    del mesh.diagnostics["units"]
+    assert mesh_figure(mesh, projection="x,y,vx").axes[0].get_xlabel() == "x"
 
 
 def test_edges_and_points_can_be_forced_on_or_off(tmp_path):

@@ -18,16 +18,30 @@ __version__ = "0.1.0"
 from .errors import (DisconnectedGraphError, FileFormatError, InputError, NonManifoldError,
                      NonOrientableError, NotATorusError, ParameterizationFoldError,
                      TorusMeshError)
-from .io import read_mesh, read_points, write_mesh
-from .orientation import orient_faces
-from .projection import face_sides, project
-from .result import TorusMesh
-from .validation import ValidationReport, validate
 
-try:  # the pipeline module lands with the meshing stages
-    from .pipeline import DEFAULT_K, mesh_torus
-except ImportError:  # pragma: no cover
-    pass
+# The rest of the public API is imported on first use (PEP 562), so that ``torus-mesh --version``
+# and ``import torus_core.errors`` do not pay for scipy.
+_LAZY = {
+    "mesh_torus": "pipeline", "DEFAULT_K": "pipeline", "TorusMesh": "result",
+    "validate": "validation", "ValidationReport": "validation", "orient_faces": "orientation",
+    "project": "projection", "face_sides": "projection", "read_points": "io",
+    "read_mesh": "io", "write_mesh": "io",
+}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        from importlib import import_module
+
+        value = getattr(import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __all__ = [
     "mesh_torus", "DEFAULT_K", "TorusMesh", "validate", "ValidationReport", "orient_faces",

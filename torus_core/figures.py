@@ -1,8 +1,8 @@
 """Static pictures of a torus mesh: the paper's two kinds of figure, with matplotlib (Agg).
 
-``mesh`` style (paper Fig. 3): the down-projected mesh, triangle edges in yellow, each triangle
-coloured by which side of the consistently oriented surface faces the chosen view, input points
-in black. ``cycles`` style (paper Fig. 2): the neighbour-graph edges in orange, the toroidal cycle
+``mesh`` style (paper Fig. 3): the down-projected mesh, each triangle coloured by which side of
+the consistently oriented surface faces the chosen view (blue front, red back), thin edges in a
+lighter tint of the side colour, input points in black, sized by the mesh density. ``cycles`` style (paper Fig. 2): the neighbour-graph edges in orange, the toroidal cycle
 in green, the poloidal cycle in blue, the points in black.
 
 Everything is drawn with collections (one Poly3DCollection for all triangles, one
@@ -29,12 +29,12 @@ STYLES = ("mesh", "cycles")
 IMAGE_SUFFIXES = (".png", ".svg", ".pdf")
 DEFAULT_VIEW = (-60.0, 30.0)  # (azimuth, elevation) in degrees: matplotlib's own default
 
-# Hues are far apart (blue ~212 deg, red ~352, yellow ~50, orange ~28, green ~128, blue ~226) so
-# each element stays recognisable after shading and anti-aliasing, in print and on screen.
+# Hues are far apart (blue ~212 deg, red ~352, orange ~28, green ~128, blue ~226) so each
+# element stays recognisable after shading and anti-aliasing, in print and on screen.
 PALETTE = {
     "front": "#3a7dc9",      # side of the oriented surface whose normal faces the viewer
     "back": "#d1495b",       # the other side: seen where the down-projection turns it over
-    "edge": "#ffd400",       # triangle edges (paper: yellow)
+    "edge": "#ffffff",       # triangle edges: the side colour mixed with this (EDGE_TINT)
     "points": "#000000",     # the input points (paper: black)
     "graph": "#ff8c1a",      # kNN-graph edges (paper: orange)
     "toroidal": "#1fa336",   # toroidal cycle (paper: green)
@@ -49,6 +49,13 @@ _RASTERIZE_ABOVE = 4000
 _EDGE_MIN_PX = 4.0
 _EDGE_SOLID_PX = 12.0
 _POINT_MIN_PX = 7.0
+# an edge is drawn in its face's colour mixed with PALETTE["edge"] by this fraction: the mesh
+# structure shows, and the two sides still read as blue and red (solid yellow edges over blue
+# read green, over red orange)
+EDGE_TINT = 0.45
+# unit of an axis label by column name, from the metadata "units" of a CR3BP data set
+_UNIT_KIND = {"x": "position", "y": "position", "z": "position", "vx": "velocity",
+              "vy": "velocity", "vz": "velocity", "t": "time", "time": "time"}
 
 
 def _require_matplotlib():
@@ -231,9 +238,66 @@ def _offset_axes(points3, labels):
             step = 10.0 ** np.floor(np.log10(span))  # round to the spread's leading digit
             offset = float(np.round(centre / step) * step)
             p[:, i] -= offset
-            titles[i] = f"{labels[i]} − {offset:.10g}" if offset > 0 else \
+            titles[i] = f"{labels[i]} \u2212 {offset:.10g}" if offset > 0 else \
                 f"{labels[i]} + {-offset:.10g}"
     return p, titles
+
+
+def axis_units(mesh: TorusMesh, labels) -> list:
+    """Unit of each shown coordinate (str or None) from ``mesh.diagnostics["units"]``, the
+    metadata of a CR3BP data set: ``{"position": "km", "velocity": "km/s", ...}`` or
+    ``"nondimensional ..."`` (written ``nondim.``)."""
+    units = mesh.diagnostics.get("units")
+    out = []
+    for label in labels:
+        unit = units.get(_UNIT_KIND.get(label, ""), None) if isinstance(units, dict) else None
+        if isinstance(unit, str) and unit.startswith("nondimensional"):
+            unit = "nondim."
+        out.append(unit if isinstance(unit, str) and unit else None)
+    return out
+
+
+_SUPERSCRIPT = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079")
+
+
+def axis_ticks(lo: float, hi: float, nbins: int = 4):
+    """Tick positions, their labels and a power of ten for the axis title.
+
+    Labels use a true minus sign (U+2212) and as many decimals as the step needs; values of
+    1e5 and more or under 1e-3 are written in units of a power of 10^(3k) that goes into the
+    axis title ("x (10³ km)"), never as matplotlib's floating offset text.
+
+    Returns (ticks (T,) float64, labels list of T str, exponent int).
+    """
+    from matplotlib.ticker import MaxNLocator
+
+    ticks = MaxNLocator(nbins=nbins, steps=[1, 2, 2.5, 5, 10]).tick_values(lo, hi)
+    ticks = ticks[(ticks >= lo - 1e-9 * (hi - lo)) & (ticks <= hi + 1e-9 * (hi - lo))]
+    step = float(np.diff(ticks).min()) if len(ticks) > 1 else max(abs(hi - lo), 1e-300)
+    biggest = float(np.abs(ticks).max()) if len(ticks) else 0.0
+    exponent = 0
+    if biggest >= 1e5 or 0 < biggest < 1e-3:
+        exponent = int(3 * np.floor((np.log10(biggest) + 1) / 3))  # tick values 0.1 .. 99
+    scaled_step = step / 10.0 ** exponent
+    decimals = max(0, int(-np.floor(np.log10(scaled_step) + 1e-9)))
+    if decimals and round(scaled_step * 10 ** decimals) % 10 != 0 and \
+            abs(scaled_step * 10 ** decimals - round(scaled_step * 10 ** decimals)) > 1e-6:
+        decimals += 1  # a step of 2.5 needs one more digit than its leading one
+    labels = []
+    for t in ticks:
+        value = t / 10.0 ** exponent
+        text = f"{value:.{decimals}f}"
+        if abs(value) < 0.5 * 10.0 ** -decimals:
+            text = f"{0:.{decimals}f}"  # never "-0.0"
+        labels.append(text.replace("-", "\u2212"))
+    return ticks, labels, exponent
+
+
+def _axis_title(title: str, exponent: int, unit) -> str:
+    """``"x − 1.003 (nondim.)"``, ``"y (10³ km)"`` or the plain title."""
+    power = f"10{str(exponent).translate(_SUPERSCRIPT)}" if exponent else ""
+    inside = " ".join(t for t in (power, unit) if t)
+    return f"{title} ({inside})" if inside else title
 
 
 def _dataset_name(mesh: TorusMesh, dataset):
@@ -273,11 +337,13 @@ def _check_mesh(mesh, style):
                          "torus-mesh mesh (.npz keeps them) to draw the cycles figure")
 
 
-def _setup_axes(fig, limits, box_aspect, axis_titles, azim, elev):
-    """One orthographic 3D axes filling the figure below the title, limits and box fixed."""
-    from matplotlib.ticker import ScalarFormatter
+def _setup_axes(fig, limits, box_aspect, axis_titles, azim, elev, units=(None,) * 3):
+    """One orthographic 3D axes filling the figure below the title, limits and box fixed, ticks
+    and titles from :func:`axis_ticks`; then zoomed so the box with its labels fills the room
+    below the title (:func:`_fit_axes`)."""
+    from matplotlib.ticker import FixedFormatter, FixedLocator
 
-    fig.subplots_adjust(left=0.0, right=1.0, bottom=0.02, top=0.92)
+    fig.subplots_adjust(left=0.0, right=1.0, bottom=0.0, top=0.9)
     # computed_zorder=False: collections are stacked by their zorder (surface, then points on
     # top) instead of by their mean depth, which flips unpredictably between views
     ax = fig.add_subplot(projection="3d", computed_zorder=False)
@@ -286,19 +352,55 @@ def _setup_axes(fig, limits, box_aspect, axis_titles, azim, elev):
     ax.set_xlim3d(*limits[0])
     ax.set_ylim3d(*limits[1])
     ax.set_zlim3d(*limits[2])
-    ax.set_box_aspect(tuple(box_aspect), zoom=0.94)
-    ax.set_xlabel(axis_titles[0])
-    ax.set_ylabel(axis_titles[1])
-    ax.set_zlabel(axis_titles[2])
-    ax.tick_params(labelsize=7)
-    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
-        # plain numbers (0.002, not 2 with a "1e-3" floating somewhere in the 3D scene)
-        formatter = ScalarFormatter(useOffset=False)
-        formatter.set_powerlimits((-6, 6))
-        axis.set_major_formatter(formatter)
-        axis.get_major_locator().set_params(nbins=5)
-        axis.set_pane_color((0.96, 0.96, 0.96, 1.0))
+    ax.set_box_aspect(tuple(box_aspect), zoom=1.0)
+    ax.tick_params(labelsize=7, pad=9)
+    for i, (axis, setter) in enumerate(zip((ax.xaxis, ax.yaxis, ax.zaxis),
+                                           (ax.set_xlabel, ax.set_ylabel, ax.set_zlabel))):
+        ticks, labels, exponent = axis_ticks(*limits[i])
+        axis.set_major_locator(FixedLocator(ticks))
+        axis.set_major_formatter(FixedFormatter(labels))
+        setter(_axis_title(axis_titles[i], exponent, units[i]), fontsize=8, labelpad=15)
+        axis.set_pane_color((0.965, 0.965, 0.965, 1.0))
+        axis._axinfo["grid"]["linewidth"] = 0.4
+        # tick marks point into the box, away from the labels: an outward tick mark beside a
+        # centred label reads as its minus sign (or hides it)
+        axis._axinfo["tick"]["inward_factor"] = 0.25
+        axis._axinfo["tick"]["outward_factor"] = 0.0
+    _fit_axes(fig, ax, top=0.9)
     return ax
+
+
+def _fit_axes(fig, ax, top, margin=0.015):
+    """Zoom and move the 3D axes so the box, its ticks and axis titles fill the figure below
+    ``top`` (figure fraction): mplot3d leaves a wide empty frame around the box otherwise."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.transforms import Bbox
+
+    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+    renderer = canvas.get_renderer()
+    W, H = fig.bbox.width, fig.bbox.height
+    limits = np.array([ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()])
+    corners = np.array([[limits[0, i], limits[1, j], limits[2, k]]
+                        for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+
+    def extent():
+        fig.draw_without_rendering()  # updates the projection that tick positions use
+        xy = _screen_xy(ax, corners)
+        boxes = [Bbox([xy.min(axis=0), xy.max(axis=0)])]
+        boxes += [a.get_tightbbox(renderer) for a in (ax.xaxis, ax.yaxis, ax.zaxis)]
+        return Bbox.union([b for b in boxes if b is not None and b.width > 0])
+
+    zoom = 1.0
+    for _ in range(3):
+        bb = extent()
+        room_w, room_h = (1 - 2 * margin) * W, (top - 2 * margin) * H
+        zoom = float(np.clip(zoom * min(room_w / bb.width, room_h / bb.height), 0.5, 2.5))
+        ax.set_box_aspect(ax.get_box_aspect(), zoom=zoom)
+        bb = extent()
+        pos = ax.get_position()
+        dx = (W / 2 - (bb.x0 + bb.x1) / 2) / W
+        dy = (top * H / 2 - (bb.y0 + bb.y1) / 2) / H
+        ax.set_position([pos.x0 + dx, pos.y0 + dy, pos.width, pos.height])
 
 
 def _screen_triangle_size(ax, p3, faces) -> float:
@@ -311,8 +413,8 @@ def _screen_triangle_size(ax, p3, faces) -> float:
     return float(np.sqrt(4.0 * np.median(area) / np.sqrt(3.0)))
 
 
-def _draw_mesh_style(ax, mesh, p3, box, limits, box_aspect, eye, point_size, dpi, edges, points):
-    """Sidedness-coloured triangles, yellow edges and black point dots; returns legend keys."""
+def _draw_mesh_style(ax, mesh, p3, box, limits, box_aspect, eye, dpi, edges, points):
+    """Sidedness-coloured triangles, tinted edges and black point dots; returns legend keys."""
     from matplotlib.colors import to_rgb, to_rgba
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
@@ -324,23 +426,28 @@ def _draw_mesh_style(ax, mesh, p3, box, limits, box_aspect, eye, point_size, dpi
                    np.array(to_rgb(PALETTE["back"])))
     colours = _shade(rgb, box, mesh.faces, eye)
     edge_px = _screen_triangle_size(ax, p3, mesh.faces)
-    # dense meshes: solid yellow edges on triangles a few pixels wide would paint the whole
-    # surface yellow and hide the sidedness, so in "auto" they fade with density and go below
+    # dense meshes: edges on triangles a few pixels wide would paint the whole surface in the
+    # edge colour and hide the sidedness, so in "auto" they fade with density and go below
     # _EDGE_MIN_PX; the black dots go below _POINT_MIN_PX (the legend says so)
     show_edges = _switch(edges, "edges", edge_px >= _EDGE_MIN_PX)
     show_points = _switch(points, "points", edge_px >= _POINT_MIN_PX)
     edge_alpha = 1.0 if edges in ("on", True) else \
         float(np.clip((edge_px - _EDGE_MIN_PX) / (_EDGE_SOLID_PX - _EDGE_MIN_PX), 0.25, 1.0))
     polys, face_rgba = p3[mesh.faces], colours
-    edge_rgba = np.repeat([to_rgba(PALETTE["edge"], edge_alpha)], n_faces, axis=0) \
-        if show_edges else colours
-    edge_width = float(np.clip(edge_px / 18.0, 0.6, 1.1)) * 72.0 / dpi  # points
+    if show_edges:  # the face's own colour, lighter: blended by hand, so no alpha is needed
+        tint = EDGE_TINT * edge_alpha
+        edge_rgba = colours.copy()
+        edge_rgba[:, :3] = (1 - tint) * colours[:, :3] + tint * np.array(to_rgb(PALETTE["edge"]))
+    else:
+        edge_rgba = colours
+    edge_width = float(np.clip(edge_px / 30.0, 0.35, 0.7)) * 72.0 / dpi  # points
     if show_points:
-        # dots 2-3 px across, never wider than a quarter of a triangle; lifted towards the
-        # viewer by half a typical 3D edge so they win the depth sort against their own
-        # triangles (they share the surface's collection, so hidden points stay hidden)
+        # dots scale with the mesh density: an eighth of a typical triangle across, 1.2 to
+        # 3 px; lifted towards the viewer by half a typical 3D edge so they win the depth
+        # sort against their own triangles (they share the surface's collection, so hidden
+        # points stay hidden)
         px = 1.0 / _pixels_per_box_unit(ax, limits, box_aspect, eye)
-        radius = px * min(np.clip(np.sqrt(point_size / 2.5), 0.9, 1.8), edge_px / 8.0)
+        radius = px * float(np.clip(edge_px / 16.0, 0.6, 1.5))
         tri = box[mesh.faces]
         edge_box = float(np.median(np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2)))
         dots = _point_dots(box, eye, radius, lift=0.5 * edge_box)
@@ -361,7 +468,7 @@ def _draw_mesh_style(ax, mesh, p3, box, limits, box_aspect, eye, point_size, dpi
     n_front = int(np.count_nonzero(sides > 0))
     return [Patch(facecolor=PALETTE["front"], label=f"front side ({n_front} triangles)"),
             Patch(facecolor=PALETTE["back"], label=f"back side ({n_faces - n_front})"),
-            Line2D([], [], color=PALETTE["edge"], lw=2,
+            Line2D([], [], color="#9ab5d9", lw=1.5,
                    label="triangle edges" + ("" if show_edges else left_out(_EDGE_MIN_PX))),
             Line2D([], [], color=PALETTE["points"], marker=".", lw=0,
                    label=f"points ({n})" + ("" if show_points else left_out(_POINT_MIN_PX)))]
@@ -401,7 +508,7 @@ def _draw_cycles_style(ax, mesh, p3, point_size):
             Line2D([], [], color=PALETTE["points"], marker=".", lw=0, label=f"points ({n})")]
 
 
-def mesh_figure(mesh: TorusMesh, projection="0,1,2", view=DEFAULT_VIEW, style="mesh", title=None,
+def mesh_figure(mesh: TorusMesh, projection=None, view=DEFAULT_VIEW, style="mesh", title=None,
                 dataset=None, size=(1000, 750), dpi=100, legend=True, aspect="auto", edges="auto",
                 points="auto"):
     """Build the figure (a :class:`matplotlib.figure.Figure`, not yet saved).
@@ -410,7 +517,8 @@ def mesh_figure(mesh: TorusMesh, projection="0,1,2", view=DEFAULT_VIEW, style="m
     ----------
     mesh : TorusMesh; ``vertices`` (N, D), ``faces`` (F, 3) consistently oriented, and for the
         cycles style ``graph_edges`` (E, 2), ``toroidal_cycle``, ``poloidal_cycle``
-    projection : three coordinates to show, e.g. ``"x,vy,z"``, ``[0, 4, 2]`` or ``"pca"``
+    projection : three coordinates to show, e.g. ``"x,vy,z"``, ``[0, 4, 2]`` or ``"pca"``;
+        None (default): ``mesh.projection``, the one recorded at mesh time
     view : (azimuth, elevation) in degrees or ``"azimuth,elevation"``
     style : "mesh" (paper Fig. 3) or "cycles" (paper Fig. 2)
     title : the whole title; default names dataset, N, D, the projection and the view
@@ -435,7 +543,8 @@ def mesh_figure(mesh: TorusMesh, projection="0,1,2", view=DEFAULT_VIEW, style="m
         raise InputError(f"picture size {width_px}x{height_px} is out of range (16..20000 pixels)")
     for name, value in (("edges", edges), ("points", points)):
         _switch(value, name, True)  # reject a bad value before any drawing
-    p3, labels = project(mesh.vertices, mesh.columns, projection)
+    p3, labels = project(mesh.vertices, mesh.columns,
+                         mesh.projection if projection is None else projection)
     # a coordinate far from zero relative to its spread (x near 1.002 varying by 1e-3) is shown
     # relative to a round offset named in the axis label: readable ticks, no floating offset text
     p3, axis_titles = _offset_axes(p3, labels)
@@ -444,11 +553,12 @@ def mesh_figure(mesh: TorusMesh, projection="0,1,2", view=DEFAULT_VIEW, style="m
     n, n_faces = mesh.n_vertices, len(mesh.faces)
 
     fig = Figure(figsize=(width_px / dpi, height_px / dpi), dpi=dpi)
-    ax = _setup_axes(fig, limits, box_aspect, axis_titles, azim, elev)
+    ax = _setup_axes(fig, limits, box_aspect, axis_titles, azim, elev,
+                     units=axis_units(mesh, labels))
     # point size (scatter units) shrinks with density, so dense clouds do not turn black
     point_size = float(np.clip(2.5e4 * (width_px * height_px / 4.8e5) / max(n, 1), 0.15, 6.0))
     if style == "mesh":
-        keys = _draw_mesh_style(ax, mesh, p3, box, limits, box_aspect, eye, point_size, dpi,
+        keys = _draw_mesh_style(ax, mesh, p3, box, limits, box_aspect, eye, dpi,
                                 edges, points)
         what = "mesh sidedness"
     else:
@@ -461,12 +571,12 @@ def mesh_figure(mesh: TorusMesh, projection="0,1,2", view=DEFAULT_VIEW, style="m
     fig.suptitle(title, fontsize=10, y=0.985)
     if legend:
         # top left, under the title: the back corner of the 3D box leaves that area empty
-        fig.legend(handles=keys, loc="upper left", bbox_to_anchor=(0.0, 0.905), fontsize=7,
+        fig.legend(handles=keys, loc="upper left", bbox_to_anchor=(0.005, 0.9), fontsize=8,
                    frameon=True, framealpha=0.9)
     return fig
 
 
-def render_mesh_figure(mesh: TorusMesh, path, projection="0,1,2", view=DEFAULT_VIEW, style="mesh",
+def render_mesh_figure(mesh: TorusMesh, path, projection=None, view=DEFAULT_VIEW, style="mesh",
                        title=None, dataset=None, size=(1000, 750), dpi=100, legend=True,
                        aspect="auto", edges="auto", points="auto", protect=()) -> Path:
     """Write a mesh or cycles figure to ``path`` (.png, .svg or .pdf, by extension).

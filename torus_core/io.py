@@ -236,7 +236,7 @@ def _ply_column_names(mesh_columns, projection_labels):
     return names
 
 
-def write_ply(path, mesh: TorusMesh, projection="0,1,2", ascii: bool = False, protect=()):
+def write_ply(path, mesh: TorusMesh, projection=None, ascii: bool = False, protect=()):
     """Write the mesh as PLY.
 
     Vertex properties: ``x y z`` (float, the chosen projection), then every original coordinate
@@ -248,7 +248,8 @@ def write_ply(path, mesh: TorusMesh, projection="0,1,2", ascii: bool = False, pr
     """
     from .projection import project
 
-    p3, labels = project(mesh.vertices, mesh.columns, projection)
+    p3, labels = project(mesh.vertices, mesh.columns,
+                         mesh.projection if projection is None else projection)
     names = _ply_column_names(mesh.columns, labels)
     n, f = mesh.n_vertices, len(mesh.faces)
     header = ["ply", f"format {'ascii' if ascii else 'binary_little_endian'} 1.0",
@@ -420,6 +421,8 @@ def read_ply(path) -> dict:
     uv = np.column_stack([props["u"], props["v"]]) if "u" in props and "v" in props else None
     out = {"points": points, "columns": columns, "faces": faces, "uv": uv, "properties": props,
            "comments": comments}
+    if isinstance(meta.get("projection"), list) and len(meta["projection"]) == 3:
+        out["projection"] = [str(s) for s in meta["projection"]]
     for key in ("toroidal-cycle", "poloidal-cycle"):
         if key in meta:
             out[key.replace("-", "_")] = np.asarray(meta[key], dtype=np.int64)
@@ -428,11 +431,12 @@ def read_ply(path) -> dict:
 
 # --------------------------------------------------------------------------- OBJ / NPZ
 
-def write_obj(path, mesh: TorusMesh, projection="0,1,2", protect=()):
+def write_obj(path, mesh: TorusMesh, projection=None, protect=()):
     """Wavefront OBJ of the projected 3D mesh, with (u, v) as ``vt`` (one per vertex)."""
     from .projection import project
 
-    p3, labels = project(mesh.vertices, mesh.columns, projection)
+    p3, labels = project(mesh.vertices, mesh.columns,
+                         mesh.projection if projection is None else projection)
     buf = _io.StringIO()
     buf.write(f"# torus-mesh: {mesh.n_vertices} vertices, projection {','.join(labels)}\n")
     np.savetxt(buf, p3, fmt="v %.9g %.9g %.9g")
@@ -444,17 +448,35 @@ def write_obj(path, mesh: TorusMesh, projection="0,1,2", protect=()):
         fh.write(buf.getvalue().encode())
 
 
-def write_npz(path, mesh: TorusMesh, protect=()):
+def write_npz(path, mesh: TorusMesh, projection=None, protect=()):
     """NPZ with ``vertices`` (N, D), ``faces`` (F, 3), ``uv`` (N, 2), ``columns`` (D,) str,
     ``toroidal_cycle``, ``poloidal_cycle`` (vertex index arrays; toroidal is the longer),
-    ``graph_edges`` (E, 2), ``input_index`` (N,) and ``diagnostics`` (JSON string)."""
+    ``graph_edges`` (E, 2), ``input_index`` (N,), ``diagnostics`` (JSON string) and
+    ``projection`` (str, the default view; ``mesh.projection`` unless given)."""
+    from .projection import parse_projection
+
+    projection = mesh.projection if projection is None else projection
+    parse_projection(projection, mesh.columns)  # a bad name fails here, not when drawn
     with _AtomicWriter(path, protect) as fh:
         np.savez_compressed(
             fh, vertices=mesh.vertices, faces=mesh.faces, uv=mesh.uv,
             columns=np.array(mesh.columns, dtype=str), toroidal_cycle=mesh.toroidal_cycle,
             poloidal_cycle=mesh.poloidal_cycle, graph_edges=mesh.graph_edges,
             input_index=mesh.input_index,
-            diagnostics=np.array(json.dumps(mesh.diagnostics, default=_json_default)))
+            diagnostics=np.array(json.dumps(mesh.diagnostics, default=_json_default)),
+            projection=np.array(_projection_text(projection)))
+
+
+def _projection_text(spec) -> str:
+    """A projection spec (``"x,vy,z"``, ``["x", 4, "z"]``, ``"pca"``) as one string."""
+    return spec if isinstance(spec, str) else ",".join(str(s) for s in spec)
+
+
+def _projection_from_labels(labels, columns) -> str:
+    """The spec that gives these PLY projection labels back (``pc1..pc3`` is PCA)."""
+    if list(labels) == ["pc1", "pc2", "pc3"] and not set(labels) <= set(columns):
+        return "pca"
+    return ",".join(labels) if set(labels) <= set(columns) else "0,1,2"
 
 
 def _json_default(o):
@@ -465,15 +487,19 @@ def _json_default(o):
     return str(o)
 
 
-def write_mesh(path, mesh: TorusMesh, projection="0,1,2", ascii: bool = False, protect=()):
-    """Write ``mesh`` by extension: ``.ply`` (binary, or ASCII), ``.obj`` or ``.npz``."""
+def write_mesh(path, mesh: TorusMesh, projection=None, ascii: bool = False, protect=()):
+    """Write ``mesh`` by extension: ``.ply`` (binary, or ASCII), ``.obj`` or ``.npz``.
+
+    ``projection`` (default ``mesh.projection``) is what PLY and OBJ store as x, y, z; every
+    format records it, and :func:`read_mesh` returns it as ``mesh.projection``."""
+    projection = mesh.projection if projection is None else projection
     suffix = Path(path).suffix.lower()
     if suffix == ".ply":
         write_ply(path, mesh, projection, ascii=ascii, protect=protect)
     elif suffix == ".obj":
         write_obj(path, mesh, projection, protect=protect)
     elif suffix == ".npz":
-        write_npz(path, mesh, protect=protect)
+        write_npz(path, mesh, projection, protect=protect)
     else:
         raise InputError(f"{path}: unknown mesh format {suffix!r}; use .ply, .obj or .npz")
 
@@ -503,7 +529,8 @@ def read_mesh(path) -> TorusMesh:
             poloidal_cycle=d.get("poloidal_cycle", np.zeros(0)),
             graph_edges=d.get("graph_edges", np.zeros((0, 2))),
             input_index=d.get("input_index"),
-            diagnostics=json.loads(str(d["diagnostics"])) if "diagnostics" in d else {})
+            diagnostics=json.loads(str(d["diagnostics"])) if "diagnostics" in d else {},
+            projection=str(d["projection"]) if "projection" in d else "0,1,2")
     if suffix == ".ply":
         d = read_ply(p)
         if d["faces"] is None:
@@ -512,7 +539,9 @@ def read_mesh(path) -> TorusMesh:
         return TorusMesh(vertices=v, faces=d["faces"],
                          uv=d["uv"] if d["uv"] is not None else np.zeros((len(v), 2)),
                          columns=d["columns"], toroidal_cycle=d.get("toroidal_cycle", np.zeros(0)),
-                         poloidal_cycle=d.get("poloidal_cycle", np.zeros(0)))
+                         poloidal_cycle=d.get("poloidal_cycle", np.zeros(0)),
+                         projection=_projection_from_labels(d.get("projection", ["0", "1", "2"]),
+                                                            d["columns"]))
     if suffix == ".obj":
         raise FileFormatError(f"{p}: OBJ holds only the 3D projection; read the .npz or .ply")
     raise FileFormatError(f"{p}: unknown mesh format {suffix!r}; use .npz or .ply")

@@ -25,6 +25,9 @@ class TorusMesh:
     input_index : (N,) int64, row of the input that each vertex is (identity unless exact
         duplicate input rows were merged)
     diagnostics : dict, graph size, cycle lengths, solver residuals, per-stage times, ...
+    projection : str, the three coordinates to show by default (``"x,vy,z"``, ``"0,1,2"`` or
+        ``"pca"``): chosen at mesh time and recorded in the PLY / NPZ files, so that pictures
+        and exports of a file show what its author chose
     """
 
     vertices: np.ndarray
@@ -36,6 +39,7 @@ class TorusMesh:
     graph_edges: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
     input_index: np.ndarray | None = None
     diagnostics: dict = field(default_factory=dict)
+    projection: str = "0,1,2"
 
     def __post_init__(self):
         self.vertices = np.asarray(self.vertices, dtype=np.float64)

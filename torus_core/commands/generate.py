@@ -11,9 +11,8 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from ..errors import InputError
+from . import deferred_help
 
 def _systems_table() -> str:
     from ..datasets.cr3bp import SYSTEMS
@@ -95,6 +94,8 @@ def _length(text, system, what):
 
 
 def _json_default(o):
+    import numpy as np
+
     if isinstance(o, np.ndarray):
         return o.tolist()
     if isinstance(o, (np.floating, np.integer)):
@@ -108,6 +109,8 @@ def _json_default(o):
 
 def _write(args, points, columns, metadata, extras=None, angles=None):
     """Write points (+ extras) to args.output (.csv/.tsv/.npz) and OUT.json with metadata."""
+    import numpy as np
+
     from ..io import write_points
 
     out = Path(args.output)
@@ -254,6 +257,8 @@ def _run_default(args):
 
 
 def _run_orbit(args):
+    import numpy as np
+
     from ..datasets.cr3bp import jacobi
     from ..datasets.periodic import monodromy, stability
 
@@ -333,13 +338,13 @@ def _add_orbit_options(p, family=True):
 
 def register(subparsers):
     """Add ``generate`` to the torus-mesh CLI."""
-    epilog = GENERATE_EPILOG.replace("{systems}", _systems_table())
     p = subparsers.add_parser(
         "generate", help="write a built-in point cloud (synthetic, standard map, CR3BP torus)",
         description="Generate point clouds sampled from 2-tori: synthetic tori with known "
                     "angles, 4D coupled standard-map tori and 6D quasi-periodic CR3BP tori "
                     "(the paper's data sources), as CSV or NPZ with named columns.",
-        epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter)
+        epilog=GENERATE_EPILOG,
+        formatter_class=deferred_help(argparse.RawDescriptionHelpFormatter, systems=_systems_table))
     sub = p.add_subparsers(dest="dataset", metavar="DATASET")
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
     fmt = argparse.ArgumentDefaultsHelpFormatter

@@ -6,9 +6,8 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from ..errors import InputError
+from . import default_k
 
 MESH_HELP = "mesh a point cloud (CSV/TSV/TXT, NPY, NPZ or PLY) and write PLY/OBJ/NPZ"
 
@@ -24,65 +23,107 @@ def _parse_scale(text):
 
 
 class _Progress:
-    """Stage progress on stderr (a tqdm bar when tqdm is installed)."""
+    """Stage progress on stderr for ``progress(stage, fraction)`` of :func:`mesh_torus`.
 
-    def __init__(self, quiet):
-        self.quiet = quiet
+    ``mode``: "bar" (a tqdm bar naming the running stage; the default on a terminal),
+    "lines" (one line per finished stage with its seconds; ``--progress`` when stderr is not a
+    terminal) or "off". The per-stage seconds of the whole run are printed by the caller from
+    ``diagnostics["stage_seconds"]`` (a stage can run twice, e.g. the one-forms)."""
+
+    def __init__(self, mode):
+        self.mode = mode
         self.bar = None
-        self.t0 = time.perf_counter()
-        if not quiet and sys.stderr.isatty():
-            try:
-                from tqdm import tqdm
+        self.stage = None
+        self.t_stage = time.perf_counter()
+        if mode == "bar":
+            from tqdm import tqdm
 
-                self.bar = tqdm(total=100, file=sys.stderr, leave=False,
-                                bar_format="torus-mesh {desc:<16} {percentage:3.0f}%|{bar:24}| "
-                                           "{elapsed}")
-            except ImportError:
-                pass
+            self.bar = tqdm(total=100, file=sys.stderr, leave=False,
+                            bar_format="torus-mesh {desc:<16} {percentage:3.0f}%|{bar:24}| "
+                                       "{elapsed}")
 
     def __call__(self, stage, fraction):
-        if self.quiet:
-            return
+        now = time.perf_counter()
+        if self.mode == "lines" and self.stage is not None:
+            print(f"torus-mesh: {self.stage} took {now - self.t_stage:.1f} s", file=sys.stderr)
+        self.stage, self.t_stage = (None if stage == "done" else stage), now
         if self.bar is not None:
             self.bar.n = int(100 * fraction)
             self.bar.set_description_str(stage)
-        else:
-            print(f"torus-mesh: {stage} ({time.perf_counter() - self.t0:.1f} s)", file=sys.stderr)
 
     def close(self):
         if self.bar is not None:
             self.bar.close()
 
 
-def add_mesh_options(p):
-    from ..pipeline import DEFAULT_K
+def progress_mode(args) -> str:
+    """"bar" on a terminal, "lines" when asked with --progress elsewhere, else "off"."""
+    if args.quiet:
+        return "off"
+    if sys.stderr.isatty():
+        return "bar"
+    return "lines" if args.progress else "off"
 
+
+def stage_summary(mesh) -> str:
+    """One closing line: total and per-stage seconds, e.g. ``6.2 s (graph 0.1, cycles 4.9, ...)``."""
+    secs = mesh.diagnostics.get("stage_seconds", {})
+    parts = ", ".join(f"{name} {t:.1f}" for name, t in secs.items())
+    return f"{sum(secs.values()):.1f} s ({parts})"
+
+
+def add_mesh_options(p):
     p.add_argument("--k", type=int, default=None,
-                   help=f"neighbours per point in the kNN graph (default {DEFAULT_K})")
+                   help="neighbours per point in the kNN graph (default {default_k})")
     p.add_argument("--scale", default="none",
                    help="per-coordinate scaling before distances: none (default), standardize "
                         "(unit variance per column) or D comma-separated weights")
     p.add_argument("--triangulation", choices=["periodic", "patch"], default="periodic",
                    help="periodic Delaunay of the flat torus (default) or the paper's BFS patches")
+    p.add_argument("--cycles", choices=["auto", "exact", "fast"], default="auto",
+                   help="exact: the paper's minimum cycle basis of the whole graph; fast: the "
+                        "exact method on a subsample, same mesh up to a change of (u, v) basis; "
+                        "auto (default): exact up to {exact_max} points, fast above")
     p.add_argument("--project", default="0,1,2",
-                   help="the three coordinates written as x, y, z: names or indices "
-                        "(e.g. x,vy,z) or pca (default: the first three)")
-    p.add_argument("--seed", type=int, default=0, help="random seed of the patch centres")
-    p.add_argument("--quiet", action="store_true", help="no progress output")
+                   help="the three coordinates written as x, y, z and shown by default by "
+                        "render, view and export-meshlab: names or indices (e.g. x,vy,z) or "
+                        "pca (default: the first three)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="random seed of the patch centres and the fast path's subsample")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.add_argument("--progress", action="store_true",
+                   help="when stderr is not a terminal, print one line per finished stage "
+                        "(on a terminal a progress bar is shown anyway)")
+
+
+def _help_formatter():
+    from . import deferred_help
+
+    def exact_max():
+        from ..pipeline import EXACT_MAX_POINTS
+
+        return f"{EXACT_MAX_POINTS:,}"
+
+    return deferred_help(default_k=default_k, exact_max=exact_max)
 
 
 def _run_pipeline(points, columns, args):
     from ..pipeline import mesh_torus
 
-    progress = _Progress(args.quiet)
+    progress = _Progress(progress_mode(args))
     try:
-        return mesh_torus(points, k=args.k, scale=_parse_scale(args.scale), columns=columns,
-                          triangulation=args.triangulation, seed=args.seed, progress=progress)
+        mesh = mesh_torus(points, k=args.k, scale=_parse_scale(args.scale), columns=columns,
+                          triangulation=args.triangulation, cycles=args.cycles, seed=args.seed,
+                          progress=progress)
     finally:
         progress.close()
+    mesh.projection = args.project
+    return mesh
 
 
 def _report(mesh, inputs: dict, outputs: list[str]) -> dict:
+    import numpy as np
+
     # per-sample arrays (e.g. Jacobi constant of every point) belong in data files, not here
     inputs = {k: v for k, v in inputs.items() if not (isinstance(v, (list, np.ndarray)) and len(v) > 64)}
     return {"torus_mesh_version": __import__("torus_core").__version__, "input": inputs,
@@ -110,15 +151,44 @@ def cmd_mesh(args):
     points, columns = read_points(args.input, delimiter=args.delimiter, header=args.header)
     parse_projection(args.project, columns)  # fail before the long work, not after
     mesh = _run_pipeline(points, columns, args)
-    write_mesh(out, mesh, projection=args.project, ascii=args.ascii, protect=[args.input])
+    describe(mesh, input_metadata(args.input))
+    write_mesh(out, mesh, ascii=args.ascii, protect=[args.input])
     if args.report:
         _write_json(args.report, _report(mesh, {"path": str(args.input)}, [str(out)]),
                     protect=[args.input])
     if not args.quiet:
-        d = mesh.diagnostics
-        print(f"{out}: {mesh.n_vertices} vertices, {len(mesh.faces)} faces, genus 1, "
-              f"{sum(d['stage_seconds'].values()):.1f} s", file=sys.stderr)
+        print(f"torus-mesh: wrote {out}: {mesh.n_vertices} vertices, {len(mesh.faces)} faces, "
+              f"genus 1 in {stage_summary(mesh)}", file=sys.stderr)
     return 0
+
+
+def input_metadata(path) -> dict:
+    """The metadata that ``torus-mesh generate`` wrote with a point file: ``OUT.json`` beside
+    it, or the ``metadata`` entry of an NPZ; {} when there is none or it is unreadable (the
+    points themselves were read already, so this never fails)."""
+    p = Path(path)
+    try:
+        side = p.with_name(p.name + ".json")
+        if side.is_file():
+            return json.loads(side.read_text())
+        if p.suffix.lower() == ".npz":
+            import numpy as np
+
+            with np.load(p, allow_pickle=False) as z:
+                if "metadata" in z.files:
+                    return json.loads(str(z["metadata"]))
+    except (OSError, ValueError):
+        pass
+    return {}
+
+
+def describe(mesh, meta: dict):
+    """Copy the data set's name and units into ``mesh.diagnostics`` (saved in the NPZ), where
+    titles and axis labels of the figures find them."""
+    if isinstance(meta.get("name"), str):
+        mesh.diagnostics.setdefault("dataset", meta["name"])
+    if isinstance(meta.get("units"), dict):
+        mesh.diagnostics["units"] = meta["units"]
 
 
 def cmd_check(args):
@@ -141,16 +211,19 @@ def cmd_demo(args):
     out.mkdir(parents=True, exist_ok=True)
     points, columns, meta = default_cloud(args.n)
     mesh = _run_pipeline(points, columns, args)
+    describe(mesh, meta)
     files = [out / "torus.ply", out / "torus.npz"]
-    write_mesh(files[0], mesh, projection=args.project)
+    write_mesh(files[0], mesh)
     write_mesh(files[1], mesh)
     files += _demo_pictures(mesh, out, args.project, meta.get("name", "built-in torus"),
                             quiet=args.quiet)
     report = _report(mesh, meta, [str(f) for f in files] + [str(out / "report.json")])
     _write_json(out / "report.json", report)
     if not args.quiet:
-        print(f"wrote {', '.join(str(f) for f in files)} and {out / 'report.json'}",
-              file=sys.stderr)
+        print(f"torus-mesh: {mesh.n_vertices} vertices, {len(mesh.faces)} faces, genus 1 in "
+              f"{stage_summary(mesh)}", file=sys.stderr)
+        print(f"torus-mesh: wrote {', '.join(str(f) for f in files)} and "
+              f"{out / 'report.json'}", file=sys.stderr)
     return 0
 
 
@@ -196,8 +269,19 @@ def _demo_pictures(mesh, out, projection, dataset, quiet):
     return written
 
 
+CHECK_HELP = ("validate a triangle mesh: closed, manifold, consistently oriented, connected, "
+              "genus 1, every vertex used, no degenerate or folded triangles; exit 0 for such a "
+              "torus, 1 otherwise")
+DEMO_HELP = ("mesh the built-in 6D CR3BP torus (Saturn-Enceladus L2 halo) and write DIR/torus.ply, "
+             "DIR/torus.npz, DIR/report.json and, with matplotlib, DIR/torus-mesh.png, "
+             "DIR/torus-cycles.png and the viewer DIR/torus-viewer.html")
+
+
 def register(sub):
-    p = sub.add_parser("mesh", help=MESH_HELP, description=MESH_HELP)
+    fmt = _help_formatter()
+    p = sub.add_parser("mesh", help=MESH_HELP, description=MESH_HELP + ". Progress goes to "
+                       "stderr: a bar on a terminal, nothing elsewhere unless --progress.",
+                       formatter_class=fmt)
     p.add_argument("input", help="point file: .csv .tsv .txt (header optional), .npy, .npz, .ply")
     p.add_argument("-o", "--output", required=True, help="mesh file to write: .ply, .obj or .npz")
     p.add_argument("--report", help="also write a JSON report (diagnostics, timings)")
@@ -208,15 +292,16 @@ def register(sub):
     add_mesh_options(p)
     p.set_defaults(func=cmd_mesh)
 
-    p = sub.add_parser("check", help="validate a mesh (.npz or .ply): closed, manifold, "
-                                     "oriented, genus, folds; exit 1 unless it is a torus")
-    p.add_argument("mesh")
+    p = sub.add_parser("check", help=CHECK_HELP, description=CHECK_HELP + ".")
+    p.add_argument("mesh", help="mesh file to check: .npz or .ply (written by torus-mesh or "
+                                "any triangle PLY)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=cmd_check)
 
-    p = sub.add_parser("demo", help="run the main job on the built-in data and write "
-                                    "DIR/torus.ply, DIR/torus.npz and DIR/report.json")
-    p.add_argument("--out", required=True, help="output folder (created if missing)")
-    p.add_argument("--n", type=int, default=None, help="number of points (default: dataset's)")
+    p = sub.add_parser("demo", help=DEMO_HELP, description=DEMO_HELP + ".", formatter_class=fmt)
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output folder (created if missing)")
+    p.add_argument("--n", type=int, default=None,
+                   help="number of points (default: the built-in cloud's, about 3,000)")
     add_mesh_options(p)
     p.set_defaults(func=cmd_demo)

@@ -19,8 +19,10 @@ def _size(text: str) -> tuple[int, int]:
 def _add_common(p):
     p.add_argument("mesh", help="mesh file written by torus-mesh mesh (.npz keeps everything; "
                                 ".ply works too)")
-    p.add_argument("--project", default="0,1,2", metavar="A,B,C",
-                   help="three coordinates to show, by name or index (default: the first three)")
+    p.add_argument("--project", default=None, metavar="A,B,C",
+                   help="three coordinates to show, by name or index (x,vy,z) or pca (default: "
+                        "the projection recorded in the mesh file by 'mesh --project', else the "
+                        "first three)")
     p.add_argument("--view", default="-60,30", metavar="AZ,EL",
                    help="camera azimuth,elevation in degrees (default -60,30; write a negative "
                         "azimuth as --view=-60,30)")
@@ -33,25 +35,30 @@ def _add_common(p):
 def register(subparsers):
     r = subparsers.add_parser(
         "render", help="draw the mesh (sidedness) or the graph cycles as PNG/SVG/PDF",
-        description="Draw a torus mesh down-projected to 3D. Style 'mesh' (paper Fig. 3): "
-                    "triangles coloured by the side seen from the view, edges yellow, points "
-                    "black. Style 'cycles' (paper Fig. 2): kNN-graph edges orange, toroidal "
-                    "cycle green, poloidal cycle blue, points black.")
+        description="Draw a torus mesh down-projected to 3D (needs matplotlib). Style 'mesh' "
+                    "(paper Fig. 3): triangles coloured by the side seen from the view, blue "
+                    "front and red back, thin light edges, points black. Style 'cycles' (paper "
+                    "Fig. 2): kNN-graph edges orange, toroidal cycle green, poloidal cycle "
+                    "blue, points black.")
     _add_common(r)
     r.add_argument("-o", "--output", default=None,
                    help="picture to write, .png/.svg/.pdf (default: MESH-STYLE.png beside MESH)")
-    r.add_argument("--style", choices=("mesh", "cycles"), default="mesh")
+    r.add_argument("--style", choices=("mesh", "cycles"), default="mesh",
+                   help="mesh: sidedness of the triangles (default); cycles: the neighbour "
+                        "graph and its two non-trivial cycles")
     r.add_argument("--size", type=_size, default=(1000, 750), metavar="WxH",
                    help="picture size in pixels (default 1000x750)")
     r.add_argument("--dpi", type=int, default=100, help="dots per inch (default 100)")
     r.add_argument("--aspect", choices=("auto", "equal", "cube"), default="auto",
                    help="axis scaling: 'equal' true shape, 'cube' each axis fills the box, "
-                        "'auto' true shape unless an axis would be thinner than 1/4 (default)")
+                        "'auto' (default) true shape when the three spreads are within 10x of "
+                        "each other (no axis shorter than 1/4 of the longest), else cube")
     r.add_argument("--edges", choices=("auto", "on", "off"), default="auto",
-                   help="yellow triangle edges (mesh style); auto leaves them out when the "
-                        "triangles come out only a few pixels wide")
+                   help="triangle edges (mesh style); auto fades them on small triangles and "
+                        "leaves them out when the triangles come out only a few pixels wide")
     r.add_argument("--points", choices=("auto", "on", "off"), default="auto",
-                   help="black input points (mesh style), same rule")
+                   help="black input points (mesh style), same rule; their size follows "
+                        "the mesh density")
     r.add_argument("--no-legend", action="store_true", help="leave out the colour key")
     r.set_defaults(func=run_render)
 
@@ -85,7 +92,7 @@ def run_render(args) -> int:
     if args.dpi <= 0:
         raise InputError(f"--dpi must be positive, got {args.dpi}")
     mesh = _read(src)
-    render_mesh_figure(mesh, out, projection=args.project, view=args.view, style=args.style,
+    render_mesh_figure(mesh, out, projection=args.project or mesh.projection, view=args.view, style=args.style,
                        title=args.title, dataset=_dataset(args, mesh, src), size=args.size,
                        dpi=args.dpi,
                        legend=not args.no_legend, aspect=args.aspect, edges=args.edges,
@@ -100,7 +107,10 @@ def run_view(args) -> int:
     src = Path(args.mesh)
     out = Path(args.output) if args.output else src.with_suffix(".html")
     mesh = _read(src)
-    write_viewer_html(mesh, out, projection=args.project, view=args.view, title=args.title,
+    projection = args.project or mesh.projection
+    if args.project is None and projection == "pca":
+        projection = "0,1,2"  # the viewer chooses coordinates, not principal axes
+    write_viewer_html(mesh, out, projection=projection, view=args.view, title=args.title,
                       dataset=_dataset(args, mesh, src), protect=(src,))
     print(f"wrote {out}")
     return 0
