@@ -458,6 +458,9 @@ def register(subparsers):
     o.set_defaults(func=_run_orbit)
 
     lib = sub.add_parser("libration", help="L1..L5 positions and Jacobi constants (JSON)",
+                         description="The five libration points L1..L5 of a CR3BP system "
+                                     "(rotating frame, nondimensional) and their Jacobi "
+                                     "constants, as JSON on stdout or in -o FILE.",
                          formatter_class=fmt)
     lib.add_argument("--system", default="earth-moon",
                      help="preset name or mass parameter mu")
