@@ -14,8 +14,11 @@ writes a PLY with the coordinates in channels MeshLab reads plus ``.mlx`` projec
 
 Never import bpy in the same process after pymeshlab: it breaks bpy.
 """
-from .export import CHANNELS, MeshLabExport, export_meshlab, projection_script, write_meshlab_ply
-from .names import attribute_names
+# Everything is imported on first use: pymeshlab only when a filter is used (the export works
+# without it), numpy only when something is exported (``torus-mesh --version`` loads this
+# package through the command entry point and should stay fast).
+_EXPORT_API = ("CHANNELS", "MeshLabExport", "export_meshlab", "projection_script",
+               "write_meshlab_ply")
 
 _PYMESHLAB_API = ("load_highdim_cloud", "generate_toroidal_mesh", "apply_coordinate_projection",
                   "current_torus_mesh", "apply_steps", "layer_columns", "register",
@@ -26,7 +29,14 @@ __all__ = ["CHANNELS", "MeshLabExport", "export_meshlab", "projection_script",
 
 
 def __getattr__(name):
-    # pymeshlab is imported only when a filter is used, so the export works without it
+    if name in _EXPORT_API:
+        from . import export
+
+        return getattr(export, name)
+    if name == "attribute_names":
+        from .names import attribute_names
+
+        return attribute_names
     if name in _PYMESHLAB_API:
         from . import filters
 

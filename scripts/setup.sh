@@ -1,20 +1,44 @@
 #!/usr/bin/env bash
-# One-step set-up of a fresh machine: a virtual environment .venv with torus-mesh and everything
-# its plugins and tests need. Usage: bash scripts/setup.sh [--test]
-#   --test  also install what the test suite needs (pytest, trimesh, meshio; Debian's chromium and
-#           chromium-driver for the viewer's browser test, when run as root)
+# Set up a virtual environment .venv with torus-mesh.   Usage: bash scripts/setup.sh [--test]
+#   (no option)  what the main job needs: numpy, scipy, networkx, tqdm and matplotlib (the
+#                pictures of `torus-mesh demo` / `render`); any Python 3.10 to 3.13
+#   --test       also the Blender module bpy 5.0.1 (needs Python 3.11), pymeshlab, pypardiso and
+#                the test tools; as root, Debian's chromium and chromium-driver for the
+#                viewer's browser test
+# The interpreter is $PYTHON if set, else python3.11 with --test, else python3.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-PY=${PYTHON:-python3.11}
-command -v "$PY" >/dev/null || PY=python3
-if ! "$PY" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))'; then
-  echo "setup: bpy 5.0.1 (the Blender tests) needs Python 3.11; $PY is $("$PY" --version)" >&2
+export PIP_DISABLE_PIP_VERSION_CHECK=1
+test_tools=0
+case "${1:-}" in
+  "") ;;
+  --test) test_tools=1 ;;
+  *) echo "setup: unknown option ${1}; usage: bash scripts/setup.sh [--test]" >&2; exit 2 ;;
+esac
+
+if [ -n "${PYTHON:-}" ]; then PY=$PYTHON
+elif [ "$test_tools" = 1 ] && command -v python3.11 >/dev/null && python3.11 -c '' 2>/dev/null
+then PY=python3.11
+else PY=python3
+fi
+"$PY" -c 'import sys; sys.exit(not (3, 10) <= sys.version_info[:2] <= (3, 13))' || {
+  echo "setup: torus-mesh needs Python 3.10 to 3.13; $PY is $("$PY" --version 2>&1)" >&2; exit 1; }
+if [ "$test_tools" = 1 ] && ! "$PY" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))'; then
+  echo "setup: --test installs bpy 5.0.1 (the Blender tests), which needs Python 3.11;" \
+       "$PY is $("$PY" --version 2>&1); set PYTHON=python3.11" >&2
+  exit 1
+fi
+
+version='import sys; print("%d.%d" % sys.version_info[:2])'
+if [ -x .venv/bin/python ] && [ "$(.venv/bin/python -c "$version")" != "$("$PY" -c "$version")" ]; then
+  echo "setup: .venv has Python $(.venv/bin/python -c "$version"), not $("$PY" -c "$version");" \
+       "remove it (rm -r .venv) and run this again" >&2
   exit 1
 fi
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
-.venv/bin/python -m pip install -q --upgrade pip
-extras="all"
-if [ "${1:-}" = "--test" ]; then
+
+extras="render"
+if [ "$test_tools" = 1 ]; then
   extras="all,test"
   if [ "$(id -u)" = 0 ] && ! command -v chromium >/dev/null; then
     export DEBIAN_FRONTEND=noninteractive
@@ -22,4 +46,4 @@ if [ "${1:-}" = "--test" ]; then
   fi
 fi
 .venv/bin/python -m pip install -q -e ".[${extras}]"
-echo "setup: .venv ready ($(.venv/bin/python -c 'import numpy, scipy; print("numpy", numpy.__version__, "scipy", scipy.__version__)'))"
+echo "setup: .venv ready ($(.venv/bin/python -c 'import sys, numpy, scipy; print("Python %d.%d," % sys.version_info[:2], "numpy", numpy.__version__, "scipy", scipy.__version__)'))"
