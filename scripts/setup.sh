@@ -38,12 +38,16 @@ fi
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 
 extras="render"
+# command 1 skips compiling every installed module up front (scipy and matplotlib have thousands;
+# Python compiles the few it imports when they are first used): about 40 % of the set-up time
+compile="--no-compile"
 if [ "$test_tools" = 1 ]; then
   extras="all,test"
+  compile=""
   if [ "$(id -u)" = 0 ] && ! command -v chromium >/dev/null; then
     export DEBIAN_FRONTEND=noninteractive
     apt-get update -qq && apt-get install -y -qq chromium chromium-driver >/dev/null
   fi
 fi
-.venv/bin/python -m pip install -q -e ".[${extras}]"
+.venv/bin/python -m pip install -q $compile -e ".[${extras}]"
 echo "setup: .venv ready ($(.venv/bin/python -c 'import sys, numpy, scipy; print("Python %d.%d," % sys.version_info[:2], "numpy", numpy.__version__, "scipy", scipy.__version__)'))"

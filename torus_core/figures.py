@@ -391,7 +391,7 @@ def _fit_axes(fig, ax, top, margin=0.015):
         return Bbox.union([b for b in boxes if b is not None and b.width > 0])
 
     zoom = 1.0
-    for _ in range(3):
+    for _ in range(2):
         bb = extent()
         room_w, room_h = (1 - 2 * margin) * W, (top - 2 * margin) * H
         zoom = float(np.clip(zoom * min(room_w / bb.width, room_h / bb.height), 0.5, 2.5))

@@ -21,9 +21,9 @@ HERE = Path(__file__).resolve().parent
 
 BPY_MISSING = (
     "bpy is not importable in this Python ({exe}): the Blender tests need the bpy module, e.g. "
-    "`python3.11 -m venv /work/venvs/blender && /work/venvs/blender/bin/pip install "
-    "bpy==5.0.1 'numpy<2' scipy networkx pytest && /work/venvs/blender/bin/pip install -e . "
-    "--no-deps` (and import bpy before pymeshlab in one process). Import error: {error}")
+    "`bash scripts/setup.sh --test` (a .venv on Python 3.11 with bpy==5.0.1) or "
+    "`pip install bpy==5.0.1 'numpy<2'` into a Python 3.11 venv (and import bpy before "
+    "pymeshlab in one process). Import error: {error}")
 
 
 def require_bpy():
