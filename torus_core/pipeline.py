@@ -40,10 +40,8 @@ __all__ = ["DEFAULT_K", "TRIANGULATIONS", "CYCLE_MODES", "EXACT_MAX_POINTS", "me
 DEFAULT_K = 10
 TRIANGULATIONS = ("periodic", "patch")
 CYCLE_MODES = ("auto", "exact", "fast")
-#: ``cycles="auto"`` uses the exact minimum cycle basis up to this many points: where the two
-#: modes' times cross (random flat 6D tori, k = 10: exact 3.7 s / fast 4.9 s at 1,500 points,
-#: 3.5 / 3.4 s at 2,000, 9.6 / 4.5 s at 2,500; the fast path runs the exact one on 1,500 points).
-EXACT_MAX_POINTS = 2000
+#: ``cycles="auto"`` uses the exact minimum cycle basis up to this many points.
+EXACT_MAX_POINTS = 5000
 #: At most this many rounds of "harmonic map on the current mesh, re-triangulate, repair folds"
 #: (a clean cloud needs one).
 HARMONIC_ROUNDS = 5
