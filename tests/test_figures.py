@@ -1,9 +1,9 @@
 """Static figures (torus_core.figures, ``torus-mesh render``): pixels, sidedness, formats, CLI.
 
 Colour classes are defined here by hue, independently of the code under test (the palette is
-part of the documented look: front blue ~212 deg, back red ~352, edges a light tint of the side
-colour (the same hue, saturation well under the faces'), graph orange ~30, toroidal green ~130,
-poloidal blue ~225).
+part of the documented look: front blue ~212 deg, back red ~352, figure edges a light tint of
+the side colour (same hue, saturation well under the faces'), the viewer's edges yellow ~50,
+graph orange ~30, toroidal green ~130, poloidal blue ~225).
 """
 from __future__ import annotations
 
@@ -88,7 +88,7 @@ def flipped(mesh: TorusMesh) -> TorusMesh:
 # ----------------------------------------------------------------------------- pixel classes
 
 HUES = {  # (lowest, highest) hue in degrees; red wraps around 0
-    "front": (195, 222), "back": (335, 10), "graph": (20, 36),
+    "front": (195, 222), "back": (335, 10), "edge": (42, 58), "graph": (20, 36),
     "toroidal": (115, 145), "poloidal": (218, 234),
 }
 
@@ -106,11 +106,11 @@ def colour_masks(image) -> dict:
     for name, (lo, hi) in HUES.items():
         in_range = (hue >= lo) & (hue <= hi) if lo <= hi else (hue >= lo) | (hue <= hi)
         out[name] = vivid & in_range
-    # triangle edges: a side's hue, pale (mixed with white) and bright; the silhouette's
-    # anti-aliasing against the light panes lands here too, so tests compare with edges off
+    out["edge"] &= val > 0.7  # the viewer's yellow edges
+    # a figure's triangle edges: a side's hue, pale (mixed with white) and bright
     pale = (sat > 0.1) & (sat <= 0.45) & (val > 0.7)
     side_hue = ((hue >= 195) & (hue <= 222)) | (hue >= 335) | (hue <= 10)
-    out["edge"] = pale & side_hue
+    out["tint"] = pale & side_hue
     out["black"] = val < 0.15
     return out
 
@@ -143,7 +143,8 @@ def test_embedded_projection_shows_only_the_front(tmp_path):
     assert surface > 0.05 * 800 * 600
     assert c["back"] < 0.01 * surface
     # triangle edges in yellow: clearly there, but not drowning the triangles
-    assert 0.1 * surface < c["edge"] < 0.8 * surface
+    assert 0.1 * surface < c["tint"] < 0.8 * surface
+    assert c["edge"] < 0.001 * surface  # no yellow: the sides must read blue and red
     assert c["black"] > 200  # the points (and axis text)
 
 
@@ -152,7 +153,7 @@ def test_immersed_projection_shows_both_sides_in_plausible_proportions(tmp_path)
     surface = c["front"] + c["back"]
     # from (-60, 30) the outer lobe (front) covers most, the turned-over inner lobe ~ a third
     assert 0.15 < c["back"] / surface < 0.5
-    assert 0.1 * surface < c["edge"] < 0.8 * surface
+    assert 0.1 * surface < c["tint"] < 0.8 * surface
 
 
 def test_flipping_all_faces_swaps_the_two_side_colours(tmp_path):
@@ -272,14 +273,14 @@ def test_edges_and_points_can_be_forced_on_or_off(tmp_path):
     off = counts(render_png(mesh, tmp_path, "off.png", projection="x,y,w", edges="off",
                             points="off"))
     on = counts(render_png(mesh, tmp_path, "on.png", projection="x,y,w"))
-    assert off["edge"] < 50 < 3000 < on["edge"]
+    assert off["tint"] < 50 < 3000 < on["tint"]
     assert off["black"] + 500 < on["black"]
     # a picture so small that the triangles are ~3 px: auto leaves the edges out, "on" keeps
     # them (solid)
     tiny = {"projection": "x,y,w", "size": (160, 120)}
     auto = counts(render_png(mesh, tmp_path, "auto.png", **tiny))
     forced = counts(render_png(mesh, tmp_path, "forced.png", edges="on", **tiny))
-    assert auto["edge"] < 20 and forced["edge"] > 0.2 * (forced["front"] + forced["back"])
+    assert auto["tint"] < 20 and forced["tint"] > 0.2 * (forced["front"] + forced["back"])
     with pytest.raises(InputError, match="edges"):
         mesh_figure(mesh, edges="sometimes")
 
@@ -292,7 +293,7 @@ def test_large_mesh_renders_with_collections(tmp_path):
     c = counts(render_png(big, tmp_path, projection="x,y,w", size=(800, 600)))
     surface = c["front"] + c["back"]
     assert surface > 0.1 * 800 * 600 and c["back"] > 0.15 * surface
-    assert c["edge"] < 0.01 * surface
+    assert c["tint"] < 0.01 * surface
     fig = mesh_figure(big, projection="x,y,w", size=(800, 600))
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
     assert any("not drawn" in t for t in labels)
@@ -393,7 +394,7 @@ def test_cli_render_both_styles_and_protects_input(tmp_path, capsys):
     img = Image.open(tmp_path / "m.png")
     assert img.size == (600, 450)
     c = counts(img)
-    assert c["front"] > 5000 and c["back"] > 1500 and c["edge"] > 1000
+    assert c["front"] > 5000 and c["back"] > 1500 and c["tint"] > 1000
     assert main(["render", str(src), "--style", "cycles", "--project", "x,y,w"]) == 0
     default = tmp_path / "torus4d-cycles.png"  # default name beside the mesh
     assert Image.open(default).size == (1000, 750)
@@ -401,7 +402,7 @@ def test_cli_render_both_styles_and_protects_input(tmp_path, capsys):
     assert c["toroidal"] > 500 and c["poloidal"] > 300
     assert main(["render", str(src), "-o", str(tmp_path / "plain.png"), "--project", "x,y,w",
                  "--view=-50,25", "--size", "600x450", "--edges", "off", "--no-legend"]) == 0
-    assert counts(Image.open(tmp_path / "plain.png"))["edge"] < 50
+    assert counts(Image.open(tmp_path / "plain.png"))["tint"] < 50
     assert main(["render", str(src), "-o", str(tmp_path / "m.svg")]) == 0
     assert (tmp_path / "m.svg").read_bytes().startswith(b"<?xml")
     assert src.read_bytes() == before

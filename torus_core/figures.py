@@ -35,7 +35,7 @@ DEFAULT_VIEW = (-60.0, 30.0)  # (azimuth, elevation) in degrees: matplotlib's ow
 PALETTE = {
     "front": "#3a7dc9",      # side of the oriented surface whose normal faces the viewer
     "back": "#d1495b",       # the other side: seen where the down-projection turns it over
-    "edge": "#ffffff",       # triangle edges: the side colour mixed with this (EDGE_TINT)
+    "edge": "#ffd400",       # triangle edges of the interactive viewer (paper: yellow)
     "points": "#000000",     # the input points (paper: black)
     "graph": "#ff8c1a",      # kNN-graph edges (paper: orange)
     "toroidal": "#1fa336",   # toroidal cycle (paper: green)
@@ -50,9 +50,10 @@ _RASTERIZE_ABOVE = 4000
 _EDGE_MIN_PX = 4.0
 _EDGE_SOLID_PX = 12.0
 _POINT_MIN_PX = 7.0
-# an edge is drawn in its face's colour mixed with PALETTE["edge"] by this fraction: the mesh
+# a figure's edge is drawn in its face's colour mixed with EDGE_MIX by EDGE_TINT: the mesh
 # structure shows, and the two sides still read as blue and red (solid yellow edges over blue
 # read green, over red orange)
+EDGE_MIX = "#ffffff"
 EDGE_TINT = 0.45
 # unit of an axis label by column name, from the metadata "units" of a CR3BP data set
 _UNIT_KIND = {"x": "position", "y": "position", "z": "position", "vx": "velocity",
@@ -430,7 +431,7 @@ def _draw_mesh_style(ax, mesh, p3, box, limits, box_aspect, eye, dpi, edges, poi
     if show_edges:  # the face's own colour, lighter: blended by hand, so no alpha is needed
         tint = EDGE_TINT * edge_alpha
         edge_rgba = colours.copy()
-        edge_rgba[:, :3] = (1 - tint) * colours[:, :3] + tint * np.array(to_rgb(PALETTE["edge"]))
+        edge_rgba[:, :3] = (1 - tint) * colours[:, :3] + tint * np.array(to_rgb(EDGE_MIX))
     else:
         edge_rgba = colours
     edge_width = float(np.clip(edge_px / 30.0, 0.35, 0.7)) * 72.0 / dpi  # points
