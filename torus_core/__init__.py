@@ -16,24 +16,24 @@ read_points, read_mesh, write_mesh (torus_core.io)
 __version__ = "0.1.0"
 
 from .errors import (DisconnectedGraphError, FileFormatError, InputError, NonManifoldError,
-                     NonOrientableError, NotATorusError, ParameterizationFoldError,
+                     NonOrientableError, NotATorusError, OutputError, ParameterizationFoldError,
                      TorusMeshError)
 
-# The rest of the public API is imported on first use (PEP 562), so that ``torus-mesh --version``
-# and ``import torus_core.errors`` do not pay for scipy.
+# The rest is imported on first use (PEP 562), so ``torus-mesh`` starts its error guard before
+# numpy and scipy load (Ctrl-C during start-up is then one line, not a traceback).
 _LAZY = {
-    "mesh_torus": "pipeline", "DEFAULT_K": "pipeline", "TorusMesh": "result",
-    "validate": "validation", "ValidationReport": "validation", "orient_faces": "orientation",
-    "project": "projection", "face_sides": "projection", "read_points": "io",
-    "read_mesh": "io", "write_mesh": "io",
+    "read_mesh": "io", "read_points": "io", "write_mesh": "io", "orient_faces": "orientation",
+    "face_sides": "projection", "project": "projection", "TorusMesh": "result",
+    "ValidationReport": "validation", "validate": "validation", "DEFAULT_K": "pipeline",
+    "mesh_torus": "pipeline",
 }
 
 
 def __getattr__(name):
     if name in _LAZY:
-        from importlib import import_module
+        import importlib
 
-        value = getattr(import_module(f".{_LAZY[name]}", __name__), name)
+        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
         globals()[name] = value
         return value
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
@@ -46,6 +46,6 @@ def __dir__():
 __all__ = [
     "mesh_torus", "DEFAULT_K", "TorusMesh", "validate", "ValidationReport", "orient_faces",
     "project", "face_sides", "read_points", "read_mesh", "write_mesh", "TorusMeshError",
-    "InputError", "FileFormatError", "DisconnectedGraphError", "NotATorusError",
+    "InputError", "FileFormatError", "OutputError", "DisconnectedGraphError", "NotATorusError",
     "ParameterizationFoldError", "NonOrientableError", "NonManifoldError",
 ]

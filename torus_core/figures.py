@@ -23,7 +23,7 @@ from .topology import mesh_edges
 
 __all__ = [
     "render_mesh_figure", "mesh_figure", "parse_view", "view_direction", "box_coordinates",
-    "visible_sides", "STYLES", "IMAGE_SUFFIXES", "DEFAULT_VIEW", "PALETTE",
+    "visible_sides", "STYLES", "IMAGE_SUFFIXES", "DEFAULT_VIEW", "PALETTE", "check_picture_path",
 ]
 
 STYLES = ("mesh", "cycles")
@@ -570,6 +570,16 @@ def mesh_figure(mesh: TorusMesh, projection=None, view=DEFAULT_VIEW, style="mesh
     return fig
 
 
+def check_picture_path(path) -> Path:
+    """``path`` as a Path if its extension is a picture format, else InputError."""
+    out = Path(path)
+    suffix = out.suffix.lower()
+    if suffix not in IMAGE_SUFFIXES:
+        raise InputError(f"{out}: cannot write a picture as {suffix or 'no extension'!r}; "
+                         f"use {', '.join(IMAGE_SUFFIXES)}")
+    return out
+
+
 def render_mesh_figure(mesh: TorusMesh, path, projection=None, view=DEFAULT_VIEW, style="mesh",
                        title=None, dataset=None, size=(1000, 750), dpi=100, legend=True,
                        aspect="auto", edges="auto", points="auto", protect=()) -> Path:
@@ -580,13 +590,10 @@ def render_mesh_figure(mesh: TorusMesh, path, projection=None, view=DEFAULT_VIEW
     written atomically and never over one of the ``protect`` paths (the input mesh).
     See :func:`mesh_figure` for the parameters. Returns the path written.
     """
-    from .io import _AtomicWriter
+    from .io import AtomicWriter
 
-    out = Path(path)
+    out = check_picture_path(path)
     suffix = out.suffix.lower()
-    if suffix not in IMAGE_SUFFIXES:
-        raise InputError(f"{out}: cannot write a picture as {suffix or 'no extension'!r}; "
-                         f"use {', '.join(IMAGE_SUFFIXES)}")
     matplotlib, _ = _require_matplotlib()
     fig = mesh_figure(mesh, projection=projection, view=view, style=style, title=title,
                       dataset=dataset, size=size, dpi=dpi, legend=legend, aspect=aspect,
@@ -596,6 +603,6 @@ def render_mesh_figure(mesh: TorusMesh, path, projection=None, view=DEFAULT_VIEW
                          "Producer": None}}[suffix]
     with matplotlib.rc_context({"svg.hashsalt": "torus-mesh", "svg.fonttype": "path",
                                 "pdf.compression": 6}):
-        with _AtomicWriter(out, protect) as fh:
+        with AtomicWriter(out, protect) as fh:
             fig.savefig(fh, format=suffix[1:], dpi=dpi, metadata=metadata)
     return out
