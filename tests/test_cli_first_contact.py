@@ -46,9 +46,9 @@ def test_mesh_cycles_exact_and_fast_from_the_cli(six_csv, tmp_path, capsys):
     # not a terminal: no progress lines, one closing line with the per-stage seconds
     assert err.count("\n") == 2 and "took" not in err
     assert "cycles " in err and "genus 1 in" in err
-    with pytest.raises(SystemExit) as exit_info:  # argparse: usage and one error line
-        main(["mesh", str(six_csv), "-o", str(tmp_path / "x.npz"), "--cycles", "slow"])
-    assert exit_info.value.code == 2 and "invalid choice: 'slow'" in capsys.readouterr().err
+    assert main(["mesh", str(six_csv), "-o", str(tmp_path / "x.npz"), "--cycles", "slow"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "invalid choice: 'slow'" in err[0]
 
 
 def test_progress_lines_name_finished_stages_when_asked(six_csv, tmp_path, capsys):

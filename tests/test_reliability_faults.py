@@ -184,7 +184,8 @@ def _signal_when(proc, marker, signum, timeout=120):
     return proc.returncode, [ln for ln in rest.splitlines() if ln.strip()]
 
 
-PROGRESS = re.compile(r"^torus-mesh: [a-z_]+ \(\d+\.\d s\)$")  # stage lines when stderr is no tty
+# stage lines that --progress prints when stderr is not a terminal
+PROGRESS = re.compile(r"^torus-mesh: [a-z_]+ took \d+\.\d s$")
 
 
 def _assert_one_signal_line(rc, lines, signum):
@@ -199,8 +200,8 @@ def _assert_one_signal_line(rc, lines, signum):
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_signal_mid_run(files, tmp_path, signum):
     (tmp_path / "out.ply").write_bytes(PREVIOUS)
-    proc = _start(["mesh", files / "big.csv", "-o", tmp_path / "out.ply", "--report",
-                   tmp_path / "r.json"])
+    proc = _start(["mesh", files / "big.csv", "-o", tmp_path / "out.ply", "--progress",
+                   "--report", tmp_path / "r.json"])
     rc, lines = _signal_when(proc, "torus-mesh: cycles", signum)
     _assert_one_signal_line(rc, lines, signum)
     assert (tmp_path / "out.ply").read_bytes() == PREVIOUS
@@ -226,7 +227,7 @@ def test_signal_on_the_fast_path_exits_at_once(tmp_path, signum):
     # wait for it (nor crash finalizing around it)
     p, _, c, _ = cloud("clifford", 6000)
     write_points(tmp_path / "in.csv", p, c)
-    proc = _start(["mesh", tmp_path / "in.csv", "-o", tmp_path / "out.ply"])
+    proc = _start(["mesh", tmp_path / "in.csv", "-o", tmp_path / "out.ply", "--progress"])
     rc, lines = _signal_when(proc, "torus-mesh: graph", signum, timeout=20)
     _assert_one_signal_line(rc, lines, signum)
     assert sorted(os.listdir(tmp_path)) == ["in.csv"]
