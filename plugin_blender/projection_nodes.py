@@ -165,13 +165,15 @@ def evaluated_positions(obj, depsgraph) -> np.ndarray:
         co = np.empty(len(data.vertices) * 3, dtype=np.float32)
         data.vertices.foreach_get("co", co)
         return co.reshape(-1, 3).astype(np.float64)
-    geometry = ev.evaluated_geometry() if hasattr(ev, "evaluated_geometry") else None
-    cloud = getattr(geometry, "pointcloud", None) if geometry is not None else None
-    if cloud is not None:
-        pos = cloud.attributes["position"]
-        co = np.empty(len(pos.data) * 3, dtype=np.float32)
-        pos.data.foreach_get("vector", co)
-        return co.reshape(-1, 3).astype(np.float64)
+    # A point-cloud result is listed as an instance of the object in the depsgraph; reading it
+    # there works in every Blender from 4.2 on (Object.evaluated_geometry exists only from 4.3).
+    for instance in depsgraph.object_instances:
+        other = instance.object
+        if other.type == 'POINTCLOUD' and other.original == obj:
+            pos = other.data.attributes["position"]
+            co = np.empty(len(pos.data) * 3, dtype=np.float32)
+            pos.data.foreach_get("vector", co)
+            return co.reshape(-1, 3).astype(np.float64)
     return np.zeros((0, 3))
 
 
@@ -183,8 +185,7 @@ def bake_projection(obj, depsgraph) -> int:
     mod = projection_modifier(obj)
     if mod is None:
         return 0
-    # evaluate as a mesh (not as points), so the result maps 1:1 onto the vertices in every
-    # Blender version (reading a point-cloud result needs Object.evaluated_geometry, 4.3+)
+    # evaluate as a mesh (not as points), so the result maps 1:1 onto the vertices
     mod[_identifiers(mod.node_group)["Show as Points"]] = False
     obj.update_tag()
     depsgraph.update()

@@ -127,6 +127,7 @@ def test_installed_extension_imports_meshes_and_reloads(built_extension, tmp_pat
     points, columns = flat_cloud(600)
     csv = write_csv(tmp_path / "cloud.csv", points, columns)
     env = dict(os.environ, BLENDER_USER_RESOURCES=str(user))
+    env.pop("PYTHONPATH", None)  # torus_core must come from the installed extension
     proc = subprocess.run([sys.executable, str(HERE / "install_check.py"), str(built_extension),
                            str(csv)], env=env, capture_output=True, text=True, timeout=300)
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]

@@ -27,11 +27,22 @@ def _evaluated(obj):
         co = np.empty(len(ev.data.vertices) * 3, np.float32)
         ev.data.vertices.foreach_get("co", co)
         return co.reshape(-1, 3)
-    geometry = ev.evaluated_geometry()  # keep it alive while its point cloud is read
-    cloud = geometry.pointcloud
+    cloud = _evaluated_point_cloud(obj)
     co = np.empty(len(cloud.points) * 3, np.float32)
     cloud.attributes["position"].data.foreach_get("vector", co)
     return co.reshape(-1, 3)
+
+
+def _evaluated_point_cloud(obj):
+    """The point cloud a modifier made from ``obj``: the depsgraph lists it as an instance of
+    the object (Object.evaluated_geometry, the other way to reach it, needs Blender 4.3+)."""
+    import bpy
+
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    found = [inst.object.data for inst in depsgraph.object_instances
+             if inst.object.type == 'POINTCLOUD' and inst.object.original == obj]
+    assert len(found) == 1, f"{obj.name}: {len(found)} evaluated point clouds"
+    return found[0]
 
 
 @pytest.fixture(scope="module")
@@ -73,9 +84,9 @@ def test_default_projection_is_x_y_z_and_cloud_shows_as_points(cloud_and_mesh):
     import bpy
 
     ev = cloud.evaluated_get(bpy.context.evaluated_depsgraph_get())
-    geometry = ev.evaluated_geometry()
-    assert len(ev.data.vertices) == 0 and len(geometry.pointcloud.points) == 600
-    assert [m.name for m in geometry.pointcloud.materials] == ["Torus Points"]
+    points_data = _evaluated_point_cloud(cloud)
+    assert len(ev.data.vertices) == 0 and len(points_data.points) == 600
+    assert [m.name for m in points_data.materials] == ["Torus Points"]
 
 
 def test_switching_projection_moves_both_objects_without_touching_the_data(cloud_and_mesh):

@@ -69,8 +69,12 @@ def main(zip_path, csv_path):
     cloud.hide_set(False)
     bpy.ops.object.torus_set_projection(x="x", y="vy", z="vz")
     out["after_reload_operator"] = "FINISHED"
-    print("RESULT " + json.dumps(out))
+    print("RESULT " + json.dumps(out), flush=True)
 
 
 if __name__ == "__main__":
     main(sys.argv[-2], sys.argv[-1])
+    # Leave without Python's shutdown: the bpy module of 4.2 segfaults at exit after
+    # script.reload(), and that of 4.5 hangs at exit while any Python panel is registered,
+    # with or without this add-on (checked with a one-panel script).
+    os._exit(0)
