@@ -1,4 +1,4 @@
-"""Build the installable Blender extension .zip, with wheels for torus_core, scipy, networkx.
+"""Build the installable Blender extension .zip, with wheels for torus_core and scipy.
 
 Usage (from the repository root, any Python 3.11+ with pip)::
 
@@ -6,11 +6,11 @@ Usage (from the repository root, any Python 3.11+ with pip)::
     python -m plugin_blender.build --platform linux-x64 --platform windows-x64 \\
         --platform macos-arm64 --platform macos-x64      # one .zip per platform
     python -m plugin_blender.build --no-deps             # bundle torus_core only (any platform;
-                                                         # scipy/networkx must be there already)
+                                                         # scipy must be there already)
     python -m plugin_blender.build --wheel-dir W --offline   # no network: wheels from folder W
 
 How: ``pip wheel`` builds torus_core's wheel from the repository; ``pip download`` fetches the
-binary scipy and networkx wheels for Blender's Python (3.11, CPython) and each target platform
+binary scipy wheel for Blender's Python (3.11, CPython) and each target platform
 (from PyPI, or from ``--wheel-dir`` with ``--offline``). With ``--offline`` torus_core's
 pure-Python wheel is assembled from the source tree directly (no build backend needed). numpy is never bundled: Blender ships
 it, and a second copy would clash. The archive holds the add-on's files at its root and a copy
@@ -42,7 +42,8 @@ MANIFEST = "blender_manifest.toml"
 #: Blender 4.2 LTS .. 5.0 all embed CPython 3.11 with numpy 1.26.
 BLENDER_PYTHON = "3.11"
 #: Versions that work with Blender's numpy 1.26 and Python 3.11.
-DEFAULT_REQUIREMENTS = ("scipy>=1.11,<1.16", "networkx>=3.0,<4")
+#: torus_core's only runtime dependency beyond numpy (networkx is a test-only reference now).
+DEFAULT_REQUIREMENTS = ("scipy>=1.11,<1.16",)
 
 #: Blender platform name -> pip ``--platform`` tags accepted for it (preferred first). pip
 #: also accepts older OS versions than a macOS tag names, so the tags name the oldest macOS
@@ -191,7 +192,7 @@ def download_dependency_wheels(dest, blender_platform, requirements=DEFAULT_REQU
         raise BuildError(f"unknown platform {blender_platform!r}; choose from "
                          f"{', '.join(PIP_PLATFORMS)}")
     if offline and not wheel_dir:
-        raise BuildError("--offline needs --wheel-dir with the scipy and networkx wheels "
+        raise BuildError("--offline needs --wheel-dir with the scipy wheels "
                          "(or use --no-deps)")
     dest = Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
@@ -293,9 +294,9 @@ def main(argv=None) -> int:
                              f"(default: this one, {this_platform()})")
     parser.add_argument("--no-deps", action="store_true",
                         help="bundle only the torus_core wheel (platform independent)")
-    parser.add_argument("--wheel-dir", help="folder of ready wheels to take scipy/networkx from")
+    parser.add_argument("--wheel-dir", help="folder of ready wheels to take scipy from")
     parser.add_argument("--offline", action="store_true",
-                        help="never use the network: scipy/networkx wheels only from "
+                        help="never use the network: scipy wheels only from "
                              "--wheel-dir, torus_core's wheel assembled from the source tree")
     parser.add_argument("--requirement", action="append", dest="requirements",
                         help="dependency to bundle instead of the defaults "

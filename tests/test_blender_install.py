@@ -1,8 +1,8 @@
 """The built extension: manifest, archive layout, Blender's validator, and a real install.
 
 The archive is built once per session with ``python -m plugin_blender.build --offline
---no-deps`` (torus_core's wheel only: no network at test time; Blender here gets scipy and
-networkx from the venv). Bundling scipy/networkx is tested with small stand-in wheels in a
+--no-deps`` (torus_core's wheel only: no network at test time; Blender here gets scipy from the
+venv). Bundling scipy is tested with small stand-in wheels in a
 local folder, which exercises the same pip-download / platform-filter path offline.
 """
 import base64
@@ -72,7 +72,7 @@ def test_bundled_torus_core_wheel_is_complete(built_extension, tmp_path):
 
 
 def _fake_wheel(folder, dist, version, tag):
-    """A minimal valid wheel (dist-info only) standing in for a real scipy/networkx wheel."""
+    """A minimal valid wheel (dist-info only) standing in for a real scipy wheel."""
     info = f"{dist}-{version}.dist-info"
     files = {f"{info}/METADATA": f"Metadata-Version: 2.1\nName: {dist}\nVersion: {version}\n",
              f"{info}/WHEEL": f"Wheel-Version: 1.0\nRoot-Is-Purelib: false\nTag: {tag}\n"}
@@ -85,7 +85,7 @@ def _fake_wheel(folder, dist, version, tag):
     return path
 
 
-def test_build_bundles_scipy_and_networkx_per_platform_offline(tmp_path):
+def test_build_bundles_scipy_per_platform_and_no_networkx_offline(tmp_path):
     cache = tmp_path / "cache"
     cache.mkdir()
     _fake_wheel(cache, "scipy", "1.15.3", "cp311-cp311-manylinux_2_17_x86_64")
@@ -102,10 +102,11 @@ def test_build_bundles_scipy_and_networkx_per_platform_offline(tmp_path):
         manifest, names = _manifest(zip_path)
         assert manifest["platforms"] == [plat]
         assert manifest["wheels"] == ["./wheels/torus_mesh-0.1.0-py3-none-any.whl",
-                                      "./wheels/networkx-3.4.2-py3-none-any.whl",
                                       f"./wheels/{expected[plat]}"]
         assert {w[2:] for w in manifest["wheels"]} <= names
         assert sum(n.startswith("wheels/scipy") for n in names) == 1
+        # the core does not need networkx: never bundled, even when the wheel folder has it
+        assert not any("networkx" in n for n in names)
         proc = subprocess.run([sys.executable, str(blender_ext_script()), "validate",
                                str(zip_path)], capture_output=True, text=True, timeout=120)
         assert proc.returncode == 0, proc.stdout + proc.stderr

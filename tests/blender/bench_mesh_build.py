@@ -2,7 +2,7 @@
 
 Not a test (no timing asserts in unit tests); run by hand:
 
-    /work/venvs/blender/bin/python tests/blender/bench_mesh_build.py [n_vertices]
+    .venv-bpy-5.0.1/bin/python tests/blender/bench_mesh_build.py [n_vertices]
 
 It builds a (u, v) grid torus with about n vertices both ways and prints the seconds.
 """

@@ -1,6 +1,7 @@
 """Shared set-up of the Blender tests (tests/test_blender_*.py).
 
-The tests run the ``bpy`` module (bpy 5.0.1 from PyPI, Python 3.11, numpy < 2) headless in the
+The tests run the ``bpy`` module (bpy 4.2.x, 4.5.x or 5.0.x from PyPI, Python 3.11, numpy < 2;
+scripts/test_blender.sh makes one venv per version) headless in the
 pytest process, except installing the built extension, which needs a fresh Blender session
 with BLENDER_USER_RESOURCES pointed at a temporary folder and so runs in a subprocess
 (tests/blender/install_check.py).
@@ -21,9 +22,9 @@ HERE = Path(__file__).resolve().parent
 
 BPY_MISSING = (
     "bpy is not importable in this Python ({exe}): the Blender tests need the bpy module, e.g. "
-    "`python3.11 -m venv /work/venvs/blender && /work/venvs/blender/bin/pip install "
-    "bpy==5.0.1 'numpy<2' scipy networkx pytest && /work/venvs/blender/bin/pip install -e . "
-    "--no-deps` (and import bpy before pymeshlab in one process). Import error: {error}")
+    "`bash scripts/test_blender.sh 5.0` (a Python 3.11 venv with bpy, numpy < 2 and this "
+    "package; also 4.2 and 4.5), and import bpy before pymeshlab in one process. "
+    "Import error: {error}")
 
 
 def require_bpy():
@@ -139,7 +140,7 @@ def build_extension(output_dir, *extra):
 @pytest.fixture(scope="session")
 def built_extension(tmp_path_factory):
     """The extension .zip built once per session with only torus_core bundled (--no-deps):
-    tests never download, and Blender here has scipy/networkx from the venv already."""
+    tests never download, and Blender here has scipy from the venv already."""
     out = tmp_path_factory.mktemp("extension-dist")
     (zip_path,) = build_extension(out, "--no-deps")
     return zip_path
