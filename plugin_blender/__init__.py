@@ -9,14 +9,18 @@ A thin adapter: all the mathematics is torus_core's. Operators (Python names are
   active cloud from all its coordinates; the new mesh object becomes active.
 - ``bpy.ops.object.torus_set_projection(x=..., y=..., z=...)``,
   ``bpy.ops.object.torus_pca_projection()``, ``bpy.ops.object.torus_apply_projection()``.
+- ``bpy.ops.object.torus_export_states(filepath=...)``: the exact float64 rows of the selected
+  vertices, read again from the source file (Blender attributes are float32).
+
+Per-object data (source file, SHA-256, columns, meshing results) is ``obj.torus_mesh``.
 
 Importing this package does not import bpy (so ``python -m plugin_blender.build`` works
 outside Blender); the Blender modules load in :func:`register`.
 """
 
 # Leaf modules first: a reload must refresh a module before the modules that import from it.
-_SUBMODULES = ("attributes", "uv_layout", "material", "projection_nodes", "cloud",
-               "mesh_object", "operators", "ui")
+_SUBMODULES = ("properties", "attributes", "uv_layout", "material", "projection_nodes",
+               "cloud", "mesh_object", "operators", "ui")
 
 if "_registered_classes" in globals():
     # importlib.reload() of this package (Blender's "Reload Scripts", add-on developers):
@@ -35,15 +39,17 @@ _registered_menus = globals().get("_registered_menus", [])
 
 
 def _classes_and_menus():
-    from . import operators, ui
+    from . import operators, properties, ui
 
-    return (*operators.CLASSES, *ui.CLASSES), ui.MENUS
+    return (*properties.CLASSES, *operators.CLASSES, *ui.CLASSES), ui.MENUS
 
 
 def register():
-    """Register the operators, panel, file handler and menu entries (symmetric to
-    :func:`unregister`; calling it twice is harmless)."""
+    """Register the property groups (``Object.torus_mesh``), operators, panel, file handler
+    and menu entries (symmetric to :func:`unregister`; calling it twice is harmless)."""
     import bpy
+
+    from . import properties
 
     if _registered_classes:
         unregister()
@@ -51,6 +57,7 @@ def register():
     for cls in classes:
         bpy.utils.register_class(cls)
         _registered_classes.append(cls)
+    properties.register_pointer()
     for menu, draw in menus:
         menu.append(draw)
         _registered_menus.append((menu, draw))
@@ -60,6 +67,9 @@ def unregister():
     """Remove everything :func:`register` added, in reverse order."""
     import bpy
 
+    from . import properties
+
+    properties.unregister_pointer()
     while _registered_menus:
         menu, draw = _registered_menus.pop()
         menu.remove(draw)

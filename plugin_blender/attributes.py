@@ -3,23 +3,17 @@
 Blender meshes hold three numbers per vertex (``position``). The D coordinates of a cloud
 (x, y, z, vx, vy, vz, ... or dim_0 ... dim_{D-1}) live next to it as one FLOAT attribute per
 column on the POINT domain, named by the column, so they survive modifiers, undo and .blend
-files and can always be read back. The ordered column list is stored on the mesh datablock
-(``COLUMNS_KEY``, JSON) so readers do not have to guess which attributes are coordinates.
+files and can always be read back. The ordered column list is kept on the object
+(``obj.torus_mesh.columns``, see properties.py) so readers do not have to guess which
+attributes are coordinates.
 
 Blender attributes are 32-bit floats: values read back are the file's values rounded to float32.
+The INT POINT attribute ``input_index`` gives each vertex's row in the source file, where the
+exact values stay.
 """
 from __future__ import annotations
 
-import json
-
 import numpy as np
-
-#: Custom property on the Mesh datablock: JSON list of the D column names, in order.
-COLUMNS_KEY = "torus_mesh_columns"
-#: Custom property on the Mesh datablock: JSON list of the attribute name of each column.
-ATTRIBUTES_KEY = "torus_mesh_attributes"
-#: Custom property: JSON ``{"offset": [...], "factor": [...]}``, stored = (file - offset) * factor.
-IMPORT_SCALING_KEY = "torus_mesh_import_scaling"
 
 #: Names of what the add-on derives from torus_core's result (never used for a column).
 SIDE_ATTRIBUTE = "torus_side"            # FACE, INT: +1 / -1, torus_core.face_sides
@@ -27,7 +21,8 @@ TOROIDAL_ATTRIBUTE = "torus_toroidal_cycle"  # POINT, BOOLEAN: vertex on the lon
 POLOIDAL_ATTRIBUTE = "torus_poloidal_cycle"  # POINT, BOOLEAN: vertex on the shorter loop
 UV_MAP_NAME = "torus_uv"                 # CORNER, FLOAT2: the (u, v) parameterization
 PCA_ATTRIBUTES = ("torus_pc1", "torus_pc2", "torus_pc3")  # POINT, FLOAT: PCA projection
-DERIVED_ATTRIBUTES = (SIDE_ATTRIBUTE, TOROIDAL_ATTRIBUTE, POLOIDAL_ATTRIBUTE, UV_MAP_NAME,
+INPUT_INDEX_ATTRIBUTE = "input_index"    # POINT, INT: row of the vertex in the source file
+DERIVED_ATTRIBUTES = (SIDE_ATTRIBUTE, INPUT_INDEX_ATTRIBUTE, TOROIDAL_ATTRIBUTE, POLOIDAL_ATTRIBUTE, UV_MAP_NAME,
                       *PCA_ATTRIBUTES)
 
 # Names Blender reserves on meshes (built-in attributes with their own type, or the positions),
@@ -101,30 +96,42 @@ def read_float_columns(mesh, names) -> np.ndarray:
     return out
 
 
-def store_column_names(mesh, columns, names) -> None:
-    """Remember which attributes hold the coordinates, in column order."""
-    mesh[COLUMNS_KEY] = json.dumps([str(c) for c in columns])
-    mesh[ATTRIBUTES_KEY] = json.dumps(list(names))
+def coordinate_columns(obj) -> tuple[list[str], list[str]]:
+    """(column names, attribute names) of the coordinates held by mesh object ``obj``.
 
-
-def coordinate_columns(mesh) -> tuple[list[str], list[str]]:
-    """(column names, attribute names) of the coordinates held by ``mesh``.
-
-    Uses the list stored at import; for meshes made elsewhere, every FLOAT POINT attribute that
-    is not internal (``.name``) counts as a coordinate, in the mesh's attribute order.
+    Uses the list the add-on stored (``obj.torus_mesh.columns``); for objects made elsewhere,
+    every FLOAT POINT attribute that is not internal (``.name``) or derived counts as a
+    coordinate, in the mesh's attribute order.
     """
-    if COLUMNS_KEY in mesh and ATTRIBUTES_KEY in mesh:
-        try:
-            columns = [str(c) for c in json.loads(mesh[COLUMNS_KEY])]
-            names = [str(c) for c in json.loads(mesh[ATTRIBUTES_KEY])]
-        except (TypeError, ValueError):
-            columns = names = []
-        if columns and len(columns) == len(names) and all(
-                _is_float_point(mesh, nm) for nm in names):
+    mesh = obj.data
+    data = getattr(obj, "torus_mesh", None)
+    if data is not None and len(data.columns):
+        columns, names = data.column_names()
+        if all(_is_float_point(mesh, nm) for nm in names):
             return columns, names
     names = [a.name for a in mesh.attributes if _is_float_point(mesh, a.name)
              and not a.name.startswith(".") and a.name not in DERIVED_ATTRIBUTES]
     return list(names), names
+
+
+def write_input_index(mesh, rows) -> None:
+    """Store ``rows`` ((N,) ints: each vertex's row in the source file) as INT POINT
+    attribute ``input_index``."""
+    old = mesh.attributes.get(INPUT_INDEX_ATTRIBUTE)
+    if old is not None:
+        mesh.attributes.remove(old)
+    attr = mesh.attributes.new(INPUT_INDEX_ATTRIBUTE, 'INT', 'POINT')
+    attr.data.foreach_set("value", np.ascontiguousarray(rows, dtype=np.int32))
+
+
+def read_input_index(mesh):
+    """(N,) int64 source-file row of every vertex, or None without an ``input_index``."""
+    attr = mesh.attributes.get(INPUT_INDEX_ATTRIBUTE)
+    if attr is None or attr.domain != 'POINT' or attr.data_type != 'INT':
+        return None
+    rows = np.empty(len(mesh.vertices), dtype=np.int32)
+    attr.data.foreach_get("value", rows)
+    return rows.astype(np.int64)
 
 
 def _is_float_point(mesh, name) -> bool:

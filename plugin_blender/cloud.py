@@ -7,16 +7,12 @@ draw loose vertices in Object Mode.
 """
 from __future__ import annotations
 
-import json
-import os
+from dataclasses import dataclass
 
 import bpy
 import numpy as np
 
 from . import attributes, material, projection_nodes
-
-#: Custom property on the cloud object: the file it was imported from.
-SOURCE_KEY = "torus_mesh_source"
 
 
 def scaled_values(points, mode, factor=1.0):
@@ -55,21 +51,34 @@ def default_point_radius(points3) -> float:
     return extent * 0.004 if extent > 0 else 0.01
 
 
-def create_cloud_object(context, name, points, columns, *, source_path=None, scaling=None):
+@dataclass(frozen=True)
+class SourceFile:
+    """Where a cloud's exact values are: the file, its checksum and how it was read."""
+
+    path: str            # absolute path
+    sha256: str          # hex digest of the file's bytes
+    rows: int            # number of points in the file
+    delimiter: str = 'AUTO'  # properties.DELIMITER_ITEMS identifier
+    header: str = 'AUTO'     # properties.HEADER_ITEMS identifier
+
+
+def create_cloud_object(context, name, points, columns, *, source=None, scaling='NONE',
+                        offset=None, factors=None):
     """Link a new cloud object into the active collection and make it the active object.
 
     Parameters
     ----------
     context : bpy.types.Context
     name : object and mesh name
-    points : (N, D) float array, the values to store
+    points : (N, D) float array, the values to store (row i is row i of the source file)
     columns : D column names; each becomes a FLOAT POINT attribute (see
         attributes.attribute_names_for for names Blender reserves)
-    source_path : recorded on the object (``torus_mesh_source``)
-    scaling : optional (offset (D,), factors (D,)) of the import scaling, recorded on the mesh
+    source : SourceFile the points were read from, recorded in ``obj.torus_mesh``
+    scaling, offset, factors : import scaling mode and its (D,) offset and factors, with
+        ``stored = (file - offset) * factors``
 
     Returns the object. Vertex positions are the first three columns, which the projection
-    modifier (added here) also shows.
+    modifier (added here) also shows. ``input_index`` numbers the vertices 0..N-1.
     """
     p = np.asarray(points, dtype=np.float64)
     names = attributes.attribute_names_for(columns)
@@ -77,16 +86,18 @@ def create_cloud_object(context, name, points, columns, *, source_path=None, sca
     mesh.vertices.add(len(p))
     mesh.vertices.foreach_set("co", p[:, :3].astype(np.float32).reshape(-1))
     attributes.write_float_columns(mesh, names, p)
-    attributes.store_column_names(mesh, columns, names)
-    if scaling is not None:
-        offset, factors = scaling
-        mesh[attributes.IMPORT_SCALING_KEY] = json.dumps(
-            {"offset": np.asarray(offset).tolist(), "factor": np.asarray(factors).tolist()})
+    attributes.write_input_index(mesh, np.arange(len(p)))
     mesh.materials.append(material.ensure_points_material())
     mesh.update()
     obj = bpy.data.objects.new(name, mesh)
-    if source_path:
-        obj[SOURCE_KEY] = os.path.abspath(source_path)
+    data = obj.torus_mesh
+    data.role = 'CLOUD'
+    data.set_columns(columns, names, offset, factors)
+    data.scaling = scaling
+    if source is not None:
+        data.source_path, data.source_sha256 = source.path, source.sha256
+        data.source_rows = source.rows
+        data.delimiter, data.header = source.delimiter, source.header
     context.collection.objects.link(obj)
     projection_nodes.set_projection(obj, names[:3], as_points=True,
                                     point_radius=default_point_radius(p[:, :3]))
@@ -97,4 +108,4 @@ def is_cloud(obj) -> bool:
     """A mesh object with at least three FLOAT POINT attributes (coordinates to mesh)."""
     if obj is None or obj.type != 'MESH' or obj.data is None:
         return False
-    return len(attributes.coordinate_columns(obj.data)[1]) >= 3
+    return len(attributes.coordinate_columns(obj)[1]) >= 3

@@ -8,21 +8,12 @@ BOOLEAN POINT attributes, the two-sided material and the projection modifier.
 """
 from __future__ import annotations
 
-import json
-
 import bpy
 import numpy as np
 import torus_core
 
 from . import attributes, material, projection_nodes, uv_layout
 from .attributes import POLOIDAL_ATTRIBUTE, SIDE_ATTRIBUTE, TOROIDAL_ATTRIBUTE, UV_MAP_NAME
-
-#: Custom property on the mesh object: JSON summary of torus_core's diagnostics.
-DIAGNOSTICS_KEY = "torus_mesh_diagnostics"
-_DIAGNOSTIC_FIELDS = ("n_input", "n_vertices", "merged_duplicates", "dimension", "k",
-                      "triangulation", "n_edges", "toroidal_cycle_length",
-                      "poloidal_cycle_length", "stage_seconds")
-
 
 def mesh_faces(mesh) -> np.ndarray:
     """(F, 3) int64 vertex indices of a triangle mesh, in loop order.
@@ -129,7 +120,6 @@ def build_mesh(name, torus, attribute_names, projection) -> bpy.types.Mesh:
     mesh.polygons.foreach_set("loop_start", np.arange(0, 3 * f, 3, dtype=np.int32))
     mesh.update(calc_edges=True)
     attributes.write_float_columns(mesh, attribute_names, vertices)
-    attributes.store_column_names(mesh, torus.columns, attribute_names)
     write_uv_map(mesh, faces, torus.uv)
     _set_bool_point_attribute(mesh, TOROIDAL_ATTRIBUTE, torus.toroidal_cycle)
     _set_bool_point_attribute(mesh, POLOIDAL_ATTRIBUTE, torus.poloidal_cycle)
@@ -139,17 +129,27 @@ def build_mesh(name, torus, attribute_names, projection) -> bpy.types.Mesh:
     return mesh
 
 
-def diagnostics_summary(torus) -> str:
-    """JSON of the diagnostics a user may want to look up later (k, sizes, cycle lengths)."""
-    d = {key: torus.diagnostics[key] for key in _DIAGNOSTIC_FIELDS if key in torus.diagnostics}
-    return json.dumps(d, default=lambda o: o.item() if hasattr(o, "item") else str(o))
+def record_meshing(data, torus) -> None:
+    """Write what a user may want to look up later (k, sizes, loop lengths) from
+    ``torus.diagnostics`` into ``data`` (an object's TorusObjectData)."""
+    d = torus.diagnostics
+    data.role = 'MESH'
+    data.k = int(d.get("k", 0))
+    data.triangulation = str(d.get("triangulation", ""))
+    data.n_input = int(d.get("n_input", len(torus.input_index)))
+    data.merged_duplicates = int(d.get("merged_duplicates", 0))
+    data.toroidal_cycle_length = int(d.get("toroidal_cycle_length", len(torus.toroidal_cycle)))
+    data.poloidal_cycle_length = int(d.get("poloidal_cycle_length", len(torus.poloidal_cycle)))
+    seconds = d.get("stage_seconds")
+    data.seconds = float(sum(seconds.values())) if isinstance(seconds, dict) else 0.0
 
 
 def create_mesh_object(context, torus, *, name, source=None, projection_names=None):
     """Link a new mesh object for ``torus`` into the active collection and make it active.
 
     ``source`` (the cloud object) lends its other point attributes (copied row by row through
-    ``torus.input_index``) and its location/rotation/scale. ``projection_names`` (three
+    ``torus.input_index``), its source-file record, its location/rotation/scale, and maps
+    ``input_index`` to rows of its source file. ``projection_names`` (three
     attribute names) is what the projection modifier shows; default: the first three columns.
     Returns the object.
     """
@@ -158,17 +158,22 @@ def create_mesh_object(context, torus, *, name, source=None, projection_names=No
     known = {nm: i for i, nm in enumerate(attr_names)}
     projection = [known.get(nm, i) for i, nm in enumerate(projection_names)]
     mesh = build_mesh(name, torus, attr_names, projection)
-    try:
-        if source is not None and source.type == 'MESH':
-            attributes.copy_point_attributes(source.data, mesh, torus.input_index,
-                                             skip=set(attr_names))
-        obj = bpy.data.objects.new(name, mesh)
-    except Exception:
-        bpy.data.meshes.remove(mesh)  # leave no orphan datablock behind
-        raise
+    rows = np.asarray(torus.input_index, dtype=np.int64)
+    if source is not None and source.type == 'MESH':
+        attributes.copy_point_attributes(source.data, mesh, rows, skip=set(attr_names))
+        source_rows = attributes.read_input_index(source.data)
+        if source_rows is not None:
+            rows = source_rows[rows]  # the cloud's vertex -> the file's row
+    attributes.write_input_index(mesh, rows)
+    obj = bpy.data.objects.new(name, mesh)
+    data = obj.torus_mesh
     if source is not None:
         obj.matrix_world = source.matrix_world.copy()
-    obj[DIAGNOSTICS_KEY] = diagnostics_summary(torus)
+        if source.torus_mesh.role != 'NONE':
+            data.copy_source(source.torus_mesh)
+    if not len(data.columns):
+        data.set_columns(torus.columns, attr_names)
+    record_meshing(data, torus)
     context.collection.objects.link(obj)
     # a projection that names attributes the mesh lacks would collapse it; fall back to columns
     available = set(attributes.float_point_attribute_names(mesh))

@@ -1,33 +1,36 @@
-"""Operators: import a cloud, mesh it, choose / PCA / bake the projection.
+"""Operators: import a cloud, mesh it, choose / PCA / bake the projection, export exact states.
 
 Python names (stable; scripts use them):
 ``bpy.ops.import_scene.highdim_cloud(filepath=...)``, ``bpy.ops.object.torus_mesh(...)``,
 ``bpy.ops.object.torus_set_projection(x=..., y=..., z=...)``,
-``bpy.ops.object.torus_pca_projection()``, ``bpy.ops.object.torus_apply_projection()``.
+``bpy.ops.object.torus_pca_projection()``, ``bpy.ops.object.torus_apply_projection()``,
+``bpy.ops.object.torus_export_states(filepath=...)``.
 
-Every error torus_core raises on purpose (and any file or option problem) becomes one
-``self.report({'ERROR'}, ...)`` line and ``{'CANCELLED'}``; nothing is created then.
+Every ``execute`` runs through :func:`guarded_execute`: an error torus_core raises on purpose
+(and any file problem) becomes one ``self.report({'ERROR'}, ...)`` line and ``{'CANCELLED'}``,
+and whatever objects or meshes the failed call had created are removed again.
 """
 # No ``from __future__ import annotations`` here: Blender reads the bpy.props annotations of
 # operator classes as objects.
+import functools
 import os
 import traceback
 
+import bpy
 import numpy as np
 import torus_core
+import torus_core.io
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty,
                        IntProperty, StringProperty)
 from bpy.types import Operator, OperatorFileListElement
-from bpy_extras.io_utils import ImportHelper
+from bpy_extras.io_utils import ExportHelper, ImportHelper
 
 from . import attributes, cloud, mesh_object, projection_nodes
+from .properties import (DELIMITER_ITEMS, DELIMITERS, HEADER_ITEMS, HEADERS, SCALING_ITEMS,
+                         file_sha256, torus_data)
 
-#: File types the importer offers (torus_core.io.read_points reads them all).
-POINT_EXTENSIONS = (".csv", ".tsv", ".txt", ".dat", ".xyz", ".npy", ".npz", ".ply")
-
-_DELIMITERS = {'AUTO': None, 'COMMA': ",", 'TAB': "\t", 'SEMICOLON': ";",
-               'WHITESPACE': "whitespace"}
-_HEADERS = {'AUTO': "auto", 'YES': "yes", 'NO': "no"}
+#: Formats the exporter writes (torus_core.io.write_points).
+STATE_SUFFIXES = (".csv", ".tsv", ".txt", ".npz")
 
 
 def _one_line(error) -> str:
@@ -35,12 +38,44 @@ def _one_line(error) -> str:
     return text or type(error).__name__
 
 
-def _report_unexpected(op, what, error):
-    # A bug, not a user error: one line for the user, the traceback only in the console.
-    traceback.print_exc()
-    op.report({'ERROR'}, f"{what} failed unexpectedly ({type(error).__name__}: "
-                         f"{_one_line(error)}); see the system console")
-    return {'CANCELLED'}
+def _datablock_names():
+    return {o.name for o in bpy.data.objects}, {m.name for m in bpy.data.meshes}
+
+
+def _remove_new_datablocks(before):
+    objects, meshes = before
+    for obj in [o for o in bpy.data.objects if o.name not in objects]:
+        bpy.data.objects.remove(obj)
+    for mesh in [m for m in bpy.data.meshes if m.name not in meshes and m.users == 0]:
+        bpy.data.meshes.remove(mesh)
+
+
+def guarded_execute(what):
+    """Decorator for ``Operator.execute``: a refusal is one report line, never a traceback, and
+    never a half-built result.
+
+    ``torus_core.TorusMeshError`` and ``OSError`` are refusals: their message is the report.
+    Anything else is a bug: one line naming ``what`` failed, the traceback in the console.
+    Either way the objects and meshes created during the call are removed and the operator
+    returns ``{'CANCELLED'}``.
+    """
+    def decorate(execute):
+        @functools.wraps(execute)
+        def run(self, context):
+            before = _datablock_names()
+            try:
+                return execute(self, context)
+            except (torus_core.TorusMeshError, OSError) as e:
+                _remove_new_datablocks(before)
+                self.report({'ERROR'}, _one_line(e))
+            except Exception as e:  # noqa: BLE001 - never let a traceback reach the user
+                traceback.print_exc()
+                _remove_new_datablocks(before)
+                self.report({'ERROR'}, f"{what} failed unexpectedly ({type(e).__name__}: "
+                                       f"{_one_line(e)}); see the system console")
+            return {'CANCELLED'}
+        return run
+    return decorate
 
 
 class _WindowProgress:
@@ -70,41 +105,56 @@ class _WindowProgress:
 
 # --------------------------------------------------------------------------- import
 
+def read_cloud(path, delimiter='AUTO', header='AUTO'):
+    """(points (N, D) float64, columns, SourceFile) of a point file, checked for meshing.
+
+    Raises torus_core.FileFormatError (no points, fewer than 3 columns, NaN/inf rows) or
+    OSError.
+    """
+    path = os.path.abspath(path)
+    sha256 = file_sha256(path) if os.path.isfile(path) else ""
+    points, columns = torus_core.read_points(path, delimiter=DELIMITERS[delimiter],
+                                             header=HEADERS[header])
+    if points.shape[0] == 0:
+        raise torus_core.FileFormatError(f"{path}: the file holds no points")
+    if points.shape[1] < 3:
+        raise torus_core.FileFormatError(
+            f"{path}: {points.shape[1]} column(s); a torus cloud needs at least 3 coordinates "
+            "(check the delimiter)")
+    if not np.all(np.isfinite(points)):
+        raise torus_core.FileFormatError(
+            f"{path}: {int((~np.isfinite(points)).any(axis=1).sum())} row(s) hold NaN or "
+            "infinite values; fix or remove them")
+    return points, columns, cloud.SourceFile(path, sha256, len(points), delimiter, header)
+
+
 class IMPORT_SCENE_OT_highdim_cloud(Operator, ImportHelper):
     """Import a point cloud with any number of coordinates (x, y, z, vx, vy, vz, ...) as a
     vertex-only mesh with one float attribute per column"""
 
     bl_idname = "import_scene.highdim_cloud"
     bl_label = "Import High-Dimensional Point Cloud"
-    bl_options = {'REGISTER', 'UNDO'}
+    bl_options = {'REGISTER', 'UNDO', 'PRESET'}
 
     filename_ext = ".csv"
-    filter_glob: StringProperty(default=";".join("*" + e for e in POINT_EXTENSIONS),
-                                options={'HIDDEN'})
+    filter_glob: StringProperty(
+        default=";".join("*" + e for e in torus_core.io.POINT_SUFFIXES),
+        options={'HIDDEN'})
     # SKIP_SAVE: a dropped or scripted path must never be remembered for the next call
     filepath: StringProperty(name="File Path", subtype='FILE_PATH',
-                             options={'SKIP_SAVE', 'HIDDEN'})
-    files: CollectionProperty(type=OperatorFileListElement, options={'HIDDEN', 'SKIP_SAVE'})
-    directory: StringProperty(subtype='DIR_PATH', options={'HIDDEN', 'SKIP_SAVE'})
+                             options={'SKIP_SAVE', 'HIDDEN', 'SKIP_PRESET'})
+    files: CollectionProperty(type=OperatorFileListElement,
+                              options={'HIDDEN', 'SKIP_SAVE', 'SKIP_PRESET'})
+    directory: StringProperty(subtype='DIR_PATH', options={'HIDDEN', 'SKIP_SAVE', 'SKIP_PRESET'})
 
-    delimiter: EnumProperty(
-        name="Delimiter", description="Column separator of text files",
-        items=[('AUTO', "Auto", "Detect comma, tab, semicolon or whitespace"),
-               ('COMMA', "Comma", ""), ('TAB', "Tab", ""), ('SEMICOLON', "Semicolon", ""),
-               ('WHITESPACE', "Whitespace", "Spaces or tabs")],
-        default='AUTO')
-    header: EnumProperty(
-        name="Header", description="Whether the first row of a text file names the columns",
-        items=[('AUTO', "Auto", "A first row that is not all numbers is a header"),
-               ('YES', "Yes", ""), ('NO', "No", "Columns become dim_0, dim_1, ...")],
-        default='AUTO')
-    scaling: EnumProperty(
-        name="Scaling", description="How the stored values relate to the file's numbers",
-        items=[('NONE', "None", "Store the file's values"),
-               ('STANDARDIZE', "Standardize",
-                "Each column shifted and scaled to mean 0, standard deviation 1"),
-               ('FACTOR', "Factor", "Every column multiplied by Scale Factor")],
-        default='NONE')
+    delimiter: EnumProperty(name="Delimiter", description="Column separator of text files",
+                            items=DELIMITER_ITEMS, default='AUTO')
+    header: EnumProperty(name="Header",
+                         description="Whether the first row of a text file names the columns",
+                         items=HEADER_ITEMS, default='AUTO')
+    scaling: EnumProperty(name="Scaling",
+                          description="How the stored values relate to the file's numbers",
+                          items=SCALING_ITEMS, default='NONE')
     scale_factor: FloatProperty(name="Scale Factor", default=1.0, min=1e-12, soft_min=1e-6,
                                 soft_max=1e6)
 
@@ -129,42 +179,21 @@ class IMPORT_SCENE_OT_highdim_cloud(Operator, ImportHelper):
         names = [f.name for f in self.files if f.name]
         if names and self.directory:
             return [os.path.join(self.directory, nm) for nm in names]
-        return [self.filepath]
+        return [self.filepath] if self.filepath else []
 
+    @guarded_execute("import")
     def execute(self, context):
         paths = self._paths()
-        if not paths or not paths[0]:
-            self.report({'ERROR'}, "no file given; pass filepath=... or pick a file")
-            return {'CANCELLED'}
-        loaded = []
-        for path in paths:
-            try:
-                points, columns = torus_core.read_points(
-                    path, delimiter=_DELIMITERS[self.delimiter], header=_HEADERS[self.header])
-                if points.shape[0] == 0:
-                    raise torus_core.FileFormatError(f"{path}: the file holds no points")
-                if points.shape[1] < 3:
-                    raise torus_core.FileFormatError(
-                        f"{path}: {points.shape[1]} column(s); a torus cloud needs at least 3 "
-                        "coordinates (check the delimiter)")
-                if not np.all(np.isfinite(points)):
-                    raise torus_core.FileFormatError(
-                        f"{path}: {int((~np.isfinite(points)).any(axis=1).sum())} row(s) hold "
-                        "NaN or infinite values; fix or remove them")
-                stored, offset, factors = cloud.scaled_values(points, self.scaling,
-                                                              self.scale_factor)
-            except (torus_core.TorusMeshError, OSError) as e:
-                self.report({'ERROR'}, _one_line(e))
-                return {'CANCELLED'}
-            except Exception as e:  # noqa: BLE001 - never let a traceback reach the user
-                return _report_unexpected(self, "import", e)
-            loaded.append((path, stored, columns, offset, factors))
-        # create objects only once every file has been read, so an error leaves no half import
-        for path, stored, columns, offset, factors in loaded:
-            name = os.path.splitext(os.path.basename(path))[0] or "Cloud"
-            cloud.create_cloud_object(context, name, stored, columns, source_path=path,
-                                      scaling=(offset, factors) if self.scaling != 'NONE'
-                                      else None)
+        if not paths:
+            raise torus_core.InputError("no file given; pass filepath=... or pick a file")
+        # read every file first, so an error leaves no half import
+        loaded = [read_cloud(path, self.delimiter, self.header) for path in paths]
+        for points, columns, source in loaded:
+            stored, offset, factors = cloud.scaled_values(points, self.scaling,
+                                                          self.scale_factor)
+            name = os.path.splitext(os.path.basename(source.path))[0] or "Cloud"
+            cloud.create_cloud_object(context, name, stored, columns, source=source,
+                                      scaling=self.scaling, offset=offset, factors=factors)
             self.report({'INFO'}, f"imported {len(stored)} points with {len(columns)} "
                                   f"coordinates ({', '.join(columns)})")
         return {'FINISHED'}
@@ -190,7 +219,7 @@ class OBJECT_OT_torus_mesh(Operator):
 
     bl_idname = "object.torus_mesh"
     bl_label = "Mesh Toroidal Cloud"
-    bl_options = {'REGISTER', 'UNDO'}
+    bl_options = {'REGISTER', 'UNDO', 'PRESET'}
 
     k: IntProperty(name="Neighbours (k)", default=0, min=0, soft_max=40,
                    description="Neighbours per point in the k-nearest-neighbour graph; "
@@ -241,37 +270,27 @@ class OBJECT_OT_torus_mesh(Operator):
             layout.prop(self, "seed")
         layout.prop(self, "hide_cloud")
 
+    @guarded_execute("meshing")
     def execute(self, context):
         source = context.active_object
-        try:
-            columns, names = attributes.coordinate_columns(source.data)
-            points = attributes.read_float_columns(source.data, names)
-            if self.scaling == 'WEIGHTS':
-                scale = _parse_weights(self.weights, len(columns))
-            else:
-                scale = self.scaling.lower()
-            with _WindowProgress(context) as progress:
-                torus = torus_core.mesh_torus(
-                    points, k=self.k or None, scale=scale, columns=columns,
-                    triangulation=self.triangulation.lower(), seed=self.seed,
-                    progress=progress)
-        except torus_core.TorusMeshError as e:
-            self.report({'ERROR'}, _one_line(e))
-            return {'CANCELLED'}
-        except Exception as e:  # noqa: BLE001
-            return _report_unexpected(self, "meshing", e)
-        try:
-            obj = mesh_object.create_mesh_object(
-                context, torus, name=f"{source.name} Torus", source=source,
-                projection_names=projection_nodes.current_projection(source))
-        except Exception as e:  # noqa: BLE001
-            return _report_unexpected(self, "creating the mesh", e)
+        columns, names = attributes.coordinate_columns(source)
+        points = attributes.read_float_columns(source.data, names)
+        if self.scaling == 'WEIGHTS':
+            scale = _parse_weights(self.weights, len(columns))
+        else:
+            scale = self.scaling.lower()
+        with _WindowProgress(context) as progress:
+            torus = torus_core.mesh_torus(
+                points, k=self.k or None, scale=scale, columns=columns,
+                triangulation=self.triangulation.lower(), seed=self.seed, progress=progress)
+        obj = mesh_object.create_mesh_object(
+            context, torus, name=f"{source.name} Torus", source=source,
+            projection_names=projection_nodes.current_projection(source))
         if self.hide_cloud:
             source.hide_set(True)
             source.hide_render = True
         self.report({'INFO'}, f"{obj.name}: {len(obj.data.vertices)} vertices, "
-                              f"{len(obj.data.polygons)} triangles (k = "
-                              f"{torus.diagnostics.get('k', self.k)})")
+                              f"{len(obj.data.polygons)} triangles (k = {obj.torus_mesh.k})")
         return {'FINISHED'}
 
 
@@ -324,21 +343,19 @@ class OBJECT_OT_torus_set_projection(Operator):
         for prop in "xyz":
             layout.prop_search(self, prop, mesh, "attributes")
 
+    @guarded_execute("setting the projection")
     def execute(self, context):
         obj = context.active_object
         names = [self.x, self.y, self.z]
         available = attributes.float_point_attribute_names(obj.data)
         missing = [nm for nm in names if nm not in available]
         if missing:
-            self.report({'ERROR'}, f"{obj.name} has no float point attribute "
-                                   f"{', '.join(repr(m) for m in missing)}; available: "
-                                   f"{', '.join(available) or 'none'}")
-            return {'CANCELLED'}
-        try:
-            projection_nodes.set_projection(obj, names)
-            _refresh_sides(obj, names)
-        except Exception as e:  # noqa: BLE001
-            return _report_unexpected(self, "setting the projection", e)
+            raise torus_core.InputError(
+                f"{obj.name} has no float point attribute "
+                f"{', '.join(repr(m) for m in missing)}; available: "
+                f"{', '.join(available) or 'none'}")
+        projection_nodes.set_projection(obj, names)
+        _refresh_sides(obj, names)
         return {'FINISHED'}
 
 
@@ -354,20 +371,15 @@ class OBJECT_OT_torus_pca_projection(Operator):
     def poll(cls, context):
         return _projection_poll(cls, context) and cloud.is_cloud(context.active_object)
 
+    @guarded_execute("the PCA projection")
     def execute(self, context):
         obj = context.active_object
-        try:
-            columns, names = attributes.coordinate_columns(obj.data)
-            values = attributes.read_float_columns(obj.data, names)
-            points3, _labels = torus_core.project(values, columns, "pca")
-            attributes.write_float_columns(obj.data, attributes.PCA_ATTRIBUTES, points3)
-            projection_nodes.set_projection(obj, attributes.PCA_ATTRIBUTES)
-            _refresh_sides(obj, attributes.PCA_ATTRIBUTES)
-        except torus_core.TorusMeshError as e:
-            self.report({'ERROR'}, _one_line(e))
-            return {'CANCELLED'}
-        except Exception as e:  # noqa: BLE001
-            return _report_unexpected(self, "the PCA projection", e)
+        columns, names = attributes.coordinate_columns(obj)
+        values = attributes.read_float_columns(obj.data, names)
+        points3, _labels = torus_core.project(values, columns, "pca")
+        attributes.write_float_columns(obj.data, attributes.PCA_ATTRIBUTES, points3)
+        projection_nodes.set_projection(obj, attributes.PCA_ATTRIBUTES)
+        _refresh_sides(obj, attributes.PCA_ATTRIBUTES)
         return {'FINISHED'}
 
 
@@ -388,13 +400,92 @@ class OBJECT_OT_torus_apply_projection(Operator):
             return False
         return True
 
+    @guarded_execute("applying the projection")
     def execute(self, context):
         obj = context.active_object
-        try:
-            n = projection_nodes.bake_projection(obj, context.evaluated_depsgraph_get())
-        except Exception as e:  # noqa: BLE001
-            return _report_unexpected(self, "applying the projection", e)
+        n = projection_nodes.bake_projection(obj, context.evaluated_depsgraph_get())
         self.report({'INFO'}, f"{obj.name}: projection applied to {n} vertices")
+        return {'FINISHED'}
+
+
+# --------------------------------------------------------------------------- exact states
+
+def selected_source_rows(obj) -> np.ndarray:
+    """Sorted unique source-file rows (int64) of the selected vertices of ``obj``.
+
+    Raises torus_core.InputError when nothing is selected or the mesh has no ``input_index``.
+    """
+    if obj.mode == 'EDIT':
+        obj.update_from_editmode()  # the selection lives in the edit mesh until synced
+    mesh = obj.data
+    rows = attributes.read_input_index(mesh)
+    if rows is None:
+        raise torus_core.InputError(f"{obj.name} has no 'input_index' attribute, so its "
+                                    "vertices cannot be traced back to the source file")
+    selected = np.zeros(len(mesh.vertices), dtype=bool)
+    mesh.vertices.foreach_get("select", selected)
+    if not selected.any():
+        raise torus_core.InputError(f"no vertex of {obj.name} is selected; select the "
+                                    "vertices whose states to export (Edit Mode)")
+    return np.unique(rows[selected])
+
+
+def exact_states(data, rows):
+    """(points (len(rows), D) float64, columns): the rows of ``data``'s source file exactly as
+    the file holds them, after checking the file is the one imported (SHA-256)."""
+    path = bpy.path.abspath(data.source_path)
+    if not data.source_path:
+        raise torus_core.InputError("the object records no source file; import the cloud "
+                                    "with File > Import > High-Dimensional Point Cloud")
+    if not os.path.isfile(path):
+        raise torus_core.FileFormatError(f"{path}: the source file is gone; put it back or "
+                                         "import the cloud again")
+    if file_sha256(path) != data.source_sha256:
+        raise torus_core.FileFormatError(f"{path}: the file changed since it was imported "
+                                         "(SHA-256 differs); import it again")
+    points, columns = torus_core.read_points(path, delimiter=DELIMITERS[data.delimiter],
+                                             header=HEADERS[data.header])
+    if len(points) != data.source_rows or (len(rows) and rows.max() >= len(points)):
+        raise torus_core.FileFormatError(f"{path}: holds {len(points)} rows, not the "
+                                         f"{data.source_rows} imported")
+    return points[rows], columns
+
+
+class OBJECT_OT_torus_export_states(Operator, ExportHelper):
+    """Write the exact rows (float64, as in the source file) of the selected vertices of a
+    torus cloud or mesh: Blender stores only float32 copies"""
+
+    bl_idname = "object.torus_export_states"
+    bl_label = "Export States of Selected Vertices"
+    bl_options = {'REGISTER'}
+
+    filename_ext = ".csv"
+    filter_glob: StringProperty(default=";".join("*" + e for e in STATE_SUFFIXES),
+                                options={'HIDDEN'})
+    include_index: BoolProperty(name="Include Row Index", default=False,
+                                description="Add a first column 'input_index' with each "
+                                            "state's row in the source file")
+
+    @classmethod
+    def poll(cls, context):
+        obj = context.active_object
+        data = torus_data(obj)
+        if obj is None or obj.type != 'MESH' or data is None or not data.source_path:
+            cls.poll_message_set("The active object must be an imported torus cloud or mesh")
+            return False
+        return True
+
+    @guarded_execute("exporting states")
+    def execute(self, context):
+        obj = context.active_object
+        rows = selected_source_rows(obj)
+        states, columns = exact_states(obj.torus_mesh, rows)
+        if self.include_index:
+            states = np.column_stack([rows.astype(np.float64), states])
+            columns = [attributes.INPUT_INDEX_ATTRIBUTE, *columns]
+        torus_core.io.write_points(self.filepath, states, columns,
+                                   protect=[bpy.path.abspath(obj.torus_mesh.source_path)])
+        self.report({'INFO'}, f"wrote {len(rows)} exact states to {self.filepath}")
         return {'FINISHED'}
 
 
@@ -404,4 +495,5 @@ CLASSES = (
     OBJECT_OT_torus_set_projection,
     OBJECT_OT_torus_pca_projection,
     OBJECT_OT_torus_apply_projection,
+    OBJECT_OT_torus_export_states,
 )

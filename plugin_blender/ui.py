@@ -1,14 +1,14 @@
 """Menus, the "Torus" sidebar panel and the drag-and-drop file handler."""
 from __future__ import annotations
 
-import json
-
 import bpy
+import torus_core.io
 
 from . import attributes, cloud, projection_nodes
-from .operators import (POINT_EXTENSIONS, IMPORT_SCENE_OT_highdim_cloud,
-                        OBJECT_OT_torus_apply_projection, OBJECT_OT_torus_mesh,
+from .operators import (IMPORT_SCENE_OT_highdim_cloud, OBJECT_OT_torus_apply_projection,
+                        OBJECT_OT_torus_export_states, OBJECT_OT_torus_mesh,
                         OBJECT_OT_torus_pca_projection, OBJECT_OT_torus_set_projection)
+from .properties import torus_data
 
 IMPORT_MENU_TEXT = "High-Dimensional Point Cloud (.csv, .txt, .npy, .npz, .ply)"
 
@@ -19,7 +19,7 @@ class IO_FH_highdim_cloud(bpy.types.FileHandler):
     bl_idname = "IO_FH_highdim_cloud"
     bl_label = "High-Dimensional Point Cloud"
     bl_import_operator = IMPORT_SCENE_OT_highdim_cloud.bl_idname
-    bl_file_extensions = ";".join(POINT_EXTENSIONS)
+    bl_file_extensions = ";".join(torus_core.io.POINT_SUFFIXES)
 
     @classmethod
     def poll_drop(cls, context):
@@ -57,18 +57,16 @@ class VIEW3D_PT_torus_mesh(bpy.types.Panel):
         row.operator(OBJECT_OT_torus_pca_projection.bl_idname, text="PCA")
         box.operator(OBJECT_OT_torus_apply_projection.bl_idname, text="Apply (Bake)")
         if cloud.is_cloud(obj):
-            columns, _ = attributes.coordinate_columns(obj.data)
+            columns, _ = attributes.coordinate_columns(obj)
             layout.label(text=f"{len(obj.data.vertices)} points, D = {len(columns)}")
             layout.label(text=", ".join(columns))
-        diagnostics = obj.get("torus_mesh_diagnostics")
-        if diagnostics:
-            try:
-                d = json.loads(diagnostics)
-            except ValueError:
-                d = {}
-            if "k" in d:
-                layout.label(text=f"meshed with k = {d['k']}, {len(obj.data.polygons)} "
-                                  "triangles")
+        data = torus_data(obj)
+        if data is not None and data.role == 'MESH':
+            layout.label(text=f"meshed with k = {data.k}, {len(obj.data.polygons)} triangles")
+        if data is not None and data.source_path:
+            layout.label(text=f"source: {bpy.path.basename(data.source_path)}", icon='FILE')
+            layout.operator(OBJECT_OT_torus_export_states.bl_idname, text="Export Exact States",
+                            icon='EXPORT')
 
 
 def menu_import(self, context):
@@ -82,8 +80,16 @@ def menu_object(self, context):
     layout.operator(OBJECT_OT_torus_set_projection.bl_idname, text="Torus: Set Projection")
     layout.operator(OBJECT_OT_torus_pca_projection.bl_idname, text="Torus: PCA Projection")
     layout.operator(OBJECT_OT_torus_apply_projection.bl_idname, text="Torus: Apply Projection")
+    layout.operator(OBJECT_OT_torus_export_states.bl_idname, text="Torus: Export Exact States")
+
+
+def menu_edit_vertices(self, context):
+    self.layout.separator()
+    self.layout.operator(OBJECT_OT_torus_export_states.bl_idname,
+                         text="Torus: Export Exact States")
 
 
 CLASSES = (IO_FH_highdim_cloud, VIEW3D_PT_torus_mesh)
 MENUS = ((bpy.types.TOPBAR_MT_file_import, menu_import),
-         (bpy.types.VIEW3D_MT_object, menu_object))
+         (bpy.types.VIEW3D_MT_object, menu_object),
+         (bpy.types.VIEW3D_MT_edit_mesh_vertices, menu_edit_vertices))

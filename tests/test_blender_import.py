@@ -90,8 +90,6 @@ def test_npz_with_columns_npy_and_ply(scene, tmp_path):
 
 
 def test_scaling_options_record_how_to_get_back_to_the_file(scene, tmp_path):
-    import json
-
     import bpy
 
     points, columns = flat_cloud(200)
@@ -101,8 +99,11 @@ def test_scaling_options_record_how_to_get_back_to_the_file(scene, tmp_path):
     mesh = bpy.context.active_object.data
     vz = _float_attr(mesh, "vz").astype(np.float64)
     assert abs(vz.mean()) < 1e-5 and abs(vz.std() - 1) < 1e-5
-    record = json.loads(mesh["torus_mesh_import_scaling"])
-    back = vz / record["factor"][5] + record["offset"][5]
+    record = bpy.context.active_object.torus_mesh
+    assert record.scaling == 'STANDARDIZE'
+    column = record.columns["vz"]
+    assert column.attribute == "vz"
+    back = vz / column.factor + column.offset
     np.testing.assert_allclose(back, points[:, 5], rtol=1e-6)
     bpy.ops.import_scene.highdim_cloud(filepath=str(path), scaling='FACTOR', scale_factor=0.5)
     np.testing.assert_allclose(_float_attr(bpy.context.active_object.data, "y"),
@@ -118,7 +119,7 @@ def test_column_named_like_a_builtin_attribute_is_kept_under_another_name(scene,
     mesh = bpy.context.active_object.data
     from plugin_blender.attributes import coordinate_columns
 
-    columns, names = coordinate_columns(mesh)
+    columns, names = coordinate_columns(bpy.context.active_object)
     assert columns == ["position", "material_index", "t"]
     assert names == ["col_0_position", "col_1_material_index", "t"]
     np.testing.assert_array_equal(_float_attr(mesh, "col_1_material_index"), [2, 5])

@@ -152,7 +152,7 @@ def test_pca_projection_uses_all_coordinates(cloud_and_mesh):
     # PCA attributes are not coordinates: meshing the cloud again still uses the 6 columns
     from plugin_blender.attributes import coordinate_columns
 
-    assert coordinate_columns(cloud.data)[0] == ["x", "y", "z", "vx", "vy", "vz"]
+    assert coordinate_columns(cloud)[0] == ["x", "y", "z", "vx", "vy", "vz"]
 
 
 def test_apply_projection_bakes_positions_and_keeps_attributes(cloud_and_mesh):

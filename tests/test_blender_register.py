@@ -9,17 +9,23 @@ from blender_support import REPO, flat_cloud, require_bpy  # noqa: E402
 
 OPERATORS = ["IMPORT_SCENE_OT_highdim_cloud", "OBJECT_OT_torus_mesh",
              "OBJECT_OT_torus_set_projection", "OBJECT_OT_torus_pca_projection",
-             "OBJECT_OT_torus_apply_projection"]
+             "OBJECT_OT_torus_apply_projection", "OBJECT_OT_torus_export_states"]
 OTHER = ["IO_FH_highdim_cloud", "VIEW3D_PT_torus_mesh"]
+PROPERTY_GROUPS = ["TorusColumn", "TorusObjectData"]
 
 
 def _registered(bpy):
-    return [name for name in OPERATORS + OTHER if hasattr(bpy.types, name)]
+    from plugin_blender import properties
+
+    # registered property groups are not reachable as bpy.types attributes
+    groups = [cls.__name__ for cls in properties.CLASSES if cls.is_registered]
+    return groups + [name for name in OPERATORS + OTHER if hasattr(bpy.types, name)]
 
 
 def _menu_draws(bpy):
     return (bpy.types.TOPBAR_MT_file_import._dyn_ui_initialize(),
-            bpy.types.VIEW3D_MT_object._dyn_ui_initialize())
+            bpy.types.VIEW3D_MT_object._dyn_ui_initialize(),
+            bpy.types.VIEW3D_MT_edit_mesh_vertices._dyn_ui_initialize())
 
 
 def test_register_unregister_are_symmetric_and_repeatable():
@@ -27,16 +33,18 @@ def test_register_unregister_are_symmetric_and_repeatable():
     import plugin_blender
 
     assert _registered(bpy) == []
-    imports, objects = (len(d) for d in _menu_draws(bpy))
+    counts = [len(d) for d in _menu_draws(bpy)]
     for _ in range(2):
         plugin_blender.register()
         plugin_blender.register()  # twice: no duplicates, no error
-        assert _registered(bpy) == OPERATORS + OTHER
+        assert _registered(bpy) == PROPERTY_GROUPS + OPERATORS + OTHER
         assert "torus_mesh" in dir(bpy.ops.object)
-        assert [len(d) for d in _menu_draws(bpy)] == [imports + 1, objects + 1]
+        assert "torus_mesh" in bpy.types.Object.bl_rna.properties  # the PointerProperty
+        assert [len(d) for d in _menu_draws(bpy)] == [c + 1 for c in counts]
         plugin_blender.unregister()
         assert _registered(bpy) == []
-        assert [len(d) for d in _menu_draws(bpy)] == [imports, objects]
+        assert "torus_mesh" not in bpy.types.Object.bl_rna.properties
+        assert [len(d) for d in _menu_draws(bpy)] == counts
         plugin_blender.unregister()  # harmless when nothing is registered
 
 
@@ -131,6 +139,7 @@ def test_panel_and_menus_draw_for_a_cloud_and_a_mesh(tmp_path):
         ui.menu_import(SimpleNamespace(layout=_Layout(log)), bpy.context)
         assert [e[1] for e in log if e[0] == "operator"] == [
             "object.torus_mesh", "object.torus_set_projection", "object.torus_pca_projection",
-            "object.torus_apply_projection", "import_scene.highdim_cloud"]
+            "object.torus_apply_projection", "object.torus_export_states",
+            "import_scene.highdim_cloud"]
     finally:
         plugin_blender.unregister()
