@@ -106,7 +106,8 @@ def coordinate_columns(obj) -> tuple[list[str], list[str]]:
     mesh = obj.data
     data = getattr(obj, "torus_mesh", None)
     if data is not None and len(data.columns):
-        columns, names = data.column_names()
+        columns = [c.name for c in data.columns]
+        names = [c.attribute for c in data.columns]
         if all(_is_float_point(mesh, nm) for nm in names):
             return columns, names
     names = [a.name for a in mesh.attributes if _is_float_point(mesh, a.name)

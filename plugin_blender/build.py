@@ -58,7 +58,8 @@ PIP_PLATFORMS = {
 }
 
 # Files of the source folder that never go into the archive.
-_EXCLUDE_NAMES = ("__pycache__", "*.pyc", "*.pyo", ".*", "*.zip", "build.py", "dist")
+_EXCLUDE_NAMES = ("__pycache__", "*.pyc", "*.pyo", ".*", "*.zip", "build.py", "showcase.py",
+                  "dist")
 
 
 class BuildError(Exception):

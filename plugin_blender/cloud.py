@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import bpy
 import numpy as np
 
-from . import attributes, material, projection_nodes
+from . import attributes, material, projection_nodes, properties
 
 
 def scaled_values(points, mode, factor=1.0):
@@ -92,7 +92,7 @@ def create_cloud_object(context, name, points, columns, *, source=None, scaling=
     obj = bpy.data.objects.new(name, mesh)
     data = obj.torus_mesh
     data.role = 'CLOUD'
-    data.set_columns(columns, names, offset, factors)
+    properties.set_columns(data, columns, names, offset, factors)
     data.scaling = scaling
     if source is not None:
         data.source_path, data.source_sha256 = source.path, source.sha256

@@ -12,7 +12,7 @@ import bpy
 import numpy as np
 import torus_core
 
-from . import attributes, material, projection_nodes, uv_layout
+from . import attributes, material, projection_nodes, properties, uv_layout
 from .attributes import POLOIDAL_ATTRIBUTE, SIDE_ATTRIBUTE, TOROIDAL_ATTRIBUTE, UV_MAP_NAME
 
 def mesh_faces(mesh) -> np.ndarray:
@@ -170,9 +170,9 @@ def create_mesh_object(context, torus, *, name, source=None, projection_names=No
     if source is not None:
         obj.matrix_world = source.matrix_world.copy()
         if source.torus_mesh.role != 'NONE':
-            data.copy_source(source.torus_mesh)
+            properties.copy_source(data, source.torus_mesh)
     if not len(data.columns):
-        data.set_columns(torus.columns, attr_names)
+        properties.set_columns(data, torus.columns, attr_names)
     record_meshing(data, torus)
     context.collection.objects.link(obj)
     # a projection that names attributes the mesh lacks would collapse it; fall back to columns

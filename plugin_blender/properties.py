@@ -82,28 +82,31 @@ class TorusObjectData(PropertyGroup):
     poloidal_cycle_length: IntProperty(name="Poloidal Loop Length")
     seconds: FloatProperty(name="Meshing Time", unit='TIME_ABSOLUTE')
 
-    def column_names(self):
-        """(column names, attribute names) as stored."""
-        return [c.name for c in self.columns], [c.attribute for c in self.columns]
 
-    def set_columns(self, columns, attribute_names, offset=None, factor=None):
-        self.columns.clear()
-        for j, (col, attr) in enumerate(zip(columns, attribute_names)):
-            item = self.columns.add()
-            item.name, item.attribute = str(col), str(attr)
-            if offset is not None:
-                item.offset, item.factor = float(offset[j]), float(factor[j])
+# Helpers are module functions, not methods: a PropertyGroup class with methods makes the bpy
+# 4.2 module segfault when Python exits (even after unregister_class; checked in isolation).
 
-    def copy_source(self, other):
-        """Take the source-file fields and the columns of another object's data."""
-        for key in ("source_path", "source_sha256", "source_rows", "delimiter", "header",
-                    "scaling"):
-            setattr(self, key, getattr(other, key))
-        self.columns.clear()
-        for c in other.columns:
-            item = self.columns.add()
-            item.name, item.attribute, item.offset, item.factor = (c.name, c.attribute,
-                                                                   c.offset, c.factor)
+def set_columns(data, columns, attribute_names, offset=None, factor=None):
+    """Replace the columns of ``data`` (with the import scaling's offset and factor)."""
+    data.columns.clear()
+    for j, (col, attr) in enumerate(zip(columns, attribute_names)):
+        item = data.columns.add()
+        item.name, item.attribute = str(col), str(attr)
+        if offset is not None:
+            item.offset, item.factor = float(offset[j]), float(factor[j])
+
+
+def copy_source(data, other):
+    """Give ``data`` the source-file fields and the columns of ``other`` (both
+    TorusObjectData)."""
+    for key in ("source_path", "source_sha256", "source_rows", "delimiter", "header",
+                "scaling"):
+        setattr(data, key, getattr(other, key))
+    data.columns.clear()
+    for c in other.columns:
+        item = data.columns.add()
+        item.name, item.attribute, item.offset, item.factor = (c.name, c.attribute,
+                                                               c.offset, c.factor)
 
 
 def torus_data(obj):

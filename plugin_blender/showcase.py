@@ -1,0 +1,204 @@
+"""Render the README's Blender showcase: the demo torus meshed in Blender, both sides coloured.
+
+Usage (a Python 3.11 venv with bpy, from the repository root)::
+
+    python -m plugin_blender.showcase --out docs/img/blender-showcase.png \\
+        --strip docs/img/blender-projection-{}.png
+
+It writes the built-in Saturn-Enceladus quasi-periodic torus (6D states,
+``torus_core.datasets.default_cloud``) to a temporary CSV, imports it with
+``import_scene.highdim_cloud``, meshes it with ``object.torus_mesh``, shows the chosen
+projection (``--projection``, default x,vy,z) with the two-sided "Torus Sidedness" material
+(orange front, blue back) and renders it with Cycles on the CPU. ``--strip`` adds one smaller
+frame per projection (x,y,z / x,vy,z / PCA); ``{}`` in the path becomes xyz, xvyz, pca.
+Everything goes through the add-on's operators, as a user would click them.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import tempfile
+import time
+
+#: Projections of the strip: (file tag, attribute names or "pca", title).
+STRIP = (("xyz", ("x", "y", "z")), ("xvyz", ("x", "vy", "z")), ("pca", "pca"))
+#: Direction the camera looks from (towards the centre), in the projected space.
+VIEW_DIRECTION = (0.9, -1.4, 0.8)
+
+
+def parse_projection(text):
+    """'x,vy,z' -> ('x', 'vy', 'z'); 'pca' -> 'pca'."""
+    if text.strip().lower() == "pca":
+        return "pca"
+    names = tuple(t.strip() for t in text.split(","))
+    if len(names) != 3 or not all(names):
+        raise ValueError(f"--projection {text!r}: give three attribute names (x,vy,z) or pca")
+    return names
+
+
+def build_scene(context, csv_path):
+    """Import and mesh ``csv_path`` with the add-on's operators; returns the mesh object."""
+    import bpy
+
+    assert bpy.ops.import_scene.highdim_cloud(filepath=csv_path) == {'FINISHED'}
+    assert bpy.ops.object.torus_mesh() == {'FINISHED'}
+    obj = context.active_object
+    obj.data.shade_smooth()  # Backfacing uses the true normal, so the sides stay exact
+    return obj
+
+
+def show(obj, projection):
+    """Switch ``obj`` to ``projection`` (three attribute names or "pca")."""
+    import bpy
+
+    bpy.context.view_layer.objects.active = obj
+    if projection == "pca":
+        assert bpy.ops.object.torus_pca_projection() == {'FINISHED'}
+    else:
+        x, y, z = projection
+        assert bpy.ops.object.torus_set_projection(x=x, y=y, z=z) == {'FINISHED'}
+
+
+def setup_render(scene, width, height, samples):
+    """Cycles on the CPU, denoised, white-grey world, a sun and a camera."""
+    import bpy
+
+    world = bpy.data.worlds.new("Showcase World")
+    scene.world = world
+    if world.node_tree is None:  # Blender < 5.0
+        world.use_nodes = True
+    background = next(n for n in world.node_tree.nodes if n.bl_idname == "ShaderNodeBackground")
+    background.inputs["Color"].default_value = (0.85, 0.85, 0.85, 1.0)
+    background.inputs["Strength"].default_value = 0.9
+    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", 'SUN'))
+    sun.data.energy = 2.5
+    sun.data.angle = math.radians(20)  # soft shadows, fewer samples needed
+    sun.rotation_euler = (math.radians(40), math.radians(10), math.radians(30))
+    scene.collection.objects.link(sun)
+    cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
+    cam.data.lens = 50
+    scene.collection.objects.link(cam)
+    scene.camera = cam
+    scene.render.engine = 'CYCLES'
+    scene.cycles.device = 'CPU'
+    scene.cycles.samples = samples
+    scene.cycles.use_adaptive_sampling = True
+    scene.cycles.use_denoising = samples >= 16
+    scene.cycles.max_bounces = 4
+    scene.render.resolution_x, scene.render.resolution_y = width, height
+    scene.render.resolution_percentage = 100
+    scene.render.film_transparent = False
+    scene.view_settings.view_transform = 'Standard'  # keep the two side colours as they are
+    settings = scene.render.image_settings
+    settings.file_format, settings.color_mode, settings.color_depth = 'PNG', 'RGB', '8'
+    settings.compression = 100
+    return cam
+
+
+def frame_camera(cam, obj, scene):
+    """Aim ``cam`` at the projected object from VIEW_DIRECTION so that it fills the frame."""
+    import bpy
+    import numpy as np
+    from mathutils import Vector
+
+    from . import projection_nodes
+
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    p = projection_nodes.evaluated_positions(obj, depsgraph)
+    p = np.asarray(obj.matrix_world)[:3, :3] @ p.T + np.asarray(obj.matrix_world)[:3, 3:4]
+    lo, hi = p.min(axis=1), p.max(axis=1)
+    centre = Vector(((lo + hi) / 2).tolist())
+    radius = float(np.linalg.norm(hi - lo)) / 2
+    direction = Vector(VIEW_DIRECTION).normalized()
+    fov = cam.data.angle_y if scene.render.resolution_y < scene.render.resolution_x \
+        else cam.data.angle_x
+    distance = radius / math.sin(fov / 2) * 0.95
+    cam.location = centre + direction * distance
+    cam.rotation_euler = (-direction).to_track_quat('-Z', 'Y').to_euler()
+    cam.data.clip_start, cam.data.clip_end = distance * 0.01, distance * 10
+
+
+def render(scene, path):
+    import bpy
+
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    scene.render.filepath = os.path.abspath(path)
+    t0 = time.perf_counter()
+    bpy.ops.render.render(write_still=True)
+    return time.perf_counter() - t0
+
+
+def showcase(out, strip=None, projection=("x", "vy", "z"), size=(1200, 900), samples=48,
+             strip_size=(480, 360), strip_samples=24, n_points=None, log=print):
+    """Render the showcase image to ``out`` (and the strip frames); returns {path: seconds}.
+
+    Registers the add-on from this source tree and unregisters it at the end.
+    """
+    import bpy
+    import torus_core.io
+    from torus_core.datasets import default_cloud
+
+    from . import register, unregister
+
+    points, columns, _meta = default_cloud(n_points) if n_points else default_cloud()
+    register()
+    times = {}
+    try:
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        scene = bpy.context.scene
+        with tempfile.TemporaryDirectory(prefix="torus-showcase-") as tmp:
+            csv = os.path.join(tmp, "enceladus.csv")
+            torus_core.io.write_points(csv, points, columns)
+            t0 = time.perf_counter()
+            obj = build_scene(bpy.context, csv)
+            log(f"meshed {len(points)} points: {len(obj.data.polygons)} triangles in "
+                f"{time.perf_counter() - t0:.1f} s")
+        cam = setup_render(scene, *size, samples)
+        show(obj, projection)
+        frame_camera(cam, obj, scene)
+        times[out] = render(scene, out)
+        log(f"{out}: {times[out]:.1f} s")
+        if strip:
+            setup_render(scene, *strip_size, strip_samples)
+            scene.camera = cam
+            for tag, proj in STRIP:
+                show(obj, proj)
+                frame_camera(cam, obj, scene)
+                path = strip.format(tag)
+                times[path] = render(scene, path)
+                log(f"{path}: {times[path]:.1f} s")
+    finally:
+        unregister()
+    return times
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m plugin_blender.showcase",
+                                     description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", required=True, help="PNG of the main image")
+    parser.add_argument("--strip", help="PNG path with {} for the projection frames "
+                                        "(xyz, xvyz, pca)")
+    parser.add_argument("--projection", default="x,vy,z",
+                        help="three attribute names or pca (default x,vy,z)")
+    parser.add_argument("--size", default="1200x900", help="WxH of the main image")
+    parser.add_argument("--samples", type=int, default=48, help="Cycles samples (main image)")
+    parser.add_argument("--points", type=int, default=None,
+                        help="points of the demo cloud (default: its ~3000)")
+    args = parser.parse_args(argv)
+    try:
+        projection = parse_projection(args.projection)
+        width, height = (int(v) for v in args.size.lower().split("x"))
+        if args.strip and "{}" not in args.strip:
+            raise ValueError("--strip needs {} in the path (replaced by xyz, xvyz, pca)")
+    except ValueError as e:
+        print(f"plugin_blender.showcase: error: {e}", file=sys.stderr)
+        return 2
+    showcase(args.out, args.strip, projection, (width, height), args.samples,
+             n_points=args.points)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
