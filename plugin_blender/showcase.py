@@ -8,7 +8,7 @@ Usage (a Python 3.11 venv with bpy, from the repository root)::
 It writes the built-in Saturn-Enceladus quasi-periodic torus (6D states,
 ``torus_core.datasets.default_cloud``) to a temporary CSV, imports it with
 ``import_scene.highdim_cloud``, meshes it with ``object.torus_mesh``, shows the chosen
-projection (``--projection``, default x,vy,z) with the two-sided "Torus Sidedness" material
+projection (``--projection``, default x,y,z) with the two-sided "Torus Sidedness" material
 (orange front, blue back) and renders it with Cycles on the CPU. ``--strip`` adds one smaller
 frame per projection (x,y,z / x,vy,z / PCA); ``{}`` in the path becomes xyz, xvyz, pca.
 Everything goes through the add-on's operators, as a user would click them.
@@ -22,10 +22,11 @@ import sys
 import tempfile
 import time
 
-#: Projections of the strip: (file tag, attribute names or "pca", title).
+#: Projections of the strip: (file tag, three attribute names or "pca").
 STRIP = (("xyz", ("x", "y", "z")), ("xvyz", ("x", "vy", "z")), ("pca", "pca"))
-#: Direction the camera looks from (towards the centre), in the projected space.
-VIEW_DIRECTION = (0.9, -1.4, 0.8)
+#: Angle (degrees) between the camera's line of sight and the object's thinnest principal
+#: axis: 0 looks straight through the hole, 90 at the rim; in between shows both.
+VIEW_TILT = 35.0
 
 
 def parse_projection(text):
@@ -39,10 +40,16 @@ def parse_projection(text):
 
 
 def build_scene(context, csv_path):
-    """Import and mesh ``csv_path`` with the add-on's operators; returns the mesh object."""
+    """Import and mesh ``csv_path`` with the add-on's operators; returns the mesh object.
+
+    The import standardizes every column (mean 0, standard deviation 1): positions and
+    velocities of the CR3BP torus span very different ranges, and unscaled, the projections
+    mixing them are so thin that smooth shading streaks.
+    """
     import bpy
 
-    assert bpy.ops.import_scene.highdim_cloud(filepath=csv_path) == {'FINISHED'}
+    assert bpy.ops.import_scene.highdim_cloud(filepath=csv_path,
+                                              scaling='STANDARDIZE') == {'FINISHED'}
     assert bpy.ops.object.torus_mesh() == {'FINISHED'}
     obj = context.active_object
     obj.data.shade_smooth()  # Backfacing uses the true normal, so the sides stay exact
@@ -85,8 +92,12 @@ def setup_render(scene, width, height, samples):
     scene.cycles.device = 'CPU'
     scene.cycles.samples = samples
     scene.cycles.use_adaptive_sampling = True
-    scene.cycles.use_denoising = samples >= 16
-    scene.cycles.max_bounces = 4
+    scene.cycles.adaptive_threshold = 0.03
+    scene.cycles.use_denoising = samples >= 8
+    # a matte surface under a sky: two bounces look the same as twelve and cost far less
+    scene.cycles.max_bounces = 2
+    scene.cycles.diffuse_bounces = scene.cycles.glossy_bounces = 1
+    scene.cycles.transparent_max_bounces = scene.cycles.transmission_bounces = 0
     scene.render.resolution_x, scene.render.resolution_y = width, height
     scene.render.resolution_percentage = 100
     scene.render.film_transparent = False
@@ -97,8 +108,27 @@ def setup_render(scene, width, height, samples):
     return cam
 
 
+def view_direction(points3):
+    """Unit vector from the centre of ``points3`` ((N, 3)) towards the camera.
+
+    Projections of a 6D torus have very different extents per axis, so a fixed direction can
+    see one edge-on. This one comes from the points' principal axes e1 >= e2 >= e3: tilted by
+    VIEW_TILT from e3 (through the hole) towards e2, and from above (z > 0).
+    """
+    import numpy as np
+
+    p = np.asarray(points3, dtype=np.float64)
+    _, _, axes = np.linalg.svd(p - p.mean(axis=0), full_matrices=False)
+    e2, e3 = axes[1], axes[2]
+    tilt = math.radians(VIEW_TILT)
+    d = math.cos(tilt) * e3 + math.sin(tilt) * e2
+    if d[2] < 0:
+        d = -d
+    return d / np.linalg.norm(d)
+
+
 def frame_camera(cam, obj, scene):
-    """Aim ``cam`` at the projected object from VIEW_DIRECTION so that it fills the frame."""
+    """Aim ``cam`` at the projected object (see view_direction) so that it fills the frame."""
     import bpy
     import numpy as np
     from mathutils import Vector
@@ -107,30 +137,47 @@ def frame_camera(cam, obj, scene):
 
     depsgraph = bpy.context.evaluated_depsgraph_get()
     p = projection_nodes.evaluated_positions(obj, depsgraph)
-    p = np.asarray(obj.matrix_world)[:3, :3] @ p.T + np.asarray(obj.matrix_world)[:3, 3:4]
-    lo, hi = p.min(axis=1), p.max(axis=1)
+    world = np.asarray(obj.matrix_world)
+    p = p @ world[:3, :3].T + world[:3, 3]
+    lo, hi = p.min(axis=0), p.max(axis=0)
     centre = Vector(((lo + hi) / 2).tolist())
     radius = float(np.linalg.norm(hi - lo)) / 2
-    direction = Vector(VIEW_DIRECTION).normalized()
-    fov = cam.data.angle_y if scene.render.resolution_y < scene.render.resolution_x \
-        else cam.data.angle_x
-    distance = radius / math.sin(fov / 2) * 0.95
+    direction = Vector(view_direction(p).tolist())
+    fov = min(cam.data.angle_x, cam.data.angle_y) if hasattr(cam.data, "angle_x") \
+        else cam.data.angle
+    distance = radius / math.sin(fov / 2) * 0.9
     cam.location = centre + direction * distance
     cam.rotation_euler = (-direction).to_track_quat('-Z', 'Y').to_euler()
     cam.data.clip_start, cam.data.clip_end = distance * 0.01, distance * 10
 
 
 def render(scene, path):
+    """Render the still to ``path`` (PNG); returns the seconds the render took."""
     import bpy
 
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     scene.render.filepath = os.path.abspath(path)
     t0 = time.perf_counter()
     bpy.ops.render.render(write_still=True)
-    return time.perf_counter() - t0
+    seconds = time.perf_counter() - t0
+    compact_png(path)
+    return seconds
 
 
-def showcase(out, strip=None, projection=("x", "vy", "z"), size=(1200, 900), samples=48,
+def compact_png(path) -> bool:
+    """Rewrite the PNG with a 256-colour palette (about half the bytes; the picture is two
+    hues on grey) when Pillow is installed. Returns whether it did."""
+    try:
+        from PIL import Image
+    except ImportError:
+        return False
+    with Image.open(path) as im:
+        palette = im.convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT)
+    palette.save(path, optimize=True)
+    return True
+
+
+def showcase(out, strip=None, projection=("x", "y", "z"), size=(1200, 900), samples=32,
              strip_size=(480, 360), strip_samples=24, n_points=None, log=print):
     """Render the showcase image to ``out`` (and the strip frames); returns {path: seconds}.
 
@@ -159,7 +206,7 @@ def showcase(out, strip=None, projection=("x", "vy", "z"), size=(1200, 900), sam
         show(obj, projection)
         frame_camera(cam, obj, scene)
         times[out] = render(scene, out)
-        log(f"{out}: {times[out]:.1f} s")
+        log(f"{out}: {times[out]:.1f} s, {os.path.getsize(out) // 1024} KB")
         if strip:
             setup_render(scene, *strip_size, strip_samples)
             scene.camera = cam
@@ -168,7 +215,7 @@ def showcase(out, strip=None, projection=("x", "vy", "z"), size=(1200, 900), sam
                 frame_camera(cam, obj, scene)
                 path = strip.format(tag)
                 times[path] = render(scene, path)
-                log(f"{path}: {times[path]:.1f} s")
+                log(f"{path}: {times[path]:.1f} s, {os.path.getsize(path) // 1024} KB")
     finally:
         unregister()
     return times
@@ -180,10 +227,11 @@ def main(argv=None) -> int:
     parser.add_argument("--out", required=True, help="PNG of the main image")
     parser.add_argument("--strip", help="PNG path with {} for the projection frames "
                                         "(xyz, xvyz, pca)")
-    parser.add_argument("--projection", default="x,vy,z",
-                        help="three attribute names or pca (default x,vy,z)")
+    parser.add_argument("--projection", default="x,y,z",
+                        help="three attribute names or pca (default x,y,z)")
     parser.add_argument("--size", default="1200x900", help="WxH of the main image")
-    parser.add_argument("--samples", type=int, default=48, help="Cycles samples (main image)")
+    parser.add_argument("--samples", type=int, default=32,
+                        help="Cycles samples of the main image (denoised; default 32)")
     parser.add_argument("--points", type=int, default=None,
                         help="points of the demo cloud (default: its ~3000)")
     args = parser.parse_args(argv)

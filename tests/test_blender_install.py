@@ -38,7 +38,8 @@ def test_manifest_has_the_required_fields(built_extension):
     assert manifest["wheels"] == ["./wheels/torus_mesh-0.1.0-py3-none-any.whl"]
     assert "platforms" not in manifest  # pure-Python bundle works on every platform
     assert "__init__.py" in names and "wheels/torus_mesh-0.1.0-py3-none-any.whl" in names
-    assert not any("__pycache__" in n or n.endswith(".pyc") or n == "build.py" for n in names)
+    assert not any("__pycache__" in n or n.endswith(".pyc") or n in ("build.py", "showcase.py")
+                   for n in names)
     assert not any("numpy" in n for n in names)  # Blender ships numpy
 
 
