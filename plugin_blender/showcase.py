@@ -68,17 +68,25 @@ def show(obj, projection):
         assert bpy.ops.object.torus_set_projection(x=x, y=y, z=z) == {'FINISHED'}
 
 
-def setup_render(scene, width, height, samples):
-    """Cycles on the CPU, denoised, white-grey world, a sun and a camera."""
+def uniform_world(scene, color, strength):
+    """Give ``scene`` a new world lit by one uniform ``color`` (linear RGBA) x ``strength``."""
     import bpy
 
-    world = bpy.data.worlds.new("Showcase World")
+    world = bpy.data.worlds.new("Torus World")
     scene.world = world
-    if world.node_tree is None:  # Blender < 5.0
+    if world.node_tree is None:  # Blender < 5.0 makes worlds without a node tree
         world.use_nodes = True
     background = next(n for n in world.node_tree.nodes if n.bl_idname == "ShaderNodeBackground")
-    background.inputs["Color"].default_value = (0.85, 0.85, 0.85, 1.0)
-    background.inputs["Strength"].default_value = 0.9
+    background.inputs["Color"].default_value = color
+    background.inputs["Strength"].default_value = strength
+    return world
+
+
+def setup_render(scene, width, height, samples):
+    """Cycles on the CPU, denoised, light grey world, a sun and a camera."""
+    import bpy
+
+    uniform_world(scene, (0.85, 0.85, 0.85, 1.0), 0.9)
     sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", 'SUN'))
     sun.data.energy = 2.5
     sun.data.angle = math.radians(20)  # soft shadows, fewer samples needed

@@ -6,16 +6,8 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "blender"))
-from blender_support import (addon, flat_cloud, new_objects_since, scene,  # noqa: E402,F401
-                             write_csv)
-
-
-def _float_attr(mesh, name):
-    attr = mesh.attributes[name]
-    assert (attr.domain, attr.data_type) == ('POINT', 'FLOAT'), name
-    out = np.empty(len(attr.data), np.float32)
-    attr.data.foreach_get("value", out)
-    return out
+from blender_support import (addon, flat_cloud, new_objects_since,  # noqa: E402,F401
+                             point_values as _float_attr, scene, write_csv)
 
 
 def test_six_column_csv_gives_six_named_float_point_attributes(scene, tmp_path):

@@ -23,13 +23,9 @@ def _setup_render(context, tmp_path):
     cam.data.type = 'ORTHO'
     cam.data.ortho_scale = 6.5
     sc.camera = cam
-    world = bpy.data.worlds.new("World")
-    sc.world = world
-    if world.node_tree is None:  # Blender < 5.0
-        world.use_nodes = True
-    background = next(n for n in world.node_tree.nodes if n.bl_idname == "ShaderNodeBackground")
-    background.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
-    background.inputs["Strength"].default_value = 1.0
+    from plugin_blender.showcase import uniform_world
+
+    uniform_world(sc, (1.0, 1.0, 1.0, 1.0), 1.0)
     sc.render.engine = 'CYCLES'
     sc.cycles.device = 'CPU'
     sc.cycles.samples = 4

@@ -12,16 +12,12 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "blender"))
-from blender_support import (addon, flat_cloud, new_objects_since, scene,  # noqa: E402,F401
-                             write_csv)
+from blender_support import (addon, flat_cloud, new_objects_since,  # noqa: E402,F401
+                             point_values, scene, write_csv)
 
 
 def _int_attr(mesh, name):
-    attr = mesh.attributes[name]
-    assert (attr.domain, attr.data_type) == ('POINT', 'INT'), name
-    out = np.empty(len(attr.data), np.int32)
-    attr.data.foreach_get("value", out)
-    return out
+    return point_values(mesh, name, 'INT')
 
 
 def _precise_cloud(n=600):

@@ -121,6 +121,15 @@ def grid_torus(nu=32, nv=16, R=2.0, r=0.7):
     return pts, faces, uv, v00[:, 0].copy(), v00[0, :].copy()
 
 
+def point_values(mesh, name, data_type='FLOAT'):
+    """(N,) values of POINT attribute ``name`` (float32 or int32), checking domain and type."""
+    attr = mesh.attributes[name]
+    assert (attr.domain, attr.data_type) == ('POINT', data_type), name
+    out = np.empty(len(attr.data), np.float32 if data_type == 'FLOAT' else np.int32)
+    attr.data.foreach_get("value", out)
+    return out
+
+
 def new_objects_since(before):
     """Names of objects created since the set ``before`` of names."""
     import bpy
