@@ -6,6 +6,7 @@
 # SERIES is 4.2, 4.5 or 5.0 (the pinned latest bpy of that line, below) or an exact bpy version
 # such as 4.2.23. The venv .venv-bpy-<version> (Python 3.11, bpy, numpy < 2, torus-mesh editable,
 # pytest) is created on first use and reused; pip's cache shares the downloads between runs.
+# BLENDER_VENV=DIR uses another venv that already has that bpy (e.g. .venv, which has 5.0.1).
 # Without pytest args it runs tests/test_blender_*.py.
 set -euo pipefail
 cd "$(dirname "$0")/.."
