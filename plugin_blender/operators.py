@@ -415,15 +415,22 @@ def selected_source_rows(obj) -> np.ndarray:
 
     Raises torus_core.InputError when nothing is selected or the mesh has no ``input_index``.
     """
-    if obj.mode == 'EDIT':
-        obj.update_from_editmode()  # the selection lives in the edit mesh until synced
     mesh = obj.data
-    rows = attributes.read_input_index(mesh)
+    if obj.mode == 'EDIT':
+        # in Edit Mode the attribute arrays live in the edit mesh (RNA shows them empty)
+        import bmesh
+
+        edit = bmesh.from_edit_mesh(mesh)
+        layer = edit.verts.layers.int.get(attributes.INPUT_INDEX_ATTRIBUTE)
+        rows = None if layer is None else np.array([v[layer] for v in edit.verts], np.int64)
+        selected = np.array([v.select for v in edit.verts], dtype=bool)
+    else:
+        rows = attributes.read_input_index(mesh)
+        selected = np.zeros(len(mesh.vertices), dtype=bool)
+        mesh.vertices.foreach_get("select", selected)
     if rows is None:
         raise torus_core.InputError(f"{obj.name} has no 'input_index' attribute, so its "
                                     "vertices cannot be traced back to the source file")
-    selected = np.zeros(len(mesh.vertices), dtype=bool)
-    mesh.vertices.foreach_get("select", selected)
     if not selected.any():
         raise torus_core.InputError(f"no vertex of {obj.name} is selected; select the "
                                     "vertices whose states to export (Edit Mode)")

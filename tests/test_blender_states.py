@@ -221,3 +221,23 @@ def test_what_a_blender_user_expects_of_the_operators(addon):
     assert not any(mesh_props[p].is_skip_save for p in ("k", "scaling", "triangulation"))
     assert bpy.types.IO_FH_highdim_cloud.bl_file_extensions == \
         ";".join(torus_core.io.POINT_SUFFIXES)
+
+
+def test_export_in_edit_mode_uses_the_edit_selection(objects, tmp_path):
+    import bpy
+
+    _, mesh_obj, _, rows = objects
+    _select(mesh_obj, np.zeros(600, bool))
+    bpy.context.view_layer.objects.active = mesh_obj
+    mesh_obj.select_set(True)
+    bpy.ops.object.mode_set(mode='EDIT')
+    try:
+        bpy.ops.mesh.select_all(action='SELECT')  # only in the edit mesh until synced
+        out = tmp_path / "all.npz"
+        assert bpy.ops.object.torus_export_states(filepath=str(out)) == {'FINISHED'}
+    finally:
+        bpy.ops.object.mode_set(mode='OBJECT')
+    with np.load(out) as z:
+        written = z["points"]
+    # every vertex: the 600 distinct rows (row 600 repeats row 7 and was merged into it)
+    np.testing.assert_array_equal(written.view(np.uint64), rows[:600].view(np.uint64))
