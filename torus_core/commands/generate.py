@@ -11,9 +11,8 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from ..errors import InputError
+from . import deferred_help
 
 def _systems_table() -> str:
     from ..datasets.cr3bp import SYSTEMS
@@ -136,6 +135,8 @@ def _with_outputs(run):
 
 def _write(args, points, columns, metadata, extras=None, angles=None):
     """Write points (+ extras) to args.output (.csv/.tsv/.npz) and OUT.json with metadata."""
+    import numpy as np
+
     from ..io import json_default, write_bytes, write_points
 
     out = Path(args.output)
@@ -282,6 +283,8 @@ def _run_default(args):
 
 
 def _run_orbit(args):
+    import numpy as np
+
     from ..datasets.cr3bp import jacobi
     from ..datasets.periodic import monodromy, stability
 
@@ -368,13 +371,13 @@ def _no_dataset(args):
 
 def register(subparsers):
     """Add ``generate`` to the torus-mesh CLI."""
-    epilog = GENERATE_EPILOG.replace("{systems}", _systems_table())
     p = subparsers.add_parser(
         "generate", help="write a built-in point cloud (synthetic, standard map, CR3BP torus)",
         description="Generate point clouds sampled from 2-tori: synthetic tori with known "
                     "angles, 4D coupled standard-map tori and 6D quasi-periodic CR3BP tori "
                     "(the paper's data sources), as CSV or NPZ with named columns.",
-        epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter)
+        epilog=GENERATE_EPILOG,
+        formatter_class=deferred_help(argparse.RawDescriptionHelpFormatter, systems=_systems_table))
     sub = p.add_subparsers(dest="dataset", metavar="DATASET")
     p.set_defaults(func=_no_dataset)
     fmt = argparse.ArgumentDefaultsHelpFormatter
@@ -488,6 +491,9 @@ def register(subparsers):
     o.set_defaults(func=_with_outputs(_run_orbit))
 
     lib = sub.add_parser("libration", help="L1..L5 positions and Jacobi constants (JSON)",
+                         description="The five libration points L1..L5 of a CR3BP system "
+                                     "(rotating frame, nondimensional) and their Jacobi "
+                                     "constants, as JSON on stdout or in -o FILE.",
                          formatter_class=fmt)
     lib.add_argument("--system", default="earth-moon",
                      help="preset name or mass parameter mu")
