@@ -7,6 +7,8 @@ A thin adapter: all the mathematics is torus_core's. Operators (Python names are
   Cloud; makes a vertex-only mesh with one FLOAT POINT attribute per column, active.
 - ``bpy.ops.object.torus_mesh(k=0, scaling='NONE', triangulation='PERIODIC', ...)``: meshes the
   active cloud from all its coordinates; the new mesh object becomes active.
+- ``bpy.ops.object.torus_sample_states(filepath=MESH, mode='RANDOM', count=1000)``: states on
+  the surface of a torus-mesh file as a new point cloud (plugin_blender.sample_states).
 - ``bpy.ops.object.torus_set_projection(x=..., y=..., z=...)``,
   ``bpy.ops.object.torus_pca_projection()``, ``bpy.ops.object.torus_apply_projection()``.
 
@@ -16,7 +18,7 @@ outside Blender); the Blender modules load in :func:`register`.
 
 # Leaf modules first: a reload must refresh a module before the modules that import from it.
 _SUBMODULES = ("attributes", "uv_layout", "material", "projection_nodes", "cloud",
-               "mesh_object", "operators", "ui")
+               "mesh_object", "operators", "sample_states", "ui")
 
 if "_registered_classes" in globals():
     # importlib.reload() of this package (Blender's "Reload Scripts", add-on developers):
@@ -35,9 +37,9 @@ _registered_menus = globals().get("_registered_menus", [])
 
 
 def _classes_and_menus():
-    from . import operators, ui
+    from . import operators, sample_states, ui
 
-    return (*operators.CLASSES, *ui.CLASSES), ui.MENUS
+    return (*operators.CLASSES, *sample_states.CLASSES, *ui.CLASSES), ui.MENUS
 
 
 def register():

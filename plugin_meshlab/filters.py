@@ -37,7 +37,8 @@ from .mlx import FILTERS, projection_steps
 from .names import SIDE_ATTRIBUTE, attribute_names
 
 __all__ = ["load_highdim_cloud", "generate_toroidal_mesh", "apply_coordinate_projection",
-           "current_torus_mesh", "apply_steps", "layer_columns", "register", "FILTER_FUNCTIONS"]
+           "current_torus_mesh", "generate_sampled_states", "apply_steps", "layer_columns",
+           "register", "FILTER_FUNCTIONS"]
 
 
 @dataclass(frozen=True)
@@ -240,9 +241,41 @@ def current_torus_mesh(ms, columns: Sequence[str] | None = None) -> TorusMesh:
                      poloidal_cycle=np.array(layer.poloidal_cycle))
 
 
+def generate_sampled_states(ms, count: int = 1000, grid: Sequence[int] | None = None,
+                            seed: int = 0, model: str = "smooth", phases: bool = False,
+                            mesh_path=None, projection="0,1,2",
+                            columns: Sequence[str] | None = None) -> dict:
+    """Add a layer (made current) of states sampled on the torus's surface.
+
+    The torus is ``mesh_path`` (a torus-mesh .npz / .ply with its stored smooth model and time
+    column) or else the current mesh layer (:func:`current_torus_mesh`; its smooth model is then
+    fitted now). ``count`` random or ``grid`` (NU, NV) parameters, (u, v) or with ``phases`` the
+    dynamical phases; ``model`` "smooth" or "linear". The new layer's vertices are the
+    ``projection`` of the states; every state column and u, v (or theta1, theta2) is a
+    per-vertex custom scalar attribute (float64). Returns {"mesh_id", "vertices_number",
+    "columns", "attributes"}.
+    """
+    from torus_core.io import read_mesh
+    from torus_core.mesh_model import sample_parameters, sample_states
+
+    torus = read_mesh(mesh_path) if mesh_path is not None else current_torus_mesh(ms, columns)
+    turns = sample_parameters(grid=grid, random=None if grid is not None else count, seed=seed)
+    table, names = sample_states(torus, turns, model=model, phases=phases)
+    p3, _ = project(table[:, :torus.dimension], torus.columns, projection)
+    attrs = attribute_names(names)
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=p3), f"sampled states ({model})")
+    layer = ms.current_mesh()
+    for j, name in enumerate(attrs):
+        layer.add_vertex_custom_scalar_attribute(np.ascontiguousarray(table[:, j]), name)
+    _remember(ms, ms.current_mesh_id(), _Layer(tuple(names), tuple(attrs)))
+    return {"mesh_id": ms.current_mesh_id(), "vertices_number": int(len(table)),
+            "columns": names, "attributes": attrs}
+
+
 #: The functions :func:`register` attaches, by method name.
 FILTER_FUNCTIONS = {f.__name__: f for f in (load_highdim_cloud, generate_toroidal_mesh,
-                                            apply_coordinate_projection, current_torus_mesh)}
+                                            apply_coordinate_projection, current_torus_mesh,
+                                            generate_sampled_states)}
 
 
 def register(ms_class=None):

@@ -18,6 +18,7 @@ COMMAND_MODULES = [
     "torus_core.commands.mesh",      # mesh, check, demo
     "torus_core.commands.generate",  # generate (datasets)
     "torus_core.commands.render",    # render, view (pictures)
+    "torus_core.commands.sample", "torus_core.commands.frequencies",  # the torus as a model
 ]
 
 

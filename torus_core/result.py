@@ -25,6 +25,11 @@ class TorusMesh:
     input_index : (N,) int64, row of the input that each vertex is (identity unless exact
         duplicate input rows were merged)
     diagnostics : dict, graph size, cycle lengths, solver residuals, per-stage times, ...
+    data : {name: (N,) float64}, per-vertex columns that are not geometry (Jacobi constant,
+        time, labels): they travel with the points but did not enter the graph
+    time_column : name of the time column in ``data`` (one trajectory), or None
+    models : fitted continuous models ({"smooth": FourierSurface} and/or {"phase": PhaseModel};
+        see :mod:`torus_core.mesh_model`), stored with the mesh
     """
 
     vertices: np.ndarray
@@ -36,6 +41,9 @@ class TorusMesh:
     graph_edges: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
     input_index: np.ndarray | None = None
     diagnostics: dict = field(default_factory=dict)
+    data: dict = field(default_factory=dict)
+    time_column: str | None = None
+    models: dict = field(default_factory=dict)
 
     def __post_init__(self):
         self.vertices = np.asarray(self.vertices, dtype=np.float64)
@@ -62,6 +70,15 @@ class TorusMesh:
         from .projection import project
 
         return project(self.vertices, self.columns, spec)
+
+    def evaluate(self, uv, model="smooth", phases=False):
+        """(M, D) float64 states at (M, 2) parameters: (u, v) in turns, or with ``phases`` the
+        dynamical phases (theta_1, theta_2) in rad. ``model``: "smooth" (a Fourier model of the
+        embedding; fitted on first use when the mesh has none, see
+        :func:`torus_core.mesh_model.fit_models`) or "linear" (barycentric on the mesh)."""
+        from .mesh_model import evaluate
+
+        return evaluate(self, uv, model=model, phases=phases)
 
     def validate(self):
         """:func:`torus_core.validate` of this mesh."""

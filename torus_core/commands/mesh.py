@@ -107,9 +107,14 @@ def cmd_mesh(args):
     out = Path(args.output)
     if out.suffix.lower() not in MESH_SUFFIXES:
         raise InputError(f"{out}: output must end in .ply, .obj or .npz")
+    from ..mesh_model import attach_data, fit_models, split_columns
+
     points, columns = read_points(args.input, delimiter=args.delimiter, header=args.header)
-    parse_projection(args.project, columns)  # fail before the long work, not after
-    mesh = _run_pipeline(points, columns, args)
+    split = split_columns(points, columns, args.columns, args.time_column)
+    parse_projection(args.project, split.columns)  # fail before the long work, not after
+    mesh = attach_data(_run_pipeline(split.geometry, split.columns, args), split)
+    if args.model:
+        fit_models(mesh)
     write_mesh(out, mesh, projection=args.project, ascii=args.ascii, protect=[args.input])
     if args.report:
         _write_json(args.report, _report(mesh, {"path": str(args.input)}, [str(out)]),
@@ -205,6 +210,15 @@ def register(sub):
     p.add_argument("--delimiter", default=None, help="text delimiter (default: detect)")
     p.add_argument("--header", choices=["auto", "yes", "no"], default="auto",
                    help="whether the first text row names the columns (default: detect)")
+    p.add_argument("--columns", metavar="A,B,...",
+                   help="geometry columns (names or 0-based indices) that enter the graph; the "
+                        "others travel with the points as data (default: all but the time column)")
+    p.add_argument("--time-column", metavar="NAME",
+                   help="column of sample times along one trajectory (data, never geometry): "
+                        "enables 'torus-mesh frequencies' and dynamical phases")
+    p.add_argument("--model", action="store_true",
+                   help="fit the smooth model of the torus (with --time-column: frequencies and "
+                        "dynamical phases too) and store it with the mesh (see 'sample')")
     add_mesh_options(p)
     p.set_defaults(func=cmd_mesh)
 

@@ -1,0 +1,240 @@
+"""The meshed torus as a continuous model: smooth / linear evaluation, frequencies, dynamical
+phases, storage, and the sample / frequencies commands (torus_core.surface_model,
+torus_core.frequencies, torus_core.mesh_model).
+
+Ground truth comes from the generator: the GMOS invariant circle (its rotation number and
+stroboscopic period), the CR3BP Jacobi constant and propagation, and the true torus (the circle
+flowed, torus_core.datasets.torus_truth). The 10k-point and timing cases live in
+benchmarks/bench_surface_model.py.
+"""
+import json
+
+import numpy as np
+import pytest
+
+import torus_core as tc
+from torus_core.cli import main
+from torus_core.datasets import default, periodic, qp_torus
+from torus_core.datasets.cr3bp import SYSTEMS, jacobi, propagate
+from torus_core.datasets.synthetic import standard_torus
+from torus_core.datasets.torus_truth import true_torus
+from torus_core.errors import InputError
+from torus_core.frequencies import fit_frequencies, frequency_basis
+from torus_core.mesh_model import fit_models, split_columns
+from torus_core.surface_model import evaluate_linear, fit_fourier_surface, locate_triangles
+
+
+def _meshed(circle, n):
+    s = qp_torus.sample_torus(circle, n, sampling="trajectory")
+    mesh = tc.mesh_torus(s.points, columns=s.columns)
+    mesh.data, mesh.time_column = {"t": s.time[mesh.input_index]}, "t"
+    return s, fit_models(mesh)
+
+
+@pytest.fixture(scope="module")
+def em():
+    """Earth-Moon L2 southern halo (z0 = 0.067) torus, amplitude 0.25 of the orbit size, 3000
+    points along one trajectory of 31 stroboscopic periods, meshed and modelled."""
+    orbit = periodic.halo_orbit(SYSTEMS["earth-moon"], 2, 0.067, "S")
+    periodic.monodromy(orbit)
+    circle = qp_torus.invariant_circle(orbit, 0.25 * qp_torus._orbit_size(orbit), n_nodes=25)
+    s, mesh = _meshed(circle, 3000)
+    return circle, s, mesh, true_torus(circle)
+
+
+@pytest.fixture(scope="module")
+def se():
+    """The demo's Saturn-Enceladus torus (shipped circle), 3000 trajectory points, modelled."""
+    circle = default.default_circle()
+    s, mesh = _meshed(circle, 3000)
+    return circle, s, mesh
+
+
+def _median_jacobi_deviation(states, circle):
+    c0 = np.mean(circle.jacobi)
+    return float(np.median(np.abs(jacobi(states, circle.mu) - c0) / abs(c0)))
+
+
+# --------------------------------------------------------------------------- CR3BP acceptance
+
+@pytest.mark.parametrize("system", ["em", "se"])
+def test_smooth_samples_keep_the_jacobi_constant_far_better_than_linear(system, request):
+    circle, _, mesh, *_ = request.getfixturevalue(system)
+    q = np.random.default_rng(3).random((1000, 2))
+    smooth = _median_jacobi_deviation(mesh.evaluate(q), circle)
+    linear = _median_jacobi_deviation(mesh.evaluate(q, model="linear"), circle)
+    assert smooth <= 1e-9
+    assert linear >= 100 * smooth
+
+
+def test_smooth_samples_lie_on_the_true_torus(em):
+    circle, _, mesh, truth = em
+    q = np.random.default_rng(4).random((300, 2))
+    x = mesh.evaluate(q)
+    d = truth.distance(x, truth.nearest_grid_angles(x)) / truth.size
+    assert np.median(d) <= 1e-8 and np.max(d) <= 1e-6
+    # the linear model is off the torus by the mesh's chordal error
+    xl = mesh.evaluate(q, model="linear")
+    dl = truth.distance(xl, truth.nearest_grid_angles(xl)) / truth.size
+    assert np.median(dl) >= 1e3 * np.median(d)
+
+
+@pytest.mark.parametrize("system", ["em", "se"])
+def test_frequencies_match_the_gmos_rotation_number_and_period(system, request):
+    circle, s, mesh, *_ = request.getfixturevalue(system)
+    f = mesh.models["phase"].frequencies
+    assert f.diagnostics["time_span_periods"] >= 10
+    assert abs(f.rotation_number - circle.rho / (2 * np.pi)) <= 1e-6
+    assert abs(f.omega[0] - 2 * np.pi / circle.period) <= 1e-6
+    assert abs(f.omega[1] - circle.rho / circle.period) <= 1e-6
+    # the reported uncertainty is honest: the error is within a few sigma (or both tiny)
+    err = abs(f.rotation_number - circle.rho / (2 * np.pi))
+    assert err <= max(10 * f.rotation_number_sigma, 1e-10)
+    assert abs(round(np.linalg.det(f.basis))) == 1
+
+
+def test_lift_fit_alone_gets_the_rotation_number_roughly(em):
+    """The linear least-squares estimate from the harmonic (u, v) (before the phase model)."""
+    circle, _, mesh, _ = em
+    f = fit_frequencies(mesh.uv, mesh.data["t"], mesh.toroidal_cycle)
+    assert abs(f.rotation_number - circle.rho / (2 * np.pi)) < 1e-3
+    assert abs(f.period - circle.period) < 1e-3 * circle.period
+
+
+def test_flow_moves_the_phases_linearly(em):
+    circle, _, mesh, truth = em
+    f = mesh.models["phase"].frequencies
+    theta = 2 * np.pi * np.random.default_rng(5).random((20, 2))
+    x0 = mesh.evaluate(theta, phases=True)
+    for frac in (0.25, 0.5, 1.0):
+        s = frac * f.period
+        flowed = propagate(x0, [s], circle.mu)[:, 0]
+        moved = mesh.evaluate(theta + f.omega * s, phases=True)
+        assert np.max(np.linalg.norm(flowed - moved, axis=1)) <= 1e-5 * truth.size, frac
+
+
+def test_phases_of_the_input_points_follow_their_times(em):
+    """theta(u_i, v_i) of the conjugacy agrees with theta_0 + omega t_i of the trajectory."""
+    _, _, mesh, _ = em
+    pm = mesh.models["phase"]
+    th = pm.phases_of_uv(mesh.uv)
+    lin = np.mod(pm.frequencies.phases(mesh.data["t"]), 2 * np.pi)
+    d = np.angle(np.exp(1j * (th - lin)))
+    assert np.median(np.abs(d)) < 2e-2
+
+
+# --------------------------------------------------------------------------- storage, CLI
+
+@pytest.mark.parametrize("suffix", [".npz", ".ply"])
+def test_models_survive_a_write_read_round_trip(em, tmp_path, suffix):
+    _, _, mesh, _ = em
+    path = tmp_path / f"torus{suffix}"
+    tc.write_mesh(path, mesh)
+    back = tc.read_mesh(path)
+    q = np.random.default_rng(6).random((200, 2))
+    for kw in ({}, {"model": "linear"}):
+        assert np.array_equal(back.evaluate(q, **kw), mesh.evaluate(q, **kw))
+    assert np.array_equal(back.evaluate(6 * q, phases=True), mesh.evaluate(6 * q, phases=True))
+    assert back.time_column == "t" and np.array_equal(back.data["t"], mesh.data["t"])
+    if suffix == ".ply":
+        props = tc.io.read_ply(path)["properties"]
+        assert np.array_equal(props["t"], mesh.data["t"])  # data as a vertex property
+
+
+def test_sample_and_frequencies_commands(em, tmp_path, capsys):
+    circle, _, mesh, _ = em
+    path = tmp_path / "torus.npz"
+    tc.write_mesh(path, mesh)
+    out = tmp_path / "states.csv"
+    assert main(["sample", str(path), "--random", "50", "--seed", "2", "-o", str(out)]) == 0
+    pts, cols = tc.read_points(out)
+    assert cols == mesh.columns + ["u", "v"] and pts.shape == (50, 8)
+    assert np.array_equal(pts[:, :6], mesh.evaluate(pts[:, 6:]))
+    out2 = tmp_path / "phases.npz"
+    assert main(["sample", str(path), "--grid", "4x3", "--phases", "-o", str(out2)]) == 0
+    pts2, cols2 = tc.read_points(out2)
+    assert cols2[-2:] == ["theta1", "theta2"] and len(pts2) == 12
+    assert np.allclose(pts2[:, 6:][::3, 0], 2 * np.pi * np.arange(4) / 4)
+    capsys.readouterr()
+    assert main(["frequencies", str(path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert abs(doc["rotation_number_turns"] - circle.rho / (2 * np.pi)) <= 1e-6
+
+
+def test_mesh_command_splits_geometry_from_data(tmp_path):
+    pts, ang, cols = standard_torus(900, seed=1)
+    table = np.column_stack([pts, ang[:, 0], np.arange(900.0)])
+    src = tmp_path / "cloud.csv"
+    tc.io.write_points(src, table, cols + ["label", "t"])
+    out = tmp_path / "m.ply"
+    assert main(["mesh", str(src), "--columns", "x,y,z", "--time-column", "t", "-o", str(out),
+                 "--quiet"]) == 0
+    back = tc.read_mesh(out)
+    assert back.columns == ["x", "y", "z"] and back.dimension == 3
+    assert sorted(back.data) == ["label", "t"] and back.time_column == "t"
+    assert np.array_equal(back.data["label"], ang[back.input_index, 0])
+
+
+def test_errors_are_one_line(tmp_path, capsys):
+    pts, _, cols = standard_torus(400, seed=2)
+    mesh = tc.mesh_torus(pts, columns=cols)
+    path = tmp_path / "m.npz"
+    tc.write_mesh(path, mesh)
+    assert main(["frequencies", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("torus-mesh: error:") and "time column" in err and "\n" not in err
+    assert main(["sample", str(path), "--grid", "4by4", "-o", str(tmp_path / "s.csv")]) == 2
+    with pytest.raises(InputError, match="time column"):
+        mesh.evaluate([[0.1, 0.2]], phases=True)
+    with pytest.raises(InputError, match="no column"):
+        split_columns(pts, cols, "x,y,w")
+    with pytest.raises(InputError, match="time column"):
+        split_columns(pts, cols, "x,y,z", time_column="z")
+
+
+# --------------------------------------------------------------------------- building blocks
+
+def test_fourier_fit_with_refinement_removes_parameter_noise():
+    """A torus of revolution is a degree-(1, 1) trigonometric map of its angles. With (u, v)
+    jittered by 2e-4 turns (the size of a mesh's harmonic-map noise), plain least squares only
+    averages the jitter; projecting the points onto the fit and refitting removes most of it."""
+    pts, ang, _ = standard_torus(1500, seed=3)
+    rng = np.random.default_rng(0)
+    uv = np.mod(ang / (2 * np.pi) + rng.normal(0, 2e-4, ang.shape), 1.0)
+    q = rng.random((500, 2))
+    errors = []
+    for rounds in (0, 8):
+        fit, uv2 = fit_fourier_surface(pts, uv, refine=rounds, degrees=(3, 3))
+        x = fit.evaluate(q)
+        # distance of model states to the true torus: | tube radius - 1 |
+        errors.append(np.max(np.abs(np.hypot(np.hypot(x[:, 0], x[:, 1]) - 2.0, x[:, 2]) - 1)))
+    assert errors[0] > 1e-4
+    assert errors[1] < errors[0] / 5
+    assert fit.diagnostics["uv_shift_rms"][0] > 1e-4 > fit.diagnostics["uv_shift_rms"][-1]
+
+
+def test_degrees_are_chosen_by_held_out_error():
+    pts, ang, _ = standard_torus(1500, seed=4)
+    s, _ = fit_fourier_surface(pts, ang / (2 * np.pi), refine=0)
+    assert s.diagnostics["residual_rms"] < 1e-10  # the degree-1 content is found ...
+    assert max(s.degrees) <= 8  # ... without a needlessly large basis
+
+
+def test_linear_model_is_exact_at_vertices_and_inside_its_triangles():
+    pts, _, cols = standard_torus(600, seed=5)
+    mesh = tc.mesh_torus(pts, columns=cols)
+    assert np.allclose(evaluate_linear(mesh.vertices, mesh.faces, mesh.uv, mesh.uv),
+                       mesh.vertices, atol=1e-12)
+    q = np.random.default_rng(1).random((400, 2))
+    _, lam = locate_triangles(mesh.faces, mesh.uv, q)
+    assert np.all(lam.min(1) > -1e-9)  # every query inside the triangle found
+    assert np.allclose(lam.sum(1), 1.0)
+
+
+def test_frequency_basis_is_unimodular_and_reduces_the_rotation_number():
+    for nu, lon, rho in [((1.0, 0.3), 0, 0.3), ((1.0, -0.3), 0, 0.3), ((1.0, 2.3), 0, 0.3),
+                         ((0.2, -1.0), 1, 0.2), ((1.0, 0.8), 0, 0.2)]:
+        q, r = frequency_basis(np.array(nu), lon)
+        assert r == pytest.approx(rho) and abs(round(np.linalg.det(q))) == 1
+        kappa = q @ np.array(nu)
+        assert kappa[1] / kappa[0] == pytest.approx(rho)
