@@ -338,9 +338,10 @@ def locate_triangles(faces, uv, query, k: int = 16) -> tuple[np.ndarray, np.ndar
     """Mesh triangle containing each query parameter, and its barycentric coordinates.
 
     faces : (F, 3) int64; uv : (N, 2) vertex parameters in turns; query : (M, 2).
-    Candidates are the k faces with the nearest centroids on the periodic unit square; the one
-    with the largest smallest barycentric coordinate wins (>= 0 inside; slightly < 0 only for a
-    query in a sliver the candidates miss). Returns (M,) int64 faces and (M, 3) float64 weights.
+    Candidates are the k faces with the nearest centroids on the periodic unit square (4 k, then
+    16 k for queries none of them contains: triangles can be long in (u, v)); the one with the
+    largest smallest barycentric coordinate wins (>= 0 inside). Returns (M,) int64 faces and
+    (M, 3) float64 weights.
     """
     from scipy.spatial import cKDTree
 
@@ -348,7 +349,22 @@ def locate_triangles(faces, uv, query, k: int = 16) -> tuple[np.ndarray, np.ndar
     tri = _face_uv(np.asarray(faces, np.int64), np.asarray(uv, np.float64))
     cent = np.mod(tri.mean(1), 1.0)
     tree = cKDTree(np.minimum(cent, np.nextafter(1.0, 0.0)), boxsize=1.0)
-    k = min(k, len(tri))
+    face = np.zeros(len(q), np.int64)
+    lam = np.full((len(q), 3), -np.inf)
+    todo = np.arange(len(q))
+    for kk in (k, 4 * k, 16 * k):
+        kk = min(kk, len(tri))
+        f, l3 = _best_candidate(tri, tree, q[todo], kk)
+        better = l3.min(1) > lam[todo].min(1)
+        face[todo[better]], lam[todo[better]] = f[better], l3[better]
+        todo = todo[lam[todo].min(1) < -1e-12]
+        if not len(todo) or kk == len(tri):
+            break
+    return face, lam
+
+
+def _best_candidate(tri, tree, q, k):
+    """Among the k nearest-centroid faces of each query, the one containing it best."""
     _, cand = tree.query(q, k=k)
     cand = cand.reshape(len(q), k)
     a, b, c = tri[cand, 0], tri[cand, 1], tri[cand, 2]  # (M, k, 2)
@@ -382,7 +398,8 @@ def model_arrays(name: str, surface: FourierSurface) -> dict:
     return {p + "degrees": np.asarray(surface.degrees, dtype=np.int64),
             p + "coefficients": surface.coefficients, p + "metric": surface.metric,
             p + "columns": np.array(surface.columns, dtype=str),
-            p + "diagnostics": np.array(json.dumps(surface.diagnostics, default=_jsonable))}
+            p + "diagnostics": np.array(json.dumps(surface.diagnostics,
+                                                   default=lambda o: getattr(o, "tolist", o.__str__)()))}
 
 
 def model_from_arrays(arrays) -> dict:
@@ -401,10 +418,3 @@ def model_from_arrays(arrays) -> dict:
                 json.loads(str(arrays[p + "diagnostics"])))
     return out
 
-
-def _jsonable(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
