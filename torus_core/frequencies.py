@@ -223,7 +223,7 @@ class PhaseModel:
 
 
 def fit_phase_model(points, uv, t, columns=None, toroidal_cycle=None, *, degrees=None,
-                    iterations: int = 6, max_fraction: float = 0.4, ridge: float = 1e-14,
+                    iterations: int = 6, max_fraction: float = 0.6, ridge: float = 1e-14,
                     seed: int = 0, max_search_points: int = 8000) -> PhaseModel:
     """Fourier series of the states in the dynamical phases theta_i = theta_0 + omega t_i.
 
