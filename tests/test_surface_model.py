@@ -238,3 +238,17 @@ def test_frequency_basis_is_unimodular_and_reduces_the_rotation_number():
         assert r == pytest.approx(rho) and abs(round(np.linalg.det(q))) == 1
         kappa = q @ np.array(nu)
         assert kappa[1] / kappa[0] == pytest.approx(rho)
+
+
+def test_lift_fit_recovers_a_linear_flow_and_skips_a_misplaced_parameter():
+    t = np.sort(np.random.default_rng(2).uniform(0, 40.0, 4000))
+    nu = np.array([0.25, 0.25 * 0.3183])
+    base = nu * t[:, None]
+    uv = np.mod(base + 0.02 * np.sin(2 * np.pi * base[:, ::-1]), 1.0)  # periodic distortion
+    uv[1234] = np.mod(uv[1234] + 0.5, 1.0)  # one vertex with a wrong (u, v)
+    f = fit_frequencies(uv, t, degrees=(3, 3))
+    assert f.diagnostics["misplaced_parameters_left_out"] == 1
+    assert f.rotation_number == pytest.approx(0.3183, abs=1e-6)
+    assert f.omega[0] == pytest.approx(2 * np.pi * 0.25, rel=1e-6)
+    with pytest.raises(InputError, match="repeats"):
+        fit_frequencies(uv, np.round(t))  # stroboscopic-like repeated times

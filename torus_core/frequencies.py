@@ -88,12 +88,15 @@ class FrequencyFit:
                    dict(d.get("diagnostics", {})))
 
 
-def unwrap_along_time(uv, t, max_jump: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
+def unwrap_along_time(uv, t, max_jump: float = 0.3,
+                      max_outliers: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
     """Order the points by time and unwrap their (u, v) into a continuous lift.
 
-    uv : (N, 2) in turns; t : (N,). Returns (order (N,) int64, lift (N, 2) float64 in the time
-    order). Raises InputError when consecutive samples jump by more than ``max_jump`` turns or
-    times repeat: the time column is then not one trajectory sampled densely enough (e.g.
+    uv : (N, 2) in turns; t : (N,). Returns (order (M,) int64, lift (M, 2) float64 in the time
+    order). A sample whose (u, v) jumps away and back (by more than ``max_jump`` turns, while
+    its neighbours in time agree) has a misplaced parameter: it is left out of ``order`` (at
+    most ``max_outliers`` of the points). Raises InputError when times repeat or other jumps
+    remain: the time column is then not one trajectory sampled densely enough (e.g.
     stroboscopic sampling, whose times restart on every circle).
     """
     t = np.asarray(t, dtype=np.float64)
@@ -103,16 +106,29 @@ def unwrap_along_time(uv, t, max_jump: float = 0.3) -> tuple[np.ndarray, np.ndar
     if not np.all(np.isfinite(t)):
         raise InputError("the time column has NaN or infinite values")
     order = np.argsort(t, kind="stable")
-    ts = t[order]
-    if np.any(np.diff(ts) <= 0):
+    if np.any(np.diff(t[order]) <= 0):
         raise InputError("the time column repeats values: it is not one trajectory (is the cloud "
                          "stroboscopic? frequencies need points along one trajectory)")
-    d = np.diff(uv[order], axis=0)
-    d -= np.round(d)
-    worst = float(np.max(np.abs(d))) if len(d) else 0.0
+
+    def jumps(idx):
+        d = np.diff(uv[idx], axis=0)
+        return np.max(np.abs(d - np.round(d)), axis=1)
+
+    j = jumps(order)
+    # isolated misplaced parameters: a jump away and straight back, neighbours in agreement
+    inner = np.flatnonzero((j[:-1] > max_jump) & (j[1:] > max_jump)) + 1
+    if len(inner):
+        pair = uv[order[inner + 1]] - uv[order[inner - 1]]
+        inner = inner[np.max(np.abs(pair - np.round(pair)), axis=1) <= max_jump]
+        if 0 < len(inner) <= max_outliers * len(order):
+            order = np.delete(order, inner)
+            j = jumps(order)
+    worst = float(np.max(j)) if len(j) else 0.0
     if worst > max_jump:
         raise InputError(f"consecutive samples in time jump by {worst:.2f} turns in (u, v): the "
                          "time column is not one densely sampled trajectory")
+    d = np.diff(uv[order], axis=0)
+    d -= np.round(d)
     lift = np.vstack([uv[order][:1], uv[order][:1] + np.cumsum(d, axis=0)])
     return order, lift
 
@@ -186,6 +202,7 @@ def fit_frequencies(uv, t, toroidal_cycle=None, degrees=None) -> FrequencyFit:
         period=float(1.0 / abs(kappa[0])), basis=basis, nu_uv=nu,
         phase0=_TWO_PI * (basis @ phi0),
         diagnostics={"method": "lift least squares", "time_span_periods": float(span),
+                     "misplaced_parameters_left_out": int(len(uv) - n),
                      "remainder_degrees": list(degrees), "lift_residual_rms":
                      float(np.sqrt(np.mean(np.sum(res ** 2, 1))))})
 
