@@ -28,8 +28,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import InputError
-from .surface_model import (_CHUNK, FourierSurface, _chunked_solve, _gram_factor, _normal_solve,
-                            _select_degrees, fourier_design, model_arrays, model_from_arrays)
+from .surface_model import (CHUNK_ROWS, FourierSurface, fourier_design, gram_factor,
+                            least_squares_coefficients, model_arrays, model_from_arrays,
+                            select_degrees, solve_with_gram)
 
 __all__ = ["FrequencyFit", "PhaseModel", "unwrap_along_time", "fit_frequencies",
            "frequency_basis", "fit_phase_model", "phase_model_arrays",
@@ -275,7 +276,7 @@ def fit_phase_model(points, uv, t, columns=None, toroidal_cycle=None, *, degrees
     deg, tried, history = ((6, 3) if degrees is None else tuple(degrees)), {}, []
     for stage in range(5 if degrees is None else 1):
         if degrees is None and stage:
-            new_deg, _, more = _select_degrees(th, xs, metric, deg, max_fraction, ridge, seed)
+            new_deg, _, more = select_degrees(th, xs, metric, deg, max_fraction, ridge, seed)
             tried.update(more)
             if new_deg == deg and stage > 1:
                 break
@@ -284,10 +285,10 @@ def fit_phase_model(points, uv, t, columns=None, toroidal_cycle=None, *, degrees
                                              iterations, t.max() - t.min())
         th = phases(kappa)
         history.append(rms)
-    c_sub = _normal_solve(th, xs, *deg, ridge)
+    c_sub = least_squares_coefficients(th, xs, *deg, ridge)
     rs = ((fourier_design(th, *deg) @ c_sub - xs) * metric).ravel()
     th = phases(kappa, t_all)
-    coef = _normal_solve(th, x, *deg, ridge)
+    coef = least_squares_coefficients(th, x, *deg, ridge)
     res = fourier_design(th, *deg) @ coef - x
     dof = max(rs.size - coef.size - 2, 1)
     cov = np.linalg.pinv(jp.T @ jp) * (rs @ rs) / dof
@@ -313,7 +314,7 @@ def fit_phase_model(points, uv, t, columns=None, toroidal_cycle=None, *, degrees
     h = phi - lift
     h -= np.round(np.mean(h, axis=0))  # any integer offset: h is a function on the torus
     kh = int(max(1, min(10, (np.sqrt(len(x) / 20.0) - 1) / 2)))
-    hc = _normal_solve(uv[order], h, kh, kh, ridge)
+    hc = least_squares_coefficients(uv[order], h, kh, kh, ridge)
     hres = fourier_design(uv[order], kh, kh) @ hc - h
     conj = FourierSurface((kh, kh), hc, ["h_u", "h_v"], np.ones(2),
                           {"residual_rms_turns": float(np.sqrt(np.mean(np.sum(hres ** 2, 1))))})
@@ -350,20 +351,21 @@ def _omega_step(th, tc, x, metric, deg, ridge):
     columns. Returns (step (2,), projected Jacobian (N D, 2), scaled residual (N, D))."""
     import scipy.linalg as sla
 
-    factor = _gram_factor(th, deg, ridge)
-    coef = _chunked_solve(factor, th, deg, x)
+    factor = gram_factor(th, deg, ridge)
+    coef = solve_with_gram(factor, th, deg, x)
     parts = [], [], []
-    for a in range(0, len(th), _CHUNK):
-        q, w = th[a:a + _CHUNK], tc[a:a + _CHUNK, None]
+    for a in range(0, len(th), CHUNK_ROWS):
+        q, w = th[a:a + CHUNK_ROWS], tc[a:a + CHUNK_ROWS, None]
         for i, der in enumerate((None, 0, 1)):
             v = fourier_design(q, *deg, derivative=der) @ coef
-            parts[i].append((v - x[a:a + _CHUNK]) * metric if der is None else v * metric * w)
+            parts[i].append((v - x[a:a + CHUNK_ROWS]) * metric if der is None else v * metric * w)
     r, j0, j1 = (np.vstack(p) for p in parts)
     both = np.hstack([j0, j1])
-    cj = _chunked_solve(factor, th, deg, both)
+    cj = solve_with_gram(factor, th, deg, both)
     jp = np.empty((len(th), both.shape[1]))
-    for a in range(0, len(th), _CHUNK):
-        jp[a:a + _CHUNK] = both[a:a + _CHUNK] - fourier_design(th[a:a + _CHUNK], *deg) @ cj
+    for a in range(0, len(th), CHUNK_ROWS):
+        rows = slice(a, a + CHUNK_ROWS)
+        jp[rows] = both[rows] - fourier_design(th[rows], *deg) @ cj
     d = x.shape[1]
     jp = np.column_stack([jp[:, :d].ravel(), jp[:, d:].ravel()])
     step = sla.lstsq(jp, -r.ravel())[0]

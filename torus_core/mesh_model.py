@@ -131,9 +131,9 @@ def evaluate(mesh, query, model: str = "smooth", phases: bool = False) -> np.nda
     """(M, D) states of ``mesh`` at (M, 2) ``query``: (u, v) in turns, or with ``phases`` the
     dynamical phases (theta_1, theta_2) in rad (needs a time column). ``model``: "smooth"
     (fitted on first use when the mesh has none) or "linear" (barycentric on the mesh)."""
-    from .surface_model import _check_uv, evaluate_linear
+    from .surface_model import check_uv, evaluate_linear
 
-    q = _check_uv(query)
+    q = check_uv(query)
     if model not in MODELS:
         raise InputError(f"model must be one of {', '.join(MODELS)}, not {model!r}")
     if phases:
@@ -163,9 +163,9 @@ def sample_parameters(pairs=None, grid=None, random=None, seed=0) -> np.ndarray:
     if sum(given) != 1:
         raise InputError("give exactly one of: parameter pairs, a grid, or a random count")
     if pairs is not None:
-        from .surface_model import _check_uv
+        from .surface_model import check_uv
 
-        return _check_uv(pairs)
+        return check_uv(pairs)
     if grid is not None:
         nu, nv = (int(g) for g in grid)
         if nu < 1 or nv < 1:

@@ -6,7 +6,8 @@ Two models of the embedding X: R^2 / Z^2 -> R^D fitted to the N input points (x_
     barycentric interpolation on the mesh triangle whose flat-torus image contains (u, v); exact
     at the vertices, second-order accurate between them.
 ``smooth``
-    a doubly periodic Fourier series X(u, v) = sum_{|j| <= Ku, |k| <= Kv} c_jk e^{2 pi i (j u + k v)}
+    a doubly periodic Fourier series X(u, v) = sum c_jk e^{2 pi i (j u + k v)}, |j| <= Ku,
+    |k| <= Kv,
     fitted by least squares (:func:`fit_fourier_surface`). The degrees (Ku, Kv) are chosen by the
     error on held-out points. The harmonic (u, v) of the mesh carry discretisation noise (a few
     1e-3 of a turn), which a fit alone only averages; so each point's (u, v) is refined by a
@@ -27,12 +28,13 @@ from .errors import InputError
 
 __all__ = ["FourierSurface", "fit_fourier_surface", "fourier_design", "project_to_surface",
            "evaluate_linear", "locate_triangles", "model_arrays", "model_from_arrays",
-           "MODEL_ARRAY_PREFIX"]
+           "least_squares_coefficients", "gram_factor", "solve_with_gram", "select_degrees",
+           "check_uv", "MODEL_ARRAY_PREFIX", "CHUNK_ROWS", "MAX_BASIS"]
 
 #: keys of a model in an NPZ file start with this (then the model's name and a field)
 MODEL_ARRAY_PREFIX = "model__"
 _TWO_PI = 2.0 * np.pi
-_CHUNK = 8192  # rows of the design matrix built at a time (memory ~ rows * basis * 8 bytes)
+CHUNK_ROWS = 8192  # rows of the design matrix built at a time (memory ~ rows * basis * 8 bytes)
 MAX_BASIS = 2000  # largest number of Fourier functions per column a fit may use
 _KEEP_DESIGN = 12_000_000  # design entries (~100 MB) kept between the solves of one fit
 
@@ -108,20 +110,21 @@ class FourierSurface:
 
     def evaluate(self, uv) -> np.ndarray:
         """(M, D) float64 states at (M, 2) parameters ``uv`` (turns, any lift)."""
-        uv = _check_uv(uv)
+        uv = check_uv(uv)
         out = np.empty((len(uv), self.dimension))
-        for a in range(0, len(uv), _CHUNK):
-            out[a:a + _CHUNK] = fourier_design(uv[a:a + _CHUNK], *self.degrees) @ self.coefficients
+        for a in range(0, len(uv), CHUNK_ROWS):
+            rows = slice(a, a + CHUNK_ROWS)
+            out[rows] = fourier_design(uv[rows], *self.degrees) @ self.coefficients
         return out
 
     def tangents(self, uv) -> tuple[np.ndarray, np.ndarray]:
         """dX/du and dX/dv, each (M, D) float64 (per turn)."""
-        uv = _check_uv(uv)
+        uv = check_uv(uv)
         return (fourier_design(uv, *self.degrees, derivative=0) @ self.coefficients,
                 fourier_design(uv, *self.degrees, derivative=1) @ self.coefficients)
 
 
-def _check_uv(uv) -> np.ndarray:
+def check_uv(uv) -> np.ndarray:
     a = np.asarray(uv, dtype=np.float64)
     if a.ndim == 1 and a.size == 2:
         a = a.reshape(1, 2)
@@ -139,7 +142,7 @@ def _ridge_diagonal(ku, kv, n, ridge):
     return ridge * n * (1.0 + np.concatenate([[0.0], f2, f2]))
 
 
-def _gram_factor(uv, degrees, ridge):
+def gram_factor(uv, degrees, ridge):
     """Regularised Gram matrix of the Fourier design at ``uv`` (chunked: memory O(basis^2) at
     10^5 points): returns (Cholesky factor, regularisation diagonal)."""
     import scipy.linalg as sla
@@ -149,8 +152,8 @@ def _gram_factor(uv, degrees, ridge):
     gram = np.zeros((nb, nb))
     # small problems keep the design chunks for the solves that follow
     keep = [] if len(uv) * nb <= _KEEP_DESIGN else None
-    for a in range(0, len(uv), _CHUNK):
-        m = fourier_design(uv[a:a + _CHUNK], ku, kv)
+    for a in range(0, len(uv), CHUNK_ROWS):
+        m = fourier_design(uv[a:a + CHUNK_ROWS], ku, kv)
         gram += m.T @ m
         if keep is not None:
             keep.append(m)
@@ -163,7 +166,7 @@ def _gram_factor(uv, degrees, ridge):
                          "for that many coefficients") from None
 
 
-def _chunked_solve(factor, uv, degrees, values):
+def solve_with_gram(factor, uv, degrees, values):
     """Regularised least-squares coefficients (nb, C) of ``values`` (N, C) from the factored
     Gram matrix, with one step of iterative refinement (normal equations square the condition
     number; the refinement restores the accuracy of a QR solve for this well-conditioned
@@ -173,23 +176,23 @@ def _chunked_solve(factor, uv, degrees, values):
     chol, reg, kept = factor
 
     def design(i, a):
-        return kept[i] if kept is not None else fourier_design(uv[a:a + _CHUNK], *degrees)
+        return kept[i] if kept is not None else fourier_design(uv[a:a + CHUNK_ROWS], *degrees)
 
-    starts = range(0, len(uv), _CHUNK)
+    starts = range(0, len(uv), CHUNK_ROWS)
     rhs = np.zeros((len(reg), values.shape[1]))
     for i, a in enumerate(starts):
-        rhs += design(i, a).T @ values[a:a + _CHUNK]
+        rhs += design(i, a).T @ values[a:a + CHUNK_ROWS]
     coef = sla.cho_solve(chol, rhs, check_finite=False)
     corr = -reg[:, None] * coef
     for i, a in enumerate(starts):
         m = design(i, a)
-        corr += m.T @ (values[a:a + _CHUNK] - m @ coef)
+        corr += m.T @ (values[a:a + CHUNK_ROWS] - m @ coef)
     return coef + sla.cho_solve(chol, corr, check_finite=False)
 
 
-def _normal_solve(uv, values, ku, kv, ridge):
+def least_squares_coefficients(uv, values, ku, kv, ridge):
     """Least-squares Fourier coefficients of ``values`` (N, C) at ``uv`` (N, 2)."""
-    return _chunked_solve(_gram_factor(uv, (ku, kv), ridge), uv, (ku, kv), values)
+    return solve_with_gram(gram_factor(uv, (ku, kv), ridge), uv, (ku, kv), values)
 
 
 def _rms(e) -> float:
@@ -203,7 +206,7 @@ def _candidate_degrees(n_train: int, max_fraction: float):
     return lambda ku, kv: (2 * ku + 1) * (2 * kv + 1) <= limit
 
 
-def _select_degrees(uv, x, metric, start, max_fraction, ridge, seed):
+def select_degrees(uv, x, metric, start, max_fraction, ridge, seed):
     """Greedy search for (Ku, Kv) by held-out error (20 % of the points, fixed seed): from
     ``start``, move to the best of: raise Ku, raise Kv (by ~25 %), or trade one for the other
     at the size limit, while that lowers the held-out error by 2 % or more."""
@@ -215,7 +218,7 @@ def _select_degrees(uv, x, metric, start, max_fraction, ridge, seed):
 
     def err(deg):
         if deg not in tried:
-            c = _normal_solve(uv[train], x[train], *deg, ridge)
+            c = least_squares_coefficients(uv[train], x[train], *deg, ridge)
             res = (fourier_design(uv[test], *deg) @ c - x[test]) * metric
             tried[deg] = _rms(res)
         return tried[deg]
@@ -246,8 +249,8 @@ def project_to_surface(surface: FourierSurface, points, uv, iterations: int = 4,
     uv = np.array(uv, dtype=np.float64)
     pts = np.asarray(points, dtype=np.float64)
     w = surface.metric
-    for a in range(0, len(uv), _CHUNK):
-        q, x = uv[a:a + _CHUNK], pts[a:a + _CHUNK]
+    for a in range(0, len(uv), CHUNK_ROWS):
+        q, x = uv[a:a + CHUNK_ROWS], pts[a:a + CHUNK_ROWS]
         for _ in range(iterations):
             r = (surface.evaluate(q) - x) * w
             tu, tv = surface.tangents(q)
@@ -262,7 +265,7 @@ def project_to_surface(surface: FourierSurface, points, uv, iterations: int = 4,
             size = np.max(np.abs(step), axis=1, keepdims=True)
             step *= np.minimum(1.0, max_step / np.maximum(size, 1e-300))
             q = q + step
-        uv[a:a + _CHUNK] = q
+        uv[a:a + CHUNK_ROWS] = q
     return uv
 
 
@@ -287,7 +290,7 @@ def fit_fourier_surface(points, uv, columns=None, *, degrees=None, refine: int =
     uv_refined : (N, 2) float64 in [0, 1), the points' parameters on the fitted surface
     """
     x = np.asarray(points, dtype=np.float64)
-    q = _check_uv(uv)
+    q = check_uv(uv)
     if x.ndim != 2 or len(x) != len(q):
         raise InputError(f"points {x.shape} and uv {q.shape} must have the same number of rows")
     if len(x) < 50:
@@ -298,11 +301,11 @@ def fit_fourier_surface(points, uv, columns=None, *, degrees=None, refine: int =
     q = q.copy()
     diag = {"n_points": int(len(x)), "refinement_rounds": int(refine), "uv_shift_rms": []}
     if degrees is None:
-        deg, held, tried = _select_degrees(q, x, metric, start_degrees, max_fraction, ridge, seed)
+        deg, held, tried = select_degrees(q, x, metric, start_degrees, max_fraction, ridge, seed)
         diag["degrees_tried_first"] = tried
     else:
         deg, held = (int(degrees[0]), int(degrees[1])), None
-    coef = _normal_solve(q, x, *deg, ridge)
+    coef = least_squares_coefficients(q, x, *deg, ridge)
     surface = FourierSurface(deg, coef, cols, metric)
     for rnd in range(int(refine)):
         new = project_to_surface(surface, x, q)
@@ -310,9 +313,9 @@ def fit_fourier_surface(points, uv, columns=None, *, degrees=None, refine: int =
         q = new
         if rnd == 0 and degrees is None:
             # the refined parameters are much less noisy: higher degrees may now pay
-            deg, held, tried = _select_degrees(q, x, metric, deg, max_fraction, ridge, seed)
+            deg, held, tried = select_degrees(q, x, metric, deg, max_fraction, ridge, seed)
             diag["degrees_tried_refined"] = tried
-        surface = FourierSurface(deg, _normal_solve(q, x, *deg, ridge), cols, metric)
+        surface = FourierSurface(deg, least_squares_coefficients(q, x, *deg, ridge), cols, metric)
     if refine:
         q = project_to_surface(surface, x, q)  # residuals are then distances to the surface
     res = surface.evaluate(q) - x
@@ -345,7 +348,7 @@ def locate_triangles(faces, uv, query, k: int = 16) -> tuple[np.ndarray, np.ndar
     """
     from scipy.spatial import cKDTree
 
-    q = np.mod(_check_uv(query), 1.0)
+    q = np.mod(check_uv(query), 1.0)
     tri = _face_uv(np.asarray(faces, np.int64), np.asarray(uv, np.float64))
     cent = np.mod(tri.mean(1), 1.0)
     tree = cKDTree(np.minimum(cent, np.nextafter(1.0, 0.0)), boxsize=1.0)
@@ -398,8 +401,8 @@ def model_arrays(name: str, surface: FourierSurface) -> dict:
     return {p + "degrees": np.asarray(surface.degrees, dtype=np.int64),
             p + "coefficients": surface.coefficients, p + "metric": surface.metric,
             p + "columns": np.array(surface.columns, dtype=str),
-            p + "diagnostics": np.array(json.dumps(surface.diagnostics,
-                                                   default=lambda o: getattr(o, "tolist", o.__str__)()))}
+            p + "diagnostics": np.array(json.dumps(
+                surface.diagnostics, default=lambda o: getattr(o, "tolist", o.__str__)()))}
 
 
 def model_from_arrays(arrays) -> dict:
