@@ -94,8 +94,9 @@ def unwrap_along_time(uv, t, max_jump: float = 0.3,
     """Order the points by time and unwrap their (u, v) into a continuous lift.
 
     uv : (N, 2) in turns; t : (N,). Returns (order (M,) int64, lift (M, 2) float64 in the time
-    order). A sample whose (u, v) jumps away and back (by more than ``max_jump`` turns, while
-    its neighbours in time agree) has a misplaced parameter: it is left out of ``order`` (at
+    order). Steps are unwrapped against the median rate of the shortest time gaps. A sample
+    whose (u, v) jumps away and back (by more than ``max_jump`` turns beyond that prediction,
+    while its neighbours in time agree) has a misplaced parameter: it is left out of ``order`` (at
     most ``max_outliers`` of the points). Raises InputError when times repeat or other jumps
     remain: the time column is then not one trajectory sampled densely enough (e.g.
     stroboscopic sampling, whose times restart on every circle).
@@ -111,26 +112,34 @@ def unwrap_along_time(uv, t, max_jump: float = 0.3,
         raise InputError("the time column repeats values: it is not one trajectory (is the cloud "
                          "stroboscopic? frequencies need points along one trajectory)")
 
-    def jumps(idx):
-        d = np.diff(uv[idx], axis=0)
-        return np.max(np.abs(d - np.round(d)), axis=1)
+    # unwrap against a rough linear prediction (median rate over the shortest time gaps), so
+    # samples far apart in time (a thinned trajectory) are still unwrapped correctly
+    dt = np.diff(t[order])
+    d0 = np.diff(uv[order], axis=0)
+    d0 -= np.round(d0)
+    short = dt <= np.median(dt)
+    rate = np.median(d0[short] / dt[short, None], axis=0)
 
-    j = jumps(order)
+    def deviations(idx):
+        d = np.diff(uv[idx], axis=0) - rate * np.diff(t[idx])[:, None]
+        return d - np.round(d)
+
+    j = np.max(np.abs(deviations(order)), axis=1)
     # isolated misplaced parameters: a jump away and straight back, neighbours in agreement
     inner = np.flatnonzero((j[:-1] > max_jump) & (j[1:] > max_jump)) + 1
     if len(inner):
-        pair = uv[order[inner + 1]] - uv[order[inner - 1]]
-        inner = inner[np.max(np.abs(pair - np.round(pair)), axis=1) <= max_jump]
+        pair = deviations(np.column_stack([order[inner - 1], order[inner + 1]]).ravel())[::2]
+        inner = inner[np.max(np.abs(pair), axis=1) <= max_jump]
         if 0 < len(inner) <= max_outliers * len(order):
             order = np.delete(order, inner)
-            j = jumps(order)
+            j = np.max(np.abs(deviations(order)), axis=1)
     worst = float(np.max(j)) if len(j) else 0.0
     if worst > max_jump:
-        raise InputError(f"consecutive samples in time jump by {worst:.2f} turns in (u, v): the "
-                         "time column is not one densely sampled trajectory")
-    d = np.diff(uv[order], axis=0)
-    d -= np.round(d)
-    lift = np.vstack([uv[order][:1], uv[order][:1] + np.cumsum(d, axis=0)])
+        raise InputError(f"consecutive samples in time move by {worst:.2f} turns in (u, v) "
+                         "more than the mean flow predicts: the time column is not one "
+                         "trajectory sampled densely enough")
+    step = deviations(order) + rate * np.diff(t[order])[:, None]
+    lift = np.vstack([uv[order][:1], uv[order][:1] + np.cumsum(step, axis=0)])
     return order, lift
 
 
