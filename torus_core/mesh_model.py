@@ -261,7 +261,7 @@ def ply_data_properties(mesh, taken=()) -> dict:
 def write_ply_sidecar(ply_path, mesh, protect=()):
     """Write the data and models of ``mesh`` next to its PLY file (nothing when it has none;
     a stale sidecar of an earlier mesh is removed)."""
-    from .io import _AtomicWriter
+    from .io import AtomicWriter
 
     arrays = storage_arrays(mesh)
     side = sidecar_path(ply_path)
@@ -269,7 +269,7 @@ def write_ply_sidecar(ply_path, mesh, protect=()):
         if side.exists():
             side.unlink()
         return None
-    with _AtomicWriter(side, protect) as fh:
+    with AtomicWriter(side, protect) as fh:
         np.savez_compressed(fh, **arrays)
     return side
 
