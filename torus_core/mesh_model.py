@@ -84,8 +84,6 @@ def split_columns(points, columns, geometry=None, time_column=None) -> ColumnSpl
             raise InputError(f"the time column {cols[t_idx]!r} cannot also be a geometry column")
     else:
         g = [i for i in range(len(cols)) if i != t_idx]
-    if len(g) < 3:
-        raise InputError(f"a torus needs at least 3 geometry columns, got {len(g)}")
     data = {cols[i]: pts[:, i].copy() for i in range(len(cols)) if i not in g}
     return ColumnSplit(pts[:, g], [cols[i] for i in g], data,
                        None if t_idx is None else cols[t_idx])
