@@ -1,8 +1,9 @@
 """Static figures (torus_core.figures, ``torus-mesh render``): pixels, sidedness, formats, CLI.
 
 Colour classes are defined here by hue, independently of the code under test (the palette is
-part of the documented look: front blue ~212 deg, back red ~352, edges yellow ~50, graph
-orange ~30, toroidal green ~130, poloidal blue ~225).
+part of the documented look: front blue ~212 deg, back red ~352, figure edges a light tint of
+the side colour (same hue, saturation well under the faces'), the viewer's edges yellow ~50,
+graph orange ~30, toroidal green ~130, poloidal blue ~225).
 """
 from __future__ import annotations
 
@@ -20,8 +21,8 @@ from torus_core import TorusMesh, mesh_torus
 from torus_core.cli import main
 from torus_core.datasets import clifford_torus
 from torus_core.errors import InputError
-from torus_core.figures import (box_coordinates, mesh_figure, render_mesh_figure,
-                                visible_sides)
+from torus_core.figures import (axis_ticks, box_coordinates, mesh_figure,
+                                render_mesh_figure, visible_sides)
 from torus_core.io import read_mesh, write_mesh
 
 # ----------------------------------------------------------------------------- test meshes
@@ -105,7 +106,11 @@ def colour_masks(image) -> dict:
     for name, (lo, hi) in HUES.items():
         in_range = (hue >= lo) & (hue <= hi) if lo <= hi else (hue >= lo) | (hue <= hi)
         out[name] = vivid & in_range
-    out["edge"] &= val > 0.7
+    out["edge"] &= val > 0.7  # the viewer's yellow edges
+    # a figure's triangle edges: a side's hue, pale (mixed with white) and bright
+    pale = (sat > 0.1) & (sat <= 0.45) & (val > 0.7)
+    side_hue = ((hue >= 195) & (hue <= 222)) | (hue >= 335) | (hue <= 10)
+    out["tint"] = pale & side_hue
     out["black"] = val < 0.15
     return out
 
@@ -138,7 +143,8 @@ def test_embedded_projection_shows_only_the_front(tmp_path):
     assert surface > 0.05 * 800 * 600
     assert c["back"] < 0.01 * surface
     # triangle edges in yellow: clearly there, but not drowning the triangles
-    assert 0.1 * surface < c["edge"] < 0.8 * surface
+    assert 0.1 * surface < c["tint"] < 0.8 * surface
+    assert c["edge"] < 0.001 * surface  # no yellow: the sides must read blue and red
     assert c["black"] > 200  # the points (and axis text)
 
 
@@ -147,7 +153,7 @@ def test_immersed_projection_shows_both_sides_in_plausible_proportions(tmp_path)
     surface = c["front"] + c["back"]
     # from (-60, 30) the outer lobe (front) covers most, the turned-over inner lobe ~ a third
     assert 0.15 < c["back"] / surface < 0.5
-    assert 0.1 * surface < c["edge"] < 0.8 * surface
+    assert 0.1 * surface < c["tint"] < 0.8 * surface
 
 
 def test_flipping_all_faces_swaps_the_two_side_colours(tmp_path):
@@ -224,7 +230,13 @@ def test_far_offset_coordinates_are_labelled_relative_to_a_round_offset():
     mesh.vertices = mesh.vertices * 1e-4 + np.array([1.003, 0.0, 0.0, 0.0])
     fig = mesh_figure(mesh, projection="x,y,w")
     ax = fig.axes[0]
-    assert ax.get_xlabel() == "x \u2212 1.003" and ax.get_ylabel() == "y"
+    # the spread (3e-4) is written in units of 10^-3, named in the label too
+    assert ax.get_xlabel() == "x \u2212 1.003 (10\u207b\u00b3)"
+    assert ax.get_ylabel() == "y (10\u207b\u00b3)"
+    fig.draw_without_rendering()
+    ticks = [t.get_text() for t in ax.xaxis.get_ticklabels()]
+    assert "\u22120.2" in ticks and "0.2" in ticks, ticks   # a true minus sign
+    assert ax.xaxis.get_offset_text().get_text() == ""      # no floating "1e-3" text
     lo, hi = ax.get_xlim3d()
     assert -5e-4 < lo < 0 < hi < 5e-4
     # a translation changes nothing about which side is seen
@@ -232,19 +244,43 @@ def test_far_offset_coordinates_are_labelled_relative_to_a_round_offset():
     assert np.array_equal(visible_sides(mesh.vertices[:, [0, 1, 3]], mesh.faces), shifted)
 
 
+def test_tick_labels_have_true_minus_signs_and_powers_in_the_title():
+    ticks, labels, exponent = axis_ticks(-50000.0, 50000.0)
+    assert exponent == 0 and "\u221250000" in labels and "50000" in labels and "0" in labels
+    ticks, labels, exponent = axis_ticks(-2.4e6, 1.1e6)
+    assert exponent == 6 and labels[0].startswith("\u2212") and "0" in labels
+    assert all(float(t.replace("\u2212", "-")) * 1e6 == pytest.approx(v)
+               for t, v in zip(labels, ticks))
+
+
+def test_cr3bp_axis_labels_carry_the_units_of_the_metadata():
+    mesh = grid_torus_mesh(20, 12)
+    mesh.columns = ["x", "y", "z", "vx"]
+    mesh.diagnostics["units"] = {"position": "km", "velocity": "km/s", "time": "s"}
+    ax = mesh_figure(mesh, projection="x,y,vx").axes[0]
+    assert (ax.get_xlabel(), ax.get_ylabel(), ax.get_zlabel()) == ("x (km)", "y (km)",
+                                                                   "vx (km/s)")
+    mesh.diagnostics["units"] = {"position": "nondimensional (primaries' distance)",
+                                 "velocity": "nondimensional"}
+    ax = mesh_figure(mesh, projection="x,y,vx").axes[0]
+    assert ax.get_xlabel() == "x (nondim.)" and ax.get_zlabel() == "vx (nondim.)"
+    del mesh.diagnostics["units"]
+    assert mesh_figure(mesh, projection="x,y,vx").axes[0].get_xlabel() == "x"
+
+
 def test_edges_and_points_can_be_forced_on_or_off(tmp_path):
     mesh = grid_torus_mesh()
     off = counts(render_png(mesh, tmp_path, "off.png", projection="x,y,w", edges="off",
                             points="off"))
     on = counts(render_png(mesh, tmp_path, "on.png", projection="x,y,w"))
-    assert off["edge"] < 50 < 3000 < on["edge"]
+    assert off["tint"] < 50 < 3000 < on["tint"]
     assert off["black"] + 500 < on["black"]
     # a picture so small that the triangles are ~3 px: auto leaves the edges out, "on" keeps
     # them (solid)
     tiny = {"projection": "x,y,w", "size": (160, 120)}
     auto = counts(render_png(mesh, tmp_path, "auto.png", **tiny))
     forced = counts(render_png(mesh, tmp_path, "forced.png", edges="on", **tiny))
-    assert auto["edge"] < 20 and forced["edge"] > 0.2 * (forced["front"] + forced["back"])
+    assert auto["tint"] < 20 and forced["tint"] > 0.2 * (forced["front"] + forced["back"])
     with pytest.raises(InputError, match="edges"):
         mesh_figure(mesh, edges="sometimes")
 
@@ -257,7 +293,7 @@ def test_large_mesh_renders_with_collections(tmp_path):
     c = counts(render_png(big, tmp_path, projection="x,y,w", size=(800, 600)))
     surface = c["front"] + c["back"]
     assert surface > 0.1 * 800 * 600 and c["back"] > 0.15 * surface
-    assert c["edge"] < 0.01 * surface
+    assert c["tint"] < 0.01 * surface
     fig = mesh_figure(big, projection="x,y,w", size=(800, 600))
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
     assert any("not drawn" in t for t in labels)
@@ -358,7 +394,7 @@ def test_cli_render_both_styles_and_protects_input(tmp_path, capsys):
     img = Image.open(tmp_path / "m.png")
     assert img.size == (600, 450)
     c = counts(img)
-    assert c["front"] > 5000 and c["back"] > 1500 and c["edge"] > 1000
+    assert c["front"] > 5000 and c["back"] > 1500 and c["tint"] > 1000
     assert main(["render", str(src), "--style", "cycles", "--project", "x,y,w"]) == 0
     default = tmp_path / "torus4d-cycles.png"  # default name beside the mesh
     assert Image.open(default).size == (1000, 750)
@@ -366,7 +402,7 @@ def test_cli_render_both_styles_and_protects_input(tmp_path, capsys):
     assert c["toroidal"] > 500 and c["poloidal"] > 300
     assert main(["render", str(src), "-o", str(tmp_path / "plain.png"), "--project", "x,y,w",
                  "--view=-50,25", "--size", "600x450", "--edges", "off", "--no-legend"]) == 0
-    assert counts(Image.open(tmp_path / "plain.png"))["edge"] < 50
+    assert counts(Image.open(tmp_path / "plain.png"))["tint"] < 50
     assert main(["render", str(src), "-o", str(tmp_path / "m.svg")]) == 0
     assert (tmp_path / "m.svg").read_bytes().startswith(b"<?xml")
     assert src.read_bytes() == before

@@ -560,7 +560,7 @@ def ply_property_names(columns) -> list[str]:
     return names
 
 
-def write_ply(path, mesh: TorusMesh, projection="0,1,2", ascii: bool = False, protect=()):
+def write_ply(path, mesh: TorusMesh, projection=None, ascii: bool = False, protect=()):
     """Write the mesh as PLY.
 
     Vertex properties: ``x y z`` (float, the chosen projection), then every original coordinate
@@ -574,7 +574,8 @@ def write_ply(path, mesh: TorusMesh, projection="0,1,2", ascii: bool = False, pr
     from .projection import project
 
     names = ply_property_names(mesh.columns)
-    p3, labels = project(mesh.vertices, mesh.columns, projection)
+    p3, labels = project(mesh.vertices, mesh.columns,
+                         mesh.projection if projection is None else projection)
     extra = ply_data_properties(mesh, names)  # data columns (jacobi, t, ...) as doubles
     n, f = mesh.n_vertices, len(mesh.faces)
     header = ["ply", f"format {'ascii' if ascii else 'binary_little_endian'} 1.0",
@@ -814,6 +815,8 @@ def read_ply(path) -> dict:
     uv = np.column_stack([props["u"], props["v"]]) if "u" in props and "v" in props else None
     out = {"points": points, "columns": list(columns), "faces": faces, "uv": uv,
            "properties": props, "comments": comments}
+    if isinstance(meta.get("projection"), list) and len(meta["projection"]) == 3:
+        out["projection"] = [str(s) for s in meta["projection"]]
     for key in ("toroidal-cycle", "poloidal-cycle"):
         value = meta.get(key)
         if isinstance(value, list) and all(isinstance(i, int) and not isinstance(i, bool)
@@ -824,11 +827,12 @@ def read_ply(path) -> dict:
 
 # --------------------------------------------------------------------------- OBJ / NPZ
 
-def write_obj(path, mesh: TorusMesh, projection="0,1,2", protect=()):
+def write_obj(path, mesh: TorusMesh, projection=None, protect=()):
     """Wavefront OBJ of the projected 3D mesh, with (u, v) as ``vt`` (one per vertex)."""
     from .projection import project
 
-    p3, labels = project(mesh.vertices, mesh.columns, projection)
+    p3, labels = project(mesh.vertices, mesh.columns,
+                         mesh.projection if projection is None else projection)
     buf = _io.StringIO()
     buf.write(f"# torus-mesh: {mesh.n_vertices} vertices, projection {','.join(labels)}\n")
     np.savetxt(buf, p3, fmt="v %.9g %.9g %.9g")
@@ -840,13 +844,17 @@ def write_obj(path, mesh: TorusMesh, projection="0,1,2", protect=()):
         fh.write(buf.getvalue().encode())
 
 
-def write_npz(path, mesh: TorusMesh, protect=()):
+def write_npz(path, mesh: TorusMesh, projection=None, protect=()):
     """NPZ with ``vertices`` (N, D), ``faces`` (F, 3), ``uv`` (N, 2), ``columns`` (D,) str,
     ``toroidal_cycle``, ``poloidal_cycle`` (vertex index arrays; toroidal is the longer),
-    ``graph_edges`` (E, 2), ``input_index`` (N,), ``diagnostics`` (JSON string), and the data
+    ``graph_edges`` (E, 2), ``input_index`` (N,), ``diagnostics`` (JSON string),
+    ``projection`` (str, the default view; ``mesh.projection`` unless given), and the data
     columns and fitted models (:func:`torus_core.mesh_model.storage_arrays`)."""
     from .mesh_model import storage_arrays
+    from .projection import parse_projection
 
+    projection = mesh.projection if projection is None else projection
+    parse_projection(projection, mesh.columns)  # a bad name fails here, not when drawn
     with AtomicWriter(path, protect) as fh:
         np.savez_compressed(
             fh, vertices=mesh.vertices, faces=mesh.faces, uv=mesh.uv,
@@ -854,18 +862,43 @@ def write_npz(path, mesh: TorusMesh, protect=()):
             poloidal_cycle=mesh.poloidal_cycle, graph_edges=mesh.graph_edges,
             input_index=mesh.input_index,
             diagnostics=np.array(json.dumps(mesh.diagnostics, default=json_default)),
-            **storage_arrays(mesh))
+            projection=np.array(_projection_text(projection)), **storage_arrays(mesh))
 
 
-def write_mesh(path, mesh: TorusMesh, projection="0,1,2", ascii: bool = False, protect=()):
-    """Write ``mesh`` by extension: ``.ply`` (binary, or ASCII), ``.obj`` or ``.npz``."""
+def _projection_text(spec) -> str:
+    """A projection spec (``"x,vy,z"``, ``["x", 4, "z"]``, ``"pca"``) as one string."""
+    return spec if isinstance(spec, str) else ",".join(str(s) for s in spec)
+
+
+def _recorded_projection(spec, columns) -> str:
+    """The projection recorded in a mesh file, or ``"0,1,2"`` when there is none or it names
+    columns the file does not have. ``spec``: the NPZ's string, or the PLY's three labels
+    (``pc1 pc2 pc3`` there means PCA)."""
+    from .projection import parse_projection
+
+    if isinstance(spec, list):
+        spec = "pca" if spec == ["pc1", "pc2", "pc3"] and not set(spec) <= set(columns) \
+            else ",".join(spec)
+    try:
+        parse_projection(str(spec), columns)
+    except InputError:
+        return "0,1,2"
+    return str(spec)
+
+
+def write_mesh(path, mesh: TorusMesh, projection=None, ascii: bool = False, protect=()):
+    """Write ``mesh`` by extension: ``.ply`` (binary, or ASCII), ``.obj`` or ``.npz``.
+
+    ``projection`` (default ``mesh.projection``) is what PLY and OBJ store as x, y, z; every
+    format records it, and :func:`read_mesh` returns it as ``mesh.projection``."""
+    projection = mesh.projection if projection is None else projection
     suffix = Path(path).suffix.lower()
     if suffix == ".ply":
         write_ply(path, mesh, projection, ascii=ascii, protect=protect)
     elif suffix == ".obj":
         write_obj(path, mesh, projection, protect=protect)
     elif suffix == ".npz":
-        write_npz(path, mesh, protect=protect)
+        write_npz(path, mesh, projection, protect=protect)
     else:
         raise InputError(f"{path}: unknown mesh format {suffix!r}; use .ply, .obj or .npz")
 
@@ -902,18 +935,22 @@ def read_mesh(path) -> TorusMesh:
 
         v = d["vertices"]
         columns = [str(c) for c in np.atleast_1d(d["columns"])] if "columns" in d else None
-        return restore_storage(
-            _checked_mesh(p, v, d["faces"], d.get("uv"), columns, d.get("toroidal_cycle"),
-                          d.get("poloidal_cycle"), d.get("graph_edges"), d.get("input_index"),
-                          diagnostics), d)
+        mesh = _checked_mesh(p, v, d["faces"], d.get("uv"), columns, d.get("toroidal_cycle"),
+                             d.get("poloidal_cycle"), d.get("graph_edges"), d.get("input_index"),
+                             diagnostics)
+        mesh.projection = _recorded_projection(str(d["projection"]) if "projection" in d
+                                               else "0,1,2", mesh.columns)
+        return restore_storage(mesh, d)
     if suffix == ".ply":
         d = read_ply(p)
         if d["faces"] is None:
             raise FileFormatError(f"{p}: PLY file has no faces")
         from .mesh_model import read_ply_sidecar
 
-        return read_ply_sidecar(p, _checked_mesh(p, d["points"], d["faces"], d["uv"], d["columns"],
-                                                 d.get("toroidal_cycle"), d.get("poloidal_cycle")))
+        mesh = _checked_mesh(p, d["points"], d["faces"], d["uv"], d["columns"],
+                             d.get("toroidal_cycle"), d.get("poloidal_cycle"))
+        mesh.projection = _recorded_projection(d.get("projection", "0,1,2"), mesh.columns)
+        return read_ply_sidecar(p, mesh)
     if suffix == ".obj":
         raise FileFormatError(f"{p}: OBJ holds only the 3D projection; read the .npz or .ply")
     raise FileFormatError(f"{p}: unknown mesh format {suffix!r}; use .npz or .ply")

@@ -25,6 +25,9 @@ class TorusMesh:
     input_index : (N,) int64, row of the input that each vertex is (identity unless exact
         duplicate input rows were merged)
     diagnostics : dict, graph size, cycle lengths, solver residuals, per-stage times, ...
+    projection : str, the three coordinates to show by default (``"x,vy,z"``, ``"0,1,2"`` or
+        ``"pca"``): chosen at mesh time and recorded in the PLY / NPZ files, so that pictures
+        and exports of a file show what its author chose
     data : {name: (N,) float64}, per-vertex columns that are not geometry (Jacobi constant,
         time, labels): they travel with the points but did not enter the graph
     time_column : name of the time column in ``data`` (one trajectory), or None
@@ -41,6 +44,7 @@ class TorusMesh:
     graph_edges: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
     input_index: np.ndarray | None = None
     diagnostics: dict = field(default_factory=dict)
+    projection: str = "0,1,2"
     data: dict = field(default_factory=dict)
     time_column: str | None = None
     models: dict = field(default_factory=dict)
