@@ -15,6 +15,7 @@ from bpy.props import BoolProperty, EnumProperty, IntProperty, StringProperty
 from bpy.types import Operator
 
 from . import cloud
+from .properties import file_sha256
 
 
 def default_output(mesh_path) -> str:
@@ -71,7 +72,9 @@ class OBJECT_OT_torus_sample_states(Operator):
             self.report({'ERROR'}, str(e).splitlines()[0])
             return {'CANCELLED'}
         name = f"{os.path.splitext(os.path.basename(path))[0]} States"
-        obj = cloud.create_cloud_object(context, name, table, names, source_path=out)
+        # the cloud's exact (float64) values are in the states file: it is the cloud's source
+        source = cloud.SourceFile(os.path.abspath(out), file_sha256(out), len(table))
+        obj = cloud.create_cloud_object(context, name, table, names, source=source)
         self.report({'INFO'}, f"{obj.name}: {len(table)} states ({self.model.lower()} model); "
                               f"float64 values in {out}")
         return {'FINISHED'}

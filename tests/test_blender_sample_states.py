@@ -24,7 +24,7 @@ def test_sample_states_operator_makes_a_cloud_with_float64_file(scene, tmp_path)
                                               grid_v=5, output=str(out)) == {'FINISHED'}
     obj = bpy.context.active_object
     assert obj.name.startswith("torus States") and len(obj.data.vertices) == 30
-    cols, names = attributes.coordinate_columns(obj.data)
+    cols, names = attributes.coordinate_columns(obj)
     assert cols == columns + ["u", "v"]
     stored, scols = tc.read_points(out)
     expect, _ = sample_states(mesh, sample_parameters(grid=(6, 5)))
