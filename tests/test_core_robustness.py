@@ -4,6 +4,7 @@ angles of the generator. Heavy grids (10^4 points, all amplitudes) live in
 benchmarks/robustness.py."""
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from torus_core import (DisconnectedGraphError, InputError, NotATorusError, UnderSampledError,
                         mesh_torus, validate)
@@ -131,6 +132,56 @@ def test_fold_test_is_scale_invariant(seed):
     # a noise column blown up to the others' spread would fold; the auto metric leaves it alone
     q = np.c_[p[mesh.input_index], 1e-9 * rng.normal(size=mesh.n_vertices)]
     assert validate(q, mesh.faces).folded_edges == 0
+
+
+# --------------------------------------------------------------------------- noise
+
+def _noise_cloud(sigma, seed):
+    from torus_core.datasets.robustness import make_cloud, robustness_grid
+
+    cell = {c.p["sigma"]: c for c in robustness_grid() if c.family == "noise"}[sigma]
+    return make_cloud(cell, seed)
+
+
+@pytest.mark.parametrize("sigma", (0.1, 0.2, 0.3))
+@pytest.mark.parametrize("seed", SEEDS)
+def test_noisy_standard_torus_meshes_on_the_noisy_points(sigma, seed):
+    # Gaussian noise of sigma x the median spacing; the truth of a noisy point is the angles
+    # of its closest point on the torus (make_cloud's noise family)
+    cloud = _noise_cloud(sigma, seed)
+    p = cloud.points
+    closest = np.column_stack([np.arctan2(p[:, 1], p[:, 0]),
+                               np.arctan2(p[:, 2], np.hypot(p[:, 0], p[:, 1]) - 2.0)])
+    np.testing.assert_allclose(np.cos(cloud.angles - closest), 1.0, atol=1e-12)
+    mesh = mesh_torus(p)
+    assert mesh.diagnostics["noise"]["denoised"]
+    assert mesh.diagnostics["noise"]["residual_over_spacing"] > 0.5 * sigma
+    # the vertices are the noisy input points, unmoved, and all of them
+    np.testing.assert_array_equal(mesh.vertices, p[mesh.input_index])
+    assert mesh.n_vertices == len(p)
+    r = validate(mesh.vertices, mesh.faces)
+    assert r.closed and r.vertex_manifold and r.consistently_oriented and r.genus == 1
+    assert r.unreferenced_vertices == 0 and r.n_components == 1
+    # zero folds against the closest-point angles; at 0.3 x spacing one triangle in ~4,000
+    # can still fold at a pair closer than 0.03 spacings (its order is below the resolution
+    # of any local surface fit: seed 2)
+    assert count_parameter_folds(mesh.faces, closest[mesh.input_index]) <= (sigma == 0.3)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_clean_clouds_are_not_denoised(seed):
+    from torus_core.denoise import estimate_noise
+
+    for p in (standard_torus(2000, sampling="area", seed=seed)[0],
+              standard_torus(400, sampling="angle", seed=seed)[0],
+              standard_torus(2000, R=1.0, r=0.05, sampling="area", seed=seed)[0],
+              clifford_torus(800, seed=seed)[0]):
+        assert not estimate_noise(p).noisy
+    # noise at 0.05 x spacing is measured as noise
+    p, _, _ = standard_torus(2000, sampling="area", seed=seed)
+    spacing = np.median(cKDTree(p).query(p, 2)[0][:, 1])
+    noisy = p + np.random.default_rng(seed).normal(scale=0.05 * spacing, size=p.shape)
+    assert estimate_noise(noisy).noisy
 
 
 # --------------------------------------------------------------------------- sparse, thin, grids
@@ -281,3 +332,4 @@ def test_cr3bp_trajectory_strands(em_circle, theta0):
     s = sample_torus(em_circle, 3000, sampling="trajectory", theta0=theta0)
     mesh = mesh_torus(s.points)
     assert_good_torus(mesh, s.points, s.angles)
+    assert not mesh.diagnostics["noise"]["denoised"]  # a clean cloud runs on its own points

@@ -51,7 +51,7 @@ def test_points_around_the_thinner_loop_of_thin_random_tori(rho, seed):
     assert (m >= robustness.RESOLVABLE_POINTS_AROUND) == (rho > 0.04)
 
 
-def test_noise_cells_keep_the_clean_angles():
+def test_noise_cells_give_closest_point_angles():
     clean = robustness.make_cloud(_cell("noise sigma=0.0 n=2000"), 1)
     noisy = robustness.make_cloud(_cell("noise sigma=0.3 n=2000"), 1)
     # same seed and size: the same clean torus under both
@@ -60,10 +60,17 @@ def test_noise_cells_keep_the_clean_angles():
     sigma = noisy.info["noise_sigma"]
     spacing = np.median(cKDTree(clean.points).query(clean.points, 2)[0][:, 1])
     assert sigma == pytest.approx(0.3 * spacing, rel=1e-12)
+    # the truth of a noisy point is its closest point on the torus: the offset from it is
+    # along the normal (no tangential part) and has the normal part of the noise
     a, b = noisy.angles.T
+    normal = np.column_stack([np.cos(b) * np.cos(a), np.cos(b) * np.sin(a), np.sin(b)])
     ideal = np.column_stack([(2 + np.cos(b)) * np.cos(a), (2 + np.cos(b)) * np.sin(a), np.sin(b)])
     dev = noisy.points - ideal
-    assert np.std(dev) == pytest.approx(sigma, rel=0.05)
+    along = np.einsum("ij,ij->i", dev, normal)
+    assert np.abs(dev - along[:, None] * normal).max() < 1e-12
+    assert np.std(along) == pytest.approx(sigma, rel=0.05)
+    # and not the pre-noise angles: those differ by the tangential noise
+    assert np.abs(np.angle(np.exp(1j * (noisy.angles - clean.angles)))).max() > 0.3 * sigma
 
 
 def test_duplicate_and_column_cells():

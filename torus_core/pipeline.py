@@ -34,6 +34,7 @@ import numpy as np
 
 from .coarse import extend_parameterization, graph_loop, loop_region, subsample
 from .cycles import cycle_incidence, minimum_cycle_basis
+from .denoise import denoised_points, estimate_noise
 from .errors import (InputError, NonManifoldError, NotATorusError, ParameterizationFoldError,
                      TorusMeshError)
 from .attempts import K_CANDIDATES, Attempt, candidates, run_attempts
@@ -172,6 +173,13 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
         unique, kept, x = unique[near], kept[near], x[near]
         check_points(unique, cols)
     fold_x = unique * choice.factors
+    # a noisy cloud's spikes are not folds: every step (graph, tangent planes, harmonic map,
+    # flips, fold test) then works on locally denoised positions; the vertices stay the input
+    noise = estimate_noise(fold_x, seed=seed)
+    if noise.noisy:
+        denoised = denoised_points(fold_x)
+        x = x + (denoised - fold_x) * (factors / choice.factors)
+        fold_x = denoised
     n = len(x)
     if k is not None and not 3 <= k < n:
         raise InputError(f"k = {k} neighbours is not usable for {n} points; use 3 <= k < N "
@@ -212,7 +220,8 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
     diag = {"n_input": int(len(raw)), "n_vertices": int(n), "dimension": int(x.shape[1]),
             "merged_duplicates": int(len(raw) - n), "duplicate_radius": radius,
             "k": int(out.k), "scale": scale_note, "scale_factors": factors.tolist(),
-            "triangulation": triangulation, "cycles": mode, "attempts": log.as_list()}
+            "triangulation": triangulation, "cycles": mode, "attempts": log.as_list(),
+            "noise": noise.as_dict()}
     diag.update(out.diagnostics)
     diag["stage_seconds"] = stage.times
     return TorusMesh(vertices=unique, faces=out.meshed.faces, uv=out.meshed.uv, columns=cols,

@@ -7,7 +7,10 @@ Issue 11's acceptance grid, as data (``benchmarks/robustness.py`` runs it; tests
   2,000 / 5,000 / 10,000 points. Seeds move the sampling phase theta0.
 * ``noise``: a standard torus (R = 2, r = 1, 2,000 points, uniform in area) plus isotropic
   Gaussian noise of 0, 0.1, 0.2, 0.3 times the clean cloud's median nearest-neighbour spacing.
-  The noisy points are the cloud; the angles stay the clean points' angles.
+  The noisy points are the cloud; their angles are those of their closest points on the true
+  torus (phi = atan2(y, x), theta = atan2(z, hypot(x, y) - R)): tangential noise of 0.3 x
+  spacing swaps the order of close pairs relative to their pre-noise angles for any method,
+  so those angles cannot be the truth for the noisy points.
 * ``sparse``: a standard torus sampled uniformly in angle with 400 points, a torus of revolution
   in a random 3-plane of R^4 with 1,500, standard-map tori (both regular amplitudes) with 500.
 * ``thin``: flat tori (cos a, sin a, rho cos b, rho sin b) with aspect rho = 1 ... 0.02.
@@ -179,7 +182,11 @@ def make_cloud(cell: GridCell, seed: int, circle=None) -> GridCloud:
     elif fam == "noise":
         pts, ang, cols = _standard(p["n"], rng)
         sigma = p["sigma"] * _nn_spacing(pts)
-        pts = pts + rng.normal(scale=sigma, size=pts.shape) if sigma else pts
+        if sigma:
+            pts = pts + rng.normal(scale=sigma, size=pts.shape)
+            # the truth of a noisy point: the angles of its closest point on the torus (R = 2)
+            ang = np.column_stack([np.arctan2(pts[:, 1], pts[:, 0]),
+                                   np.arctan2(pts[:, 2], np.hypot(pts[:, 0], pts[:, 1]) - 2.0)])
         info["noise_sigma"] = sigma
     elif fam == "sparse":
         if p["shape"] == "standard":
