@@ -60,10 +60,16 @@ def test_auto_scale_leaves_one_unit_clouds_and_noise_columns_alone(seed):
     p, _, _ = standard_torus(800, R=1.0, r=0.05, sampling="area", seed=seed)
     assert np.all(auto_scale(p).factors == 1.0)
     p, _, _ = standard_torus(800, sampling="area", seed=seed)
-    noisy = np.c_[p, 5.0 + 1e-9 * np.random.default_rng(seed).normal(size=len(p))]
+    # noise of 1e-6 on a constant column: its own unit group, but noise, not a coordinate
+    noisy = np.c_[p, 5.0 + 1e-6 * np.random.default_rng(seed).normal(size=len(p))]
     choice = auto_scale(noisy)
     assert choice.noise == [3] and np.all(choice.factors == choice.factors[0])
-    assert "noise" in choice.description
+    assert "noise column(s) dim_3 left unscaled" in choice.description
+    # 1e-9: below NUMERICAL_SPREAD of the others, numerically constant
+    noisy[:, 3] = 5.0 + 1e-9 * np.random.default_rng(seed).normal(size=len(p))
+    choice = auto_scale(noisy)
+    assert choice.noise == [3] and np.all(choice.factors == choice.factors[0])
+    assert "numerically constant column(s) dim_3" in choice.description
 
 
 @pytest.mark.parametrize("seed", SEEDS)
@@ -119,6 +125,44 @@ def test_near_constant_column_does_not_fold(seed):
     q = np.c_[p, 5.0 + 1e-9 * np.random.default_rng(seed).normal(size=len(p))]
     mesh = mesh_torus(q)
     assert_good_torus(mesh, q, a)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_numerically_constant_column_is_left_unscaled(seed):
+    # 1e-12 x (a smooth function of the point + round-off noise): no geometry at double
+    # precision; scaled up to the others' spread it would be a fourth, noisy coordinate
+    p, a, _ = standard_torus(1500, sampling="area", seed=seed)
+    rng = np.random.default_rng(seed)
+    w = 3.0 + 1e-12 * (np.sin(p[:, 0]) * p[:, 2] + 0.3 * rng.normal(size=len(p)))
+    q = np.c_[p, w]
+    choice = auto_scale(q, ["x", "y", "z", "w"])
+    assert 3 in choice.noise and np.all(choice.factors == choice.factors[0])
+    assert "numerically constant column(s) w" in choice.description
+    mesh = mesh_torus(q, columns=["x", "y", "z", "w"])
+    assert_good_torus(mesh, q, a)
+    assert "numerically constant column(s) w" in mesh.diagnostics["scale"]
+
+
+@pytest.fixture(scope="module")
+def em_circle_02():
+    from torus_core.datasets.robustness import cr3bp_circle
+
+    return cr3bp_circle("earth-moon", 0.2)
+
+
+@pytest.mark.parametrize("theta0", (0.0, 2.4, 4.8))
+def test_cr3bp_cloud_with_its_jacobi_column(em_circle_02, theta0):
+    # the generator's jacobi column: spread ~1e-12 (integration round-off on a conserved
+    # quantity); was scaled by 2e11 and refused
+    from torus_core.datasets import sample_torus
+
+    s = sample_torus(em_circle_02, 3000, sampling="trajectory", theta0=theta0)
+    q = np.c_[s.points, s.jacobi]
+    assert 0 < np.ptp(s.jacobi) < 1e-10
+    mesh = mesh_torus(q, columns=list(s.columns) + ["jacobi"])
+    assert_good_torus(mesh, q, s.angles)
+    assert "numerically constant column(s) jacobi" in mesh.diagnostics["scale"]
+    assert mesh.diagnostics["scale_factors"][-1] == mesh.diagnostics["scale_factors"][0]
 
 
 @pytest.mark.parametrize("seed", SEEDS)

@@ -17,8 +17,9 @@ from scipy.spatial import cKDTree
 from ._chunks import for_row_chunks
 from .errors import DisconnectedGraphError, InputError
 
-__all__ = ["MIN_POINTS", "MAX_COORDINATE", "DUPLICATE_TOLERANCE", "UNIT_GAP", "check_points",
-           "merge_duplicates", "merge_near_duplicates", "ScaleChoice", "auto_scale", "scale_points",
+__all__ = ["MIN_POINTS", "MAX_COORDINATE", "DUPLICATE_TOLERANCE", "UNIT_GAP", "NUMERICAL_SPREAD",
+           "check_points", "merge_duplicates", "merge_near_duplicates", "ScaleChoice", "auto_scale",
+           "scale_points",
            "knn_graph", "graph_components", "neighbour_table", "tangent_planes", "nn_spacing"]
 
 #: Largest coordinate magnitude accepted (and 1 / it the smallest extent of the cloud).
@@ -38,6 +39,10 @@ UNIT_GAP = 100.0
 #: median third / second neighbourhood eigenvalue above this (measured: noise 0.57-0.61, a
 #: smooth coordinate 0.01-0.2, a thin tube's third coordinate up to 0.35).
 NOISE_DIMENSION = 0.45
+#: ``scale="auto"``: a column whose spread is below this fraction of the cloud's largest spread
+#: is numerically constant (a conserved quantity such as a Jacobi constant, with integration
+#: round-off in it): at double precision it carries no geometry, so it is never scaled up.
+NUMERICAL_SPREAD = 1e-8
 
 
 def _added_dimension(probe, ref, w, j, sd_j, k=12):
@@ -178,16 +183,25 @@ def auto_scale(points, columns=None, sample=3000, seed=0) -> ScaleChoice:
     surface when, added at unit spread to the largest group's columns, the cloud stays locally
     two-dimensional (:data:`NOISE_DIMENSION`), and its group is then scaled so its RMS spread
     matches the largest group's; otherwise it is noise on a near-constant column and keeps the
-    largest group's units, where it is negligible. One group: no scaling.
-    Invariant under a common change of units and under any change of units of one group.
+    largest group's units, where it is negligible. One group: no scaling. A column whose spread
+    is below :data:`NUMERICAL_SPREAD` of the largest is numerically constant (round-off on a
+    conserved quantity): it joins no group and is never scaled up.
+    Invariant under a common change of units and under any change of units of one group (that
+    keeps its spread above :data:`NUMERICAL_SPREAD` of the largest).
 
     points : (N, D) float64, distinct rows
     """
     n, d = points.shape
     names = list(columns) if columns is not None else [f"dim_{i}" for i in range(d)]
     sd = points.std(axis=0)
-    order = [int(j) for j in np.argsort(-sd) if sd[j] > 0]
+    floor = NUMERICAL_SPREAD * sd.max()
+    order = [int(j) for j in np.argsort(-sd) if sd[j] > floor]
     constant = [int(j) for j in range(d) if sd[j] == 0]
+    # numerically constant columns: left in the largest group's units, where they vanish
+    tiny = [int(j) for j in range(d) if 0 < sd[j] <= floor]
+    tiny_note = "" if not tiny else "; numerically constant column(s) " + ", ".join(
+        f"{names[j]} (spread {sd[j]:.2g}, below {NUMERICAL_SPREAD:g} of the largest)"
+        for j in tiny) + " left unscaled"
     groups = []
     for j in order:
         if groups and sd[groups[-1][-1]] <= UNIT_GAP * sd[j]:
@@ -195,9 +209,10 @@ def auto_scale(points, columns=None, sample=3000, seed=0) -> ScaleChoice:
         else:
             groups.append([j])
     factors = np.ones(d)
-    noise = list(constant)
+    noise = list(constant) + tiny
     if len(groups) <= 1:
-        return ScaleChoice(factors, groups, noise, "none (all columns in comparable units)")
+        return ScaleChoice(factors, groups, noise,
+                           "none (all columns in comparable units" + tiny_note + ")")
     base = groups[0]
     # neighbourhoods need two coordinates at least: lend the next groups' columns (standardized)
     ref = list(base)
@@ -229,10 +244,10 @@ def auto_scale(points, columns=None, sample=3000, seed=0) -> ScaleChoice:
     else:
         desc = "per-unit-group scaling (" + "; ".join(parts) + " relative to " + \
             ",".join(names[j] for j in base)
-    if [j for j in noise if j not in constant]:
-        desc += "; noise column(s) " + ",".join(names[j] for j in noise if j not in constant) + \
-            " left unscaled"
-    return ScaleChoice(factors, kept_groups, noise, desc + ")")
+    noisy = [j for j in noise if j not in constant and j not in tiny]
+    if noisy:
+        desc += "; noise column(s) " + ",".join(names[j] for j in noisy) + " left unscaled"
+    return ScaleChoice(factors, kept_groups, noise, desc + tiny_note + ")")
 
 
 def scale_points(points, scale="none") -> tuple[np.ndarray, np.ndarray]:
