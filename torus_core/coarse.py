@@ -8,11 +8,12 @@ the nearest lattice vector, sum to an integer vector around any cycle, and to ze
 cycle along which U does not jump by half a period, i.e. every short or contractible one, while
 the sum around a non-trivial loop is its winding number. So
 
-1. run the exact method (minimum cycle basis, one-forms, harmonic map on the mesh) on a random
+1. run the exact method (minimum cycle basis, one-forms, harmonic map on the mesh) on a well-spaced
    subsample of ``SUBSAMPLE`` points;
 2. extend its (u, v) to every point: nearest subsample point plus that point's local linear map
    (least-squares Jacobian from tangent-plane offsets to (u, v) over its mesh neighbours);
-3. omega0 = wrapped differences of the extension on the full graph's edges.
+3. omega0 = wrapped differences of the extension on the full graph's edges
+   (:func:`torus_core.parameterization.wrapped_differences`).
 
 omega0 then satisfies the same closedness constraints as the exact path's forms and has the
 periods of a lattice basis; the co-closed representative of its class (one Laplacian solve, the
@@ -28,19 +29,36 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from .graph import neighbour_table, tangent_planes
-from .orientation import half_edge_pairs
+from .parameterization import wrap
+from .topology import mesh_edges
 
-__all__ = ["SUBSAMPLE", "subsample", "extend_parameterization", "wrapped_differences",
-           "loop_region", "graph_loop"]
+__all__ = ["SUBSAMPLE", "POOL_FACTOR", "subsample", "extend_parameterization", "loop_region", "graph_loop"]
 
 #: Points in the subsample meshed by the exact method.
 SUBSAMPLE = 1500
 
 
-def subsample(n, size=SUBSAMPLE, seed=0):
-    """Sorted random subset (size,) int64 of range(n)."""
+#: The well-spaced subsample is picked from a random pool of this many times its size.
+POOL_FACTOR = 6
+
+
+def subsample(n, size=SUBSAMPLE, seed=0, points=None):
+    """Sorted subset (size,) int64 of range(n).
+
+    Without ``points``: uniformly random. With ``points`` (n, D) float64: well spaced,
+    farthest-point sampling from a random pool of ``POOL_FACTOR * size`` points. A random
+    subsample leaves gaps several spacings wide (and thins a regular grid unevenly), so a thin
+    loop that the full cloud resolves can vanish from it; farthest points cover the cloud with
+    about the largest spacing the count allows (the cost is O(pool x size), not O(n)).
+    """
     rng = np.random.default_rng(seed)
-    return np.sort(rng.choice(n, size=min(size, n), replace=False)).astype(np.int64)
+    size = min(size, n)
+    if points is None or size == n:
+        return np.sort(rng.choice(n, size=size, replace=False)).astype(np.int64)
+    from .datasets.sampling import farthest_point_thinning
+
+    pool = np.sort(rng.choice(n, size=min(n, POOL_FACTOR * size), replace=False))
+    return np.sort(pool[farthest_point_thinning(points[pool], size)]).astype(np.int64)
 
 
 def extend_parameterization(points, sub_index, sub_faces, sub_uv):
@@ -57,12 +75,11 @@ def extend_parameterization(points, sub_index, sub_faces, sub_uv):
     point's nearest subsample point); subsample points keep their own (u, v).
     """
     sp_pts = points[sub_index]
-    edges, _, _ = half_edge_pairs(sub_faces)
+    edges = mesh_edges(sub_faces).edges
     nbr, _, _ = neighbour_table(len(sub_index), edges)
     frames, _, t = tangent_planes(sp_pts, nbr)  # (s, D, 2), (s, m, 2)
     valid = nbr >= 0
-    du = sub_uv[np.where(valid, nbr, 0)] - sub_uv[:, None, :]
-    du -= np.round(du)
+    du = wrap(sub_uv[np.where(valid, nbr, 0)] - sub_uv[:, None, :])
     du[~valid] = 0.0
     # Jacobian J_s (2 x 2) with du ~ t @ J_s, least squares over the mesh neighbours
     jac = np.linalg.solve(np.einsum("ski,skj->sij", t, t) + 1e-15 * np.eye(2),
@@ -73,12 +90,6 @@ def extend_parameterization(points, sub_index, sub_faces, sub_uv):
     uv[sub_index] = sub_uv
     near[sub_index] = np.arange(len(sub_index))
     return np.mod(uv, 1.0), near.astype(np.int64)
-
-
-def wrapped_differences(uv, edges):
-    """(E, 2) edge differences ``uv[b] - uv[a]`` wrapped to (-1/2, 1/2]: a closed one-form."""
-    d = uv[edges[:, 1]] - uv[edges[:, 0]]
-    return d - np.round(d)
 
 
 def loop_region(sub_faces, sub_loop, nearest, rings=2):
@@ -94,7 +105,7 @@ def loop_region(sub_faces, sub_loop, nearest, rings=2):
     Returns (r,) int64 sorted indices of the points whose nearest subsample point lies within
     ``rings`` rings of the loop.
     """
-    edges, _, _ = half_edge_pairs(sub_faces)
+    edges = mesh_edges(sub_faces).edges
     s = int(max(sub_faces.max(), nearest.max())) + 1
     adj = sp.csr_matrix((np.ones(2 * len(edges)), (np.r_[edges[:, 0], edges[:, 1]],
                                                    np.r_[edges[:, 1], edges[:, 0]])), shape=(s, s))

@@ -7,6 +7,7 @@ are taken after an optional rescaling (none, unit variance per column, or user w
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
@@ -16,11 +17,38 @@ from scipy.spatial import cKDTree
 from ._chunks import for_row_chunks
 from .errors import DisconnectedGraphError, InputError
 
-__all__ = ["MIN_POINTS", "check_points", "merge_duplicates", "scale_points", "knn_graph",
-           "graph_components", "neighbour_table", "tangent_planes"]
+__all__ = ["MIN_POINTS", "MAX_COORDINATE", "DUPLICATE_TOLERANCE", "UNIT_GAP", "check_points",
+           "merge_duplicates", "merge_near_duplicates", "ScaleChoice", "auto_scale", "scale_points",
+           "knn_graph", "graph_components", "neighbour_table", "tangent_planes", "nn_spacing"]
 
+#: Largest coordinate magnitude accepted (and 1 / it the smallest extent of the cloud).
+MAX_COORDINATE = 1e150
 #: Fewest points a cloud may have; below this a kNN graph cannot resolve a surface with two loops.
 MIN_POINTS = 50
+#: Rows closer than this fraction of the median nearest-neighbour spacing (in the coordinates
+#: distances are taken in) are one point sampled twice: they are merged. A mesh cannot separate
+#: them (they would coincide in the parameter plane) and no sampling of a surface puts two
+#: samples a million times closer than the rest.
+DUPLICATE_TOLERANCE = 1e-6
+#: ``scale="auto"``: column spreads that differ by more than this factor (after sorting) are taken
+#: to be in different units (km and km/s, m and mm); within a group the units are shared.
+UNIT_GAP = 100.0
+#: ``scale="auto"``: a column is noise, not a coordinate of the surface, when adding it (at
+#: unit spread) to the largest-unit group's columns makes the cloud locally three-dimensional:
+#: median third / second neighbourhood eigenvalue above this (measured: noise 0.57-0.61, a
+#: smooth coordinate 0.01-0.2, a thin tube's third coordinate up to 0.35).
+NOISE_DIMENSION = 0.45
+
+
+def _added_dimension(probe, ref, w, j, sd_j, k=12):
+    """Median third / second eigenvalue of 12-neighbourhoods in the columns ``ref`` (weighted
+    by ``w``) plus column j at unit spread."""
+    cols = list(ref) + [j]
+    q = probe[:, cols] * np.r_[w[ref], 1.0 / sd_j]
+    _, nb = cKDTree(q).query(q, k=min(k + 1, len(q)))
+    off = q[nb[:, 1:]] - q[:, None, :]
+    lam = np.linalg.eigvalsh(np.matmul(off.transpose(0, 2, 1), off))[:, ::-1]
+    return float(np.median(lam[:, 2] / np.maximum(lam[:, 1], 1e-300)))
 
 
 def check_points(points, columns=None) -> tuple[np.ndarray, list[str]]:
@@ -28,22 +56,46 @@ def check_points(points, columns=None) -> tuple[np.ndarray, list[str]]:
 
     Returns (points as float64 C-contiguous, columns). Raises InputError naming the problem.
     """
+    not_numeric = InputError("points must be a numeric (N, D) array")
     try:
-        p = np.asarray(points, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputError("points must be a numeric (N, D) array") from None
+        raw = np.asarray(points)
+    except (TypeError, ValueError):  # e.g. rows of different lengths
+        raise not_numeric from None
+    if np.iscomplexobj(raw):
+        raise InputError("points must be real numbers, not complex; store real and imaginary "
+                         "parts as separate coordinates")
+    try:
+        p = np.asarray(raw, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise not_numeric from None
     if p.ndim != 2:
         raise InputError(f"points must be a 2D array (N points x D coordinates), got shape {p.shape}")
     n, d = p.shape
     if d < 3:
-        raise InputError(f"points have D = {d} coordinates; torus-mesh needs D >= 3 (a 2-torus "
-                         "cannot be sampled in fewer dimensions). Did the file lose columns?")
+        raise InputError(f"points have D = {d} coordinates; torus-mesh needs at least 3 "
+                         "coordinates (D >= 3: a 2-torus cannot be sampled in fewer dimensions). "
+                         "Did the file lose columns?")
     bad = ~np.isfinite(p)
     if bad.any():
         r, c = np.argwhere(bad)[0]
-        name = columns[c] if columns is not None and c < len(columns) else f"column {c}"
+        name = _column_name(columns, c)
         raise InputError(f"{int(bad.any(axis=1).sum())} point(s) have NaN or infinite values "
-                         f"(first: row {r}, {name} = {p[r, c]}); remove or fix those rows")
+                         f"(first: row {r}, {name} = {p[r, c]}; rows count from 0); remove or fix "
+                         "those rows")
+    if n:
+        # distances are compared squared: beyond 1e150 the squares overflow float64, below
+        # 1e-150 they underflow to zero, and the mesh would fail for a misleading reason
+        big = np.abs(p)
+        r, c = np.unravel_index(np.argmax(big), big.shape)
+        if big[r, c] > MAX_COORDINATE:
+            raise InputError(f"coordinates as large as {p[r, c]:.3g} (row {r} counting from 0, "
+                             f"{_column_name(columns, c)}): above {MAX_COORDINATE:.0e} squared "
+                             "distances overflow float64; rescale the data (e.g. other units)")
+        extent = float((p.max(axis=0) - p.min(axis=0)).max())
+        if 0 < extent < 1 / MAX_COORDINATE:
+            raise InputError(f"the cloud spans only {extent:.3g} in every coordinate: below "
+                             f"{1 / MAX_COORDINATE:.0e} squared distances underflow to zero; "
+                             "rescale the data (e.g. other units)")
     if n < MIN_POINTS:
         raise InputError(f"only {n} points; torus-mesh needs at least {MIN_POINTS} (a few hundred "
                          "or more for a good mesh)")
@@ -51,6 +103,10 @@ def check_points(points, columns=None) -> tuple[np.ndarray, list[str]]:
     if len(cols) != d:
         raise InputError(f"{len(cols)} column names for {d} coordinates")
     return np.ascontiguousarray(p), [str(c) for c in cols]
+
+
+def _column_name(columns, c) -> str:
+    return str(columns[c]) if columns is not None and c < len(columns) else f"column {c}"
 
 
 def merge_duplicates(points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -67,14 +123,126 @@ def merge_duplicates(points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return points[kept], kept.astype(np.int64), rank[inverse.reshape(-1)].astype(np.int64)
 
 
+def nn_spacing(points, sample=20000, seed=0) -> float:
+    """Median distance to the nearest other point (over at most ``sample`` random points)."""
+    n = len(points)
+    probe = points if n <= sample else points[np.random.default_rng(seed).choice(n, sample, False)]
+    d, _ = cKDTree(points).query(probe, k=2, workers=min(2, os.cpu_count() or 1))
+    return float(np.median(d[:, 1]))
+
+
+def merge_near_duplicates(points, tolerance=DUPLICATE_TOLERANCE) -> tuple[np.ndarray, np.ndarray, float]:
+    """Merge rows closer than ``tolerance`` x the median nearest-neighbour spacing.
+
+    Parameters
+    ----------
+    points : (N, D) float64, distinct rows, in the coordinates distances are taken in
+
+    Returns (kept (M,) int64 sorted rows that stay, inverse (N,) int64 index into ``kept`` of
+    every row, radius float: the absolute merge distance used). Each cluster of rows within the
+    radius of each other (transitively) keeps its first row.
+    """
+    n = len(points)
+    radius = tolerance * nn_spacing(points)
+    pairs = cKDTree(points).query_pairs(radius, output_type="ndarray") if radius > 0 else \
+        np.zeros((0, 2), np.int64)
+    if not len(pairs):
+        return np.arange(n, dtype=np.int64), np.arange(n, dtype=np.int64), float(radius)
+    g = sp.csr_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, label = connected_components(g, directed=False)
+    first = np.full(label.max() + 1, n, np.int64)
+    np.minimum.at(first, label, np.arange(n))
+    kept = np.sort(first)
+    rank = np.empty(n, np.int64)
+    rank[kept] = np.arange(len(kept))
+    return kept, rank[first[label]], float(radius)
+
+
+@dataclass(frozen=True)
+class ScaleChoice:
+    """What ``scale="auto"`` decided. ``factors`` (D,) float64 multiply the columns;
+    ``groups`` lists the column indices sharing one unit (largest spread first); ``noise``
+    the near-constant columns left unscaled because their values are noise."""
+
+    factors: np.ndarray
+    groups: list
+    noise: list
+    description: str
+
+
+def auto_scale(points, columns=None, sample=3000, seed=0) -> ScaleChoice:
+    """Decide per cloud whether the coordinates need scaling (mixed units).
+
+    Column spreads (standard deviations) are sorted; a jump by more than :data:`UNIT_GAP`
+    starts a new unit group. A column of another group than the largest is a coordinate of the
+    surface when, added at unit spread to the largest group's columns, the cloud stays locally
+    two-dimensional (:data:`NOISE_DIMENSION`), and its group is then scaled so its RMS spread
+    matches the largest group's; otherwise it is noise on a near-constant column and keeps the
+    largest group's units, where it is negligible. One group: no scaling.
+    Invariant under a common change of units and under any change of units of one group.
+
+    points : (N, D) float64, distinct rows
+    """
+    n, d = points.shape
+    names = list(columns) if columns is not None else [f"dim_{i}" for i in range(d)]
+    sd = points.std(axis=0)
+    order = [int(j) for j in np.argsort(-sd) if sd[j] > 0]
+    constant = [int(j) for j in range(d) if sd[j] == 0]
+    groups = []
+    for j in order:
+        if groups and sd[groups[-1][-1]] <= UNIT_GAP * sd[j]:
+            groups[-1].append(j)
+        else:
+            groups.append([j])
+    factors = np.ones(d)
+    noise = list(constant)
+    if len(groups) <= 1:
+        return ScaleChoice(factors, groups, noise, "none (all columns in comparable units)")
+    base = groups[0]
+    # neighbourhoods need two coordinates at least: lend the next groups' columns (standardized)
+    ref = list(base)
+    probe = points if n <= sample else points[np.random.default_rng(seed).choice(n, sample, False)]
+    w = np.zeros(d)
+    w[ref] = 1.0 / np.sqrt(np.mean(sd[ref] ** 2))
+    gi = 1
+    while len(ref) < 2 and gi < len(groups):
+        ref += groups[gi]
+        w[groups[gi]] = 1.0 / sd[groups[gi]]
+        gi += 1
+    added = {}
+    for grp in groups[1:]:
+        for j in grp:
+            added[j] = _added_dimension(probe, ref, w, j, sd[j])
+    base_rms = np.sqrt(np.mean(sd[base] ** 2))
+    kept_groups, parts = [base], []
+    for g in groups[1:]:
+        smooth = [j for j in g if added[j] <= NOISE_DIMENSION]
+        noise += [j for j in g if added[j] > NOISE_DIMENSION]
+        if smooth:
+            factors[smooth] = base_rms / np.sqrt(np.mean(sd[smooth] ** 2))
+            kept_groups.append(smooth)
+            parts.append(f"{','.join(names[j] for j in smooth)} x {factors[smooth[0]]:.3g}")
+    factors /= base_rms  # the largest group to unit RMS spread, the others to match it
+    if len(kept_groups) == 1:
+        desc = "none (one unit group"
+        factors = np.ones(d)
+    else:
+        desc = "per-unit-group scaling (" + "; ".join(parts) + " relative to " + \
+            ",".join(names[j] for j in base)
+    if [j for j in noise if j not in constant]:
+        desc += "; noise column(s) " + ",".join(names[j] for j in noise if j not in constant) + \
+            " left unscaled"
+    return ScaleChoice(factors, kept_groups, noise, desc + ")")
+
+
 def scale_points(points, scale="none") -> tuple[np.ndarray, np.ndarray]:
     """Rescale columns before distances are taken.
 
     Parameters
     ----------
     points : (N, D) float64
-    scale : "none", "standardize" (divide each column by its standard deviation), or a sequence
-        of D positive weights (multiplied in)
+    scale : "none", "standardize" (divide each column by its standard deviation), "auto"
+        (:func:`auto_scale`), or a sequence of D positive weights (multiplied in)
 
     Returns (scaled (N, D) float64, factors (D,) float64 with ``scaled = points * factors``).
     """
@@ -82,6 +250,8 @@ def scale_points(points, scale="none") -> tuple[np.ndarray, np.ndarray]:
     if isinstance(scale, str):
         if scale == "none":
             f = np.ones(d)
+        elif scale == "auto":
+            f = auto_scale(points).factors
         elif scale == "standardize":
             sd = points.std(axis=0)
             if np.any(sd == 0):
@@ -90,7 +260,7 @@ def scale_points(points, scale="none") -> tuple[np.ndarray, np.ndarray]:
                                  "that column or use --scale none")
             f = 1.0 / sd
         else:
-            raise InputError(f"scale must be 'none', 'standardize' or {d} comma-separated weights, "
+            raise InputError(f"scale must be 'auto', 'none', 'standardize' or {d} comma-separated weights, "
                              f"not {scale!r}")
     else:
         f = np.asarray(scale, dtype=np.float64).reshape(-1)
@@ -187,27 +357,69 @@ def _knn_edges(tree, points, k):
     return np.stack([src, g.indices.astype(np.int64)], axis=1)
 
 
-def knn_graph(points, k) -> tuple[np.ndarray, np.ndarray]:
+#: Sector graph: candidates per point (times k), and the angular sectors of the tangent plane.
+SECTOR_CANDIDATES = 3
+SECTORS = 8
+
+
+def _sector_edges(tree, points, k):
+    """Edges from every point to its k // 2 nearest neighbours and to the nearest candidate in
+    each of :data:`SECTORS` angular sectors of its tangent plane (PCA of its
+    ``SECTOR_CANDIDATES * k`` nearest neighbours)."""
+    n = len(points)
+    kc = min(SECTOR_CANDIDATES * k, n - 1)
+    dist, idx = tree.query(points, k=kc + 1, workers=min(2, os.cpu_count() or 1))
+    dist, idx = dist[:, 1:], idx[:, 1:]
+    rows, cols = [np.repeat(np.arange(n), k // 2)], [idx[:, :k // 2].reshape(-1)]
+
+    def work(r):
+        off = points[idx[r]] - points[r][:, None, :]
+        _, vecs = np.linalg.eigh(np.matmul(off.transpose(0, 2, 1), off))
+        t = np.matmul(off, vecs[:, :, -2:])  # (r, kc, 2) offsets in the tangent plane
+        sector = ((np.arctan2(t[..., 1], t[..., 0]) + np.pi) * (SECTORS / (2 * np.pi))).astype(
+            np.int64) % SECTORS
+        for s in range(SECTORS):
+            d = np.where(sector == s, dist[r], np.inf)
+            j = np.argmin(d, axis=1)
+            ok = np.isfinite(d[np.arange(len(j)), j])
+            rows.append(r[ok])
+            cols.append(idx[r][np.arange(len(j)), j][ok])
+
+    for start in range(0, n, 20000):
+        work(np.arange(start, min(n, start + 20000)))
+    rows, cols = np.concatenate(rows), np.concatenate(cols)
+    g = sp.csr_matrix((np.ones(len(rows), np.int8), (np.minimum(rows, cols),
+                                                     np.maximum(rows, cols))), shape=(n, n))
+    g.sum_duplicates()
+    src = np.repeat(np.arange(n, dtype=np.int64), np.diff(g.indptr))
+    return np.stack([src, g.indices.astype(np.int64)], axis=1)
+
+
+def knn_graph(points, k, kind="knn") -> tuple[np.ndarray, np.ndarray]:
     """Symmetric k-nearest-neighbour graph (an edge where either point is among the other's k).
 
     Parameters
     ----------
     points : (N, D) float64, already scaled
     k : int, neighbours per point (not counting the point itself)
+    kind : "knn" (the paper's graph) or "sectors" (k // 2 nearest plus the nearest in each of
+        :data:`SECTORS` directions of the tangent plane: a cloud sampled along strands whose
+        spacing across is several times the spacing along still gets edges across them)
 
     Returns
     -------
     edges : (E, 2) int64 with ``edges[:, 0] < edges[:, 1]``, sorted
     lengths : (E,) float64 Euclidean lengths in R^D
 
-    Raises DisconnectedGraphError (with the smallest k that connects it, when one <= 4k exists).
+    Raises DisconnectedGraphError (with the smallest k that connects it, when one <= 4k exists,
+    also as its attribute ``connecting_k``).
     """
     n = len(points)
     if not 3 <= k < n:
         raise InputError(f"k = {k} neighbours is not usable for {n} points; use 3 <= k < N "
                          "(typical: 8 to 14)")
     tree = cKDTree(points)
-    edges = _knn_edges(tree, points, k)
+    edges = _knn_edges(tree, points, k) if kind == "knn" else _sector_edges(tree, points, k)
     ncomp, labels = graph_components(n, edges)
     if ncomp > 1:
         sizes = np.sort(np.bincount(labels))[::-1]
@@ -219,7 +431,9 @@ def knn_graph(points, k) -> tuple[np.ndarray, np.ndarray]:
         head = (f"the {k}-nearest-neighbour graph falls apart into {ncomp} pieces (sizes "
                 f"{', '.join(map(str, sizes[:5]))}{', ...' if ncomp > 5 else ''})")
         if suggestion is not None:
-            raise DisconnectedGraphError(f"{head}; k = {suggestion} connects it (--k {suggestion})")
+            err = DisconnectedGraphError(f"{head}; k = {suggestion} connects it (--k {suggestion})")
+            err.connecting_k = suggestion
+            raise err
         raise DisconnectedGraphError(
             f"{head}, and stays apart up to k = {min(4 * k, n - 1)}: the cloud holds separate "
             "objects (e.g. two disjoint tori); mesh each one separately")
