@@ -38,7 +38,12 @@ represented by its edges outside one fixed spanning forest T0 (a bijection of th
 onto GF(2)^(E-n+c)); the highest set bit is the pivot, rows are stored shifted by their lowest
 bit. Coordinates follow a reverse Cuthill-McKee order so that local cycles stay local.
 If more than ``max_deficit`` basis cycles are still missing, W grows and phase 1 continues
-with the candidates of the new weight band (the accepted prefix stays valid).
+with the candidates of the new weight band (the accepted prefix stays valid). A band after the
+first only searches from the sources that phase 2 would use (below): a vertex cover of the
+edges carrying a non-zero cocycle of what is still missing, so it costs what is missing, not n
+balls again. Truncated searches run on the subgraph within the radius of the chunk's sources
+(every vertex of a shortest path no longer than the radius lies in it), so a chunk costs its
+balls, not S x n.
 
 *Phase 2, the last r cycles (for a torus: the two non-trivial loops, plus the few local
 cycles heavier than W).* From the echelon basis we compute r GF(2) cocycles phi_1..phi_r
@@ -82,6 +87,10 @@ MAX_DEFICIT = 60
 CHUNK_ENTRIES = 500_000
 #: Relative slack on distance / weight thresholds against floating-point rounding.
 _SLACK = 1e-9
+#: The triangle test below uses a dense (n + 1)^2 float32 weight matrix up to this many vertices.
+DENSE_MAX_VERTICES = 5000
+#: Relative margin of that test: float32 sums of three weights are within 3e-7 of the truth.
+_TRIANGLE_MARGIN = 1e-5
 
 
 @dataclass
@@ -216,17 +225,35 @@ class _Forests:
     parent_edge : (R,) int64, edge id to the parent (-1 at roots)
     branch : (R,) int64, pair index of the child of the root on the path (the root itself
         for roots)
-    index : (S, n) int64, pair index of (row, vertex), -1 where unreached
+    members : (m,) int64, the graph vertices searched (all n for full trees)
+    local : (n,) int64, position of each vertex in ``members``, -1 outside
+    index : (S, m) int64, pair index of (row, members[c]), -1 where unreached
     """
 
     def __init__(self, g: _Graph, sources, limit=np.inf):
         S, n = len(sources), g.n
-        dist, pred = csgraph.dijkstra(g.adj, directed=True, indices=sources, limit=limit,
-                                      return_predecessors=True)
+        if np.isfinite(limit):
+            # truncated trees: search only the vertices within ``limit`` of some source (every
+            # vertex of a shortest path no longer than ``limit`` is one of them), so the dense
+            # (S, m) arrays cover the chunk's balls instead of the whole graph; distances and
+            # predecessors are those of the whole graph
+            near = csgraph.dijkstra(g.adj, directed=True, indices=sources, limit=limit,
+                                    min_only=True)
+            self.members = np.flatnonzero(np.isfinite(near))
+            self.local = np.full(n, -1, np.int64)
+            self.local[self.members] = np.arange(len(self.members))
+            adj = g.adj[self.members][:, self.members]
+            dist, pred = csgraph.dijkstra(adj, directed=True, indices=self.local[sources],
+                                          limit=limit, return_predecessors=True)
+        else:
+            self.members = self.local = np.arange(n, dtype=np.int64)
+            dist, pred = csgraph.dijkstra(g.adj, directed=True, indices=sources, limit=limit,
+                                          return_predecessors=True)
         reached = np.isfinite(dist)
-        self.row, self.vertex = (x.astype(np.int64) for x in np.nonzero(reached))
+        self.row, col = (x.astype(np.int64) for x in np.nonzero(reached))
+        self.vertex = self.members[col]
         self.dist = dist[reached]
-        self.index = np.full((S, n), -1, np.int64)
+        self.index = np.full(dist.shape, -1, np.int64)
         self.index[reached] = np.arange(len(self.row))
         pv = pred[reached].astype(np.int64)
         is_root = pv < 0
@@ -234,9 +261,16 @@ class _Forests:
         pidx[~is_root] = self.index[self.row[~is_root], pv[~is_root]]
         self.parent = pidx
         self.parent_edge = np.full(len(self.row), -1, np.int64)
-        self.parent_edge[~is_root] = g.edge_id(pv[~is_root], self.vertex[~is_root])
+        # keys (vertex, parent) increase along each row: numpy's binary search reuses the
+        # previous position for increasing keys, several times faster than (parent, vertex)
+        self.parent_edge[~is_root] = g.edge_id(self.vertex[~is_root], self.members[pv[~is_root]])
         # branch label: jump to the child of the root (children of the root are fixpoints)
         self.branch = pointer_jump(np.where(is_root[pidx], np.arange(len(pidx)), pidx))
+
+    def pair_index(self, vertices):
+        """(S, len(vertices)) int64 pair index of every (row, vertex), -1 where unreached."""
+        lv = self.local[vertices]
+        return np.where(lv >= 0, self.index[:, lv], -1)
 
     def path_xor(self, edge_values):
         """XOR of ``edge_values`` (uint64 per edge id) along every tree path to the root, (R,)."""
@@ -245,12 +279,13 @@ class _Forests:
         acc[has] = edge_values[self.parent_edge[has]]
         return path_to_root_reduce(self.parent, acc, op="xor")
 
-    def candidates(self, g: _Graph):
-        """All Horton candidates of these trees.
+    def candidates(self, g: _Graph, w_lo=-np.inf, w_hi=np.inf):
+        """The Horton candidates of these trees with w_lo < weight <= w_hi.
 
         Returns (i, j, e, weight): pair indices of the endpoints x < y of edge e in the same
         row, and the candidate weight d(v, x) + w(e) + d(v, y); only non-tree edges whose
-        endpoints lie in different branches.
+        endpoints lie in different branches. The weight filter runs first (d(v, x) + w(e)
+        already bounds it from below), so the other tests touch the band only.
         """
         x = self.vertex
         cnt = g.up_ptr[x + 1] - g.up_ptr[x]
@@ -259,22 +294,61 @@ class _Forests:
         start = np.cumsum(cnt) - cnt
         pos = np.arange(total) - np.repeat(start - g.up_ptr[x], cnt)
         e = g.up_eid[pos]
-        j = self.index[self.row[owner], g.edges[e, 1]]
+        if np.isfinite(w_hi):
+            near = self.dist[owner] + g.weights[e] <= w_hi
+            owner, e = owner[near], e[near]
+        ly = self.local[g.edges[e, 1]]
+        j = np.where(ly >= 0, self.index[self.row[owner], ly], -1)
         ok = j >= 0
         i, j, e = owner[ok], j[ok], e[ok]
+        w = self.dist[i] + g.weights[e] + self.dist[j]
+        ok = (w > w_lo) & (w <= w_hi)
+        i, j, e, w = i[ok], j[ok], e[ok], w[ok]
         ok = (self.parent[j] != i) & (self.parent[i] != j) & (self.branch[i] != self.branch[j])
-        i, j, e = i[ok], j[ok], e[ok]
-        return i, j, e, self.dist[i] + g.weights[e] + self.dist[j]
+        return i[ok], j[ok], e[ok], w[ok]
 
-    def cycles(self, i, j):
+    def labelled_candidates(self, g: _Graph, label):
+        """The candidates of :meth:`candidates` whose class ``phi(C)`` is not zero, in the same
+        order, with that class; for full trees (every vertex of a source's component reached).
+
+        ``label`` (E,) uint64 r-bit edge labels; the class of candidate (v, e = (x, y)) is
+        ``par_v[x] ^ par_v[y] ^ label[e]`` with ``par_v`` the XOR of labels along tree paths.
+        The class is computed first on the dense (sources x edges) grid, so the other tests
+        and the weights only touch the few candidates of non-zero class.
+
+        Returns (i, j, e, weight, cls) as in :meth:`candidates`, plus cls (K,) uint64.
+        """
+        # par_v on the dense (sources, members) grid: 0 where unreached, which only matters for
+        # edges outside a source's component, never candidates of it (masked below)
+        par = np.zeros(self.index.shape, np.uint64)
+        par[self.row, self.local[self.vertex]] = self.path_xor(label)
+        up = g.up_eid  # edges grouped by their smaller endpoint: the order of candidates()
+        x, y = self.local[g.edges[up, 0]], self.local[g.edges[up, 1]]
+        if (x < 0).any() or (y < 0).any():
+            raise ValueError("labelled_candidates needs full trees")
+        cls = par[:, x] ^ par[:, y] ^ label[up]
+        rows, cols = np.nonzero(cls)
+        i, j = self.index[rows, x[cols]], self.index[rows, y[cols]]
+        seen = i >= 0  # the edge lies in the source's component
+        rows, cols, i, j = rows[seen], cols[seen], i[seen], j[seen]
+        e, cls = up[cols], cls[rows, cols]
+        ok = (self.parent[j] != i) & (self.parent[i] != j) & (self.branch[i] != self.branch[j])
+        i, j, e, cls = i[ok], j[ok], e[ok], cls[ok]
+        return i, j, e, self.dist[i] + g.weights[e] + self.dist[j], cls
+
+    def cycles(self, i, j, e=None):
         """Vertex sequences of the candidates closed by edges (x_i, y_j).
 
         Returns (flat (sum L,) int64, lengths (K,) int64): each cycle starts at the source and
-        runs source -> ... -> x -> y -> ... -> (child of the source).
+        runs source -> ... -> x -> y -> ... -> (child of the source). With the closing edge ids
+        ``e`` (K,) also the edge ids (sum L,) int64 (the edge from each vertex to the next),
+        read off the trees: source -> x are the parent edges of the vertices after the source,
+        then e, then y -> source the parent edges of y ... (child of the source).
         """
         K = len(i)
         if K == 0:
-            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+            empty = np.zeros(0, np.int64)
+            return (empty, empty) if e is None else (empty, empty, empty)
 
         def climb(start):
             steps = [start]
@@ -291,7 +365,13 @@ class _Forests:
         left = px[:, ::-1]
         keep = np.concatenate([np.ones((K, 1), bool), left != root, py != root], axis=1)
         full = np.concatenate([root, left, py], axis=1)
-        return self.vertex[full[keep]], keep.sum(axis=1)
+        flat, lengths = self.vertex[full[keep]], keep.sum(axis=1)
+        if e is None:
+            return flat, lengths
+        ed = np.concatenate([self.parent_edge[left], np.asarray(e, np.int64)[:, None],
+                             self.parent_edge[py]], axis=1)
+        return flat, lengths, ed[np.concatenate([left != root, np.ones((K, 1), bool), py != root],
+                                                axis=1)]
 
 
 # --------------------------------------------------------------------------------------------
@@ -335,11 +415,20 @@ class _Echelon:
         t-th GF(2) cocycle, a functional that vanishes on every row, equals 1 on the t-th free
         (non-pivot) coordinate and 0 on the other free ones. The r cocycles map the quotient
         of the coordinate space by the rows' span isomorphically onto GF(2)^r."""
+        if dim - len(self.rows) > 64:
+            raise ValueError("at most 64 cocycles fit in a uint64 label")
+        return np.array(self._labels(dim), dtype=np.uint64)
+
+    def labelled(self, dim):
+        """(dim,) bool: the coordinates whose label (:meth:`coordinate_labels`, any number of
+        cocycles) is not zero. A cycle outside the rows' span uses at least one of them."""
+        return np.array([x != 0 for x in self._labels(dim)], dtype=bool)
+
+    def _labels(self, dim):
+        """The labels of :meth:`coordinate_labels` as Python ints (any width)."""
         label = [0] * dim
         pivots = sorted(self.rows)
         free = sorted(set(range(dim)) - set(pivots))
-        if len(free) > 64:
-            raise ValueError("at most 64 cocycles fit in a uint64 label")
         for t, f in enumerate(free):
             label[f] = 1 << t
         # a row with pivot p only has bits below p, already labelled in increasing order; its
@@ -353,7 +442,7 @@ class _Echelon:
                 acc ^= label[low + lowest.bit_length() - 1]
                 value ^= lowest
             label[p] = acc
-        return np.array(label, dtype=np.uint64)
+        return label
 
 
 def _ragged_take(flat, lengths, take, *more):
@@ -391,6 +480,43 @@ def _short_chord(g, flat, eids, lengths):
     return bad
 
 
+def _sum_of_lighter_triangles(g, flat, lengths, weights):
+    """(K,) bool: the candidate is a triangle (a, b, c) with a common neighbour d whose three
+    triangles abd, bcd, cad are all lighter (by :data:`_TRIANGLE_MARGIN`). abc is their GF(2)
+    sum, and greedy has spanned every cycle lighter than abc when it reaches it, so it would
+    reject abc: skipping it changes nothing but the time. In a dense kNN graph (large k) most
+    of the ~n k^2 triangles are such sums, while the basis has only ~n k cycles.
+
+    Uses a dense (n + 1, n + 1) float32 weight matrix (0 = no edge; row n pads the neighbour
+    table), so callers keep n <= :data:`DENSE_MAX_VERTICES`.
+    """
+    out = np.zeros(len(lengths), bool)
+    tri = np.flatnonzero(lengths == 3)
+    if len(tri) == 0:
+        return out
+    n = g.n
+    adj = g.adj.tocsr()
+    dense = np.zeros((n + 1, n + 1), np.float32)
+    rows = np.repeat(np.arange(n), np.diff(adj.indptr))
+    dense[rows, adj.indices] = adj.data
+    deg = np.diff(adj.indptr)
+    nbr = np.full((n + 1, max(int(deg.max()), 1)), n, np.int64)
+    nbr[rows, np.arange(len(rows)) - np.repeat(adj.indptr[:-1], deg)] = adj.indices
+    starts = (np.cumsum(lengths) - lengths)[tri]
+    per = max(1, CHUNK_ENTRIES // nbr.shape[1])
+    for s0 in range(0, len(tri), per):
+        at = starts[s0:s0 + per]
+        a, b, c = flat[at], flat[at + 1], flat[at + 2]
+        d = nbr[a]
+        wad, wbd, wcd = dense[a[:, None], d], dense[b[:, None], d], dense[c[:, None], d]
+        w = (weights[tri[s0:s0 + per]] * (1 - _TRIANGLE_MARGIN)).astype(np.float32)[:, None]
+        wab, wbc, wca = (dense[p, q][:, None] for p, q in ((a, b), (b, c), (c, a)))
+        lighter = ((wad > 0) & (wbd > 0) & (wcd > 0) & (wab + wbd + wad < w)
+                   & (wbc + wcd + wbd < w) & (wca + wad + wcd < w))
+        out[tri[s0:s0 + per]] = lighter.any(axis=1)
+    return out
+
+
 def _edge_ids_of_cycles(g, flat, lengths):
     """Edge ids (sum L,) joining each vertex to the next one of its (closed) cycle."""
     ends = np.cumsum(lengths)
@@ -410,22 +536,20 @@ def _chunks(items, per_chunk):
         yield items[s:s + per_chunk]
 
 
-def _local_band(g, w_lo, w_hi, hashes, report):
-    """Phase-1 candidates with w_lo < weight <= w_hi, de-duplicated, sorted by weight.
+def _local_band(g, w_lo, w_hi, hashes, report, sources):
+    """Phase-1 candidates with w_lo < weight <= w_hi from the given sources (int64, in
+    ``g.order``'s order), de-duplicated, sorted by weight.
 
     Returns (weights (K,), flat vertex sequences, lengths (K,), flat edge ids).
     """
     h1, h2 = hashes
     limit = 0.5 * w_hi * (1 + _SLACK)
     parts = []
-    sources = g.order
     per = max(1, CHUNK_ENTRIES // max(g.n, 1))
     n_chunks = -(-len(sources) // per)
     for c, src in enumerate(_chunks(sources, per)):
         f = _Forests(g, src, limit)
-        i, j, e, w = f.candidates(g)
-        ok = (w > w_lo) & (w <= w_hi * (1 + _SLACK))
-        i, j, e, w = i[ok], j[ok], e[ok], w[ok]
+        i, j, e, w = f.candidates(g, w_lo, w_hi * (1 + _SLACK))
         a1 = f.path_xor(h1)
         a2 = f.path_xor(h2)
         k1 = a1[i] ^ a1[j] ^ h1[e]
@@ -435,8 +559,7 @@ def _local_band(g, w_lo, w_hi, hashes, report):
         first = np.ones(len(o), bool)
         first[1:] = (k1[o][1:] != k1[o][:-1]) | (k2[o][1:] != k2[o][:-1])
         o = o[first]
-        flat, lengths = f.cycles(i[o], j[o])
-        eids = _edge_ids_of_cycles(g, flat, lengths)
+        flat, lengths, eids = f.cycles(i[o], j[o], e[o])
         # a cycle with a chord shorter than both of its arcs is the sum of two lighter cycles:
         # greedy would reject it, so it is dropped before the (costly) elimination
         keep = ~_short_chord(g, flat, eids, lengths)
@@ -487,11 +610,7 @@ def _global_phase(g, basis: _Echelon, report, info):
     found = []  # (weight, class, vertex sequence) of the per-chunk greedy survivors
     for c, src in enumerate(_chunks(sources, per)):
         f = _Forests(g, src)
-        i, j, e, w = f.candidates(g)
-        par = f.path_xor(label)
-        cls = par[i] ^ par[j] ^ label[e]
-        ok = cls != 0
-        i, j, e, w, cls = i[ok], j[ok], e[ok], w[ok], cls[ok]
+        i, j, e, w, cls = f.labelled_candidates(g, label)
         # lightest candidate of every class, then a greedy within the chunk: what the chunk
         # itself spans by lighter cycles can never enter the global greedy either
         o = np.lexsort((e, w, cls))
@@ -526,6 +645,37 @@ def _global_phase(g, basis: _Echelon, report, info):
         raise TorusMeshError(f"internal: minimum cycle basis found {len(chosen)} of {r} "
                              "global cycles")
     return chosen
+
+
+def _coordinate_rows(coords, lengths):
+    """The GF(2) rows of cycles given by their edges' T0 coordinates.
+
+    coords : (sum L,) int64 coordinate of every edge of every cycle (-1 on T0 edges)
+    lengths : (K,) int64 edges per cycle
+
+    Returns (rows, lows): two lists of K Python ints, the row of cycle t being the bitset
+    ``rows[t] << lows[t]`` (``lows[t]`` its lowest coordinate, so ``rows[t]`` is odd).
+    """
+    K = len(lengths)
+    if K == 0:
+        return [], []
+    starts = np.cumsum(lengths) - lengths
+    valid = coords >= 0
+    low = np.minimum.reduceat(np.where(valid, coords, np.iinfo(np.int64).max), starts)
+    high = np.maximum.reduceat(coords, starts)
+    shift = coords - np.repeat(low, lengths)
+    narrow = (high - low) < 64  # most local cycles: the row fits in one uint64
+    bit = np.where(valid & np.repeat(narrow, lengths), np.uint64(1) << np.minimum(
+        np.maximum(shift, 0), 63).astype(np.uint64), np.uint64(0))
+    rows = np.bitwise_or.reduceat(bit, starts).tolist()
+    cl = coords.tolist()
+    for t in np.flatnonzero(~narrow).tolist():
+        row = 0
+        for b in cl[starts[t]:starts[t] + lengths[t]]:
+            if b >= 0:
+                row |= 1 << (b - int(low[t]))
+        rows[t] = row
+    return rows, low.tolist()
 
 
 def _make_cycles(g, flat, lengths, eids) -> list[Cycle]:
@@ -588,32 +738,36 @@ def minimum_cycle_basis(n: int, edges: np.ndarray, weights: np.ndarray, progress
     cycles = []
     w_lo = -np.inf
     coord = g.coord
-    info.update(local_thresholds=[], local_candidates=0, seconds_local_search=0.0,
-                seconds_elimination=0.0)
+    info.update(local_thresholds=[], local_sources=[], local_candidates=0,
+                seconds_local_search=0.0, seconds_elimination=0.0)
+    sources = g.order
     while True:
         t0 = time.perf_counter()
-        band_weights, flat, lengths, eids = _local_band(g, w_lo, w_hi, hashes, progress)
+        band_weights, flat, lengths, eids = _local_band(g, w_lo, w_hi, hashes, progress,
+                                                        sources)
         t1 = time.perf_counter()
         # greedy over the band in weight order; a row is the cycle's set of T0 coordinates
-        cl = coord[eids].tolist()
-        ends = np.cumsum(lengths).tolist()
-        s0 = 0
+        # triangles that are sums of lighter ones never enter: skip them before elimination
+        skip = (_sum_of_lighter_triangles(g, flat, lengths, band_weights)
+                if g.n <= DENSE_MAX_VERTICES else np.zeros(len(lengths), bool))
+        info["local_triangles_skipped"] = info.get("local_triangles_skipped", 0) + int(skip.sum())
+        take = np.flatnonzero(~skip)
+        if skip.any():
+            _, sub_lengths, sub_eids = _ragged_take(flat, lengths, take, eids)
+        else:
+            sub_lengths, sub_eids = lengths, eids
+        rows, lows = _coordinate_rows(coord[sub_eids], sub_lengths)
         accepted = []
-        for t in range(len(band_weights)):
-            s1 = ends[t]
-            bits = [b for b in cl[s0:s1] if b >= 0]
-            low = min(bits)
-            row = 0
-            for b in bits:
-                row |= 1 << (b - low)
-            if basis.insert(row, low):
+        insert = basis.insert
+        for t, row, low in zip(take.tolist(), rows, lows):
+            if insert(row, low):
                 accepted.append(t)
                 if len(cycles) + len(accepted) == g.dim:
                     break
-            s0 = s1
         flat, lengths, eids = _ragged_take(flat, lengths, np.asarray(accepted, np.int64), eids)
         cycles += _make_cycles(g, flat, lengths, eids)
         info["local_thresholds"].append(w_hi)
+        info["local_sources"].append(len(sources))
         info["local_candidates"] += len(band_weights)
         info["seconds_local_search"] += t1 - t0
         info["seconds_elimination"] += time.perf_counter() - t1
@@ -621,6 +775,16 @@ def minimum_cycle_basis(n: int, edges: np.ndarray, weights: np.ndarray, progress
         if deficit <= max_deficit or w_hi >= w_all:
             break
         w_lo, w_hi = w_hi, min(w_hi * LOCAL_WEIGHT_GROWTH, w_all)
+        # the next band only needs sources covering the edges that carry a cocycle of what is
+        # still missing (the phase-2 argument, see the module docstring): a cycle outside the
+        # accepted span uses such an edge, and its decomposition into candidates can start at
+        # that edge's covering endpoint
+        t0 = time.perf_counter()
+        labelled = np.zeros(len(g.edges), bool)
+        labelled[g.coord_edge] = basis.labelled(g.dim)
+        sources = _vertex_cover(g, np.flatnonzero(labelled))
+        sources = sources[np.argsort(g.rank[sources], kind="stable")]
+        info["seconds_elimination"] += time.perf_counter() - t0
     info["global_cycles"] = deficit
     t0 = time.perf_counter()
     if deficit:
