@@ -30,7 +30,7 @@ def make_circle(system):
     sysm = SYSTEMS["earth-moon"]
     orbit = periodic.halo_orbit(sysm, 2, 0.067, "S")
     periodic.monodromy(orbit)
-    return qp_torus.invariant_circle(orbit, 0.25 * qp_torus._orbit_size(orbit), n_nodes=25)
+    return qp_torus.invariant_circle(orbit, 0.25 * qp_torus.orbit_size(orbit), n_nodes=25)
 
 
 def acceptance(circle, truth, n, seed=0, n_phase=40):

@@ -37,7 +37,7 @@ def em():
     points along one trajectory of 31 stroboscopic periods, meshed and modelled."""
     orbit = periodic.halo_orbit(SYSTEMS["earth-moon"], 2, 0.067, "S")
     periodic.monodromy(orbit)
-    circle = qp_torus.invariant_circle(orbit, 0.25 * qp_torus._orbit_size(orbit), n_nodes=25)
+    circle = qp_torus.invariant_circle(orbit, 0.25 * qp_torus.orbit_size(orbit), n_nodes=25)
     s, mesh = _meshed(circle, 3000)
     return circle, s, mesh, true_torus(circle)
 
