@@ -364,6 +364,66 @@ def _add_orbit_options(p, family=True):
                    help="catalogue orbit nearest this period (nondimensional)")
 
 
+GENERATE_HELP = "write a built-in point cloud (synthetic, standard map, CR3BP torus)"
+GENERATE_DESCRIPTION = ("Generate point clouds sampled from 2-tori: synthetic tori with known "
+                        "angles, 4D coupled standard-map tori and 6D quasi-periodic CR3BP tori "
+                        "(the paper's data sources), as CSV or NPZ with named columns.")
+#: help and description of each ``generate`` dataset sub-command
+DATASET_HELP = {
+    "synthetic": (
+        "standard / Clifford / flat torus with known angles",
+        "Synthetic tori with ground-truth angles (written to the NPZ array 'angles' or "
+        "OUT.angles.csv)."),
+    "standard-map": (
+        "4D coupled standard-map torus (q1 q2 p1 p2)",
+        "Regular 2-torus of the 4D coupled standard map p_i' = p_i + K_i/(2 pi) sin(2 pi q_i)"
+        " + xi/(2 pi) sin(2 pi (q1 + q2)), q_i' = q_i + p_i' (mod 1). Coordinates are "
+        "dimensionless (units of the period 1)."),
+    "cr3bp": (
+        "6D quasi-periodic CR3BP torus (x y z vx vy vz)",
+        "Quasi-periodic torus around a halo (or catalogue) periodic orbit: invariant circle "
+        "of the stroboscopic map by GMOS (Newton on Fourier nodes, rotation number unknown), "
+        "continued in amplitude, then sampled. Trajectories are one-period arcs restarted on "
+        "the invariant circle."),
+    "default": (
+        "the demo cloud: Saturn-Enceladus southern L2 halo torus",
+        "The built-in Saturn-Enceladus quasi-periodic torus (6D), from the shipped invariant-"
+        "circle seed."),
+    "orbit": (
+        "a periodic orbit sampled over one period",
+        "Halo or planar Lyapunov orbit by differential correction; prints the period, closure"
+        " error and stability index and stores the monodromy eigenvalues in the metadata."),
+}
+
+
+def _add_torus_sampling_options(group, sampling_help):
+    """--n, --sampling, --units and --extra-columns of the CR3BP torus datasets."""
+    group.add_argument("--n", type=_count, default=3000, help="number of points (approximate)")
+    group.add_argument("--sampling", choices=["trajectory", "stroboscopic"],
+                       default="trajectory", help=sampling_help)
+    _add_units_options(group)
+
+
+def _add_units_options(group):
+    """--units and --extra-columns of the CR3BP datasets."""
+    group.add_argument("--units", choices=["nondimensional", "km"], default="nondimensional",
+                       help="output units: nondimensional, or km, km/s and s")
+    group.add_argument("--extra-columns", action="store_true",
+                       help="CSV: append the Jacobi constant and time columns (jacobi, t)")
+
+
+def _finish_dataset(parser, run):
+    """The output options of a dataset parser and the function that writes its files."""
+    _add_output(parser)
+    parser.set_defaults(func=_with_outputs(run))
+
+
+def _dataset_parser(sub, name, fmt):
+    """One ``generate NAME`` sub-command parser, with its texts from :data:`DATASET_HELP`."""
+    help_, description = DATASET_HELP[name]
+    return sub.add_parser(name, help=help_, formatter_class=fmt, description=description)
+
+
 def _no_dataset(args):
     raise InputError("choose a dataset: synthetic, standard-map, cr3bp, default, orbit or "
                      "libration (see 'torus-mesh generate --help')")
@@ -371,21 +431,14 @@ def _no_dataset(args):
 
 def register(subparsers):
     """Add ``generate`` to the torus-mesh CLI."""
-    p = subparsers.add_parser(
-        "generate", help="write a built-in point cloud (synthetic, standard map, CR3BP torus)",
-        description="Generate point clouds sampled from 2-tori: synthetic tori with known "
-                    "angles, 4D coupled standard-map tori and 6D quasi-periodic CR3BP tori "
-                    "(the paper's data sources), as CSV or NPZ with named columns.",
-        epilog=GENERATE_EPILOG,
-        formatter_class=deferred_help(argparse.RawDescriptionHelpFormatter, systems=_systems_table))
+    formatter = deferred_help(argparse.RawDescriptionHelpFormatter, systems=_systems_table)
+    p = subparsers.add_parser("generate", help=GENERATE_HELP, description=GENERATE_DESCRIPTION,
+                              epilog=GENERATE_EPILOG, formatter_class=formatter)
     sub = p.add_subparsers(dest="dataset", metavar="DATASET")
     p.set_defaults(func=_no_dataset)
     fmt = argparse.ArgumentDefaultsHelpFormatter
 
-    s = sub.add_parser("synthetic", help="standard / Clifford / flat torus with known angles",
-                       formatter_class=fmt,
-                       description="Synthetic tori with ground-truth angles (written to the NPZ "
-                                   "array 'angles' or OUT.angles.csv).")
+    s = _dataset_parser(sub, "synthetic", fmt)
     s.add_argument("--shape", choices=["standard", "clifford", "flat"], default="standard",
                    help="standard: torus of revolution in R^3; clifford: in R^4; flat: in R^D")
     s.add_argument("--n", type=_count, default=1000, help="number of points")
@@ -398,15 +451,9 @@ def register(subparsers):
                    help="Gaussian noise standard deviation, in coordinate units")
     s.add_argument("--scale", metavar="W1,...,WD", help="per-column scale factors")
     s.add_argument("--seed", type=int, default=0, help="random seed")
-    _add_output(s)
-    s.set_defaults(func=_with_outputs(_run_synthetic))
+    _finish_dataset(s, _run_synthetic)
 
-    m = sub.add_parser("standard-map", help="4D coupled standard-map torus (q1 q2 p1 p2)",
-                       formatter_class=fmt,
-                       description="Regular 2-torus of the 4D coupled standard map "
-                                   "p_i' = p_i + K_i/(2 pi) sin(2 pi q_i) + xi/(2 pi) "
-                                   "sin(2 pi (q1 + q2)), q_i' = q_i + p_i' (mod 1). "
-                                   "Coordinates are dimensionless (units of the period 1).")
+    m = _dataset_parser(sub, "standard-map", fmt)
     m.add_argument("--n", type=_count, default=2000, help="number of points (iterations)")
     m.add_argument("--K1", type=float, default=-2.25, help="kick strength K1")
     m.add_argument("--K2", type=float, default=-3.0, help="kick strength K2")
@@ -421,16 +468,9 @@ def register(subparsers):
                         "[0, 1)")
     m.add_argument("--allow-irregular", action="store_true",
                    help="write the orbit even when it is chaotic or near-resonant")
-    _add_output(m)
-    m.set_defaults(func=_with_outputs(_run_standard_map))
+    _finish_dataset(m, _run_standard_map)
 
-    c = sub.add_parser("cr3bp", help="6D quasi-periodic CR3BP torus (x y z vx vy vz)",
-                       formatter_class=fmt,
-                       description="Quasi-periodic torus around a halo (or catalogue) periodic "
-                                   "orbit: invariant circle of the stroboscopic map by GMOS "
-                                   "(Newton on Fourier nodes, rotation number unknown), "
-                                   "continued in amplitude, then sampled. Trajectories are "
-                                   "one-period arcs restarted on the invariant circle.")
+    c = _dataset_parser(sub, "cr3bp", fmt)
     _add_orbit_options(c, family=False)
     g = c.add_argument_group("torus")
     g.add_argument("--amplitude", metavar="LENGTH",
@@ -443,52 +483,27 @@ def register(subparsers):
                         "solved for) or the stroboscopic time T")
     g.add_argument("--nodes", type=int, default=25, help="invariant-circle nodes (odd)")
     g = c.add_argument_group("sampling")
-    g.add_argument("--n", type=_count, default=3000, help="number of points (approximate)")
-    g.add_argument("--sampling", choices=["trajectory", "stroboscopic"], default="trajectory",
-                   help="uniform time steps along one trajectory, or the invariant circle at "
-                        "many stroboscopic phases")
+    _add_torus_sampling_options(g, "uniform time steps along one trajectory, or the invariant "
+                                   "circle at many stroboscopic phases")
     g.add_argument("--thin", default="auto",
                    help="auto, never, or an oversampling factor >= 1 followed by farthest-"
                         "point thinning to --n")
     g.add_argument("--weights", metavar="W1,...,W6",
                    help="metric column weights for the spacing rule and thinning")
-    g.add_argument("--units", choices=["nondimensional", "km"], default="nondimensional",
-                   help="output units: nondimensional, or km, km/s and s")
-    g.add_argument("--extra-columns", action="store_true",
-                   help="CSV: append the Jacobi constant and time columns (jacobi, t)")
     g.add_argument("--progress", action="store_true", help="report progress on stderr")
-    _add_output(c)
-    c.set_defaults(func=_with_outputs(_run_cr3bp))
+    _finish_dataset(c, _run_cr3bp)
 
-    d = sub.add_parser("default", help="the demo cloud: Saturn-Enceladus southern L2 halo torus",
-                       formatter_class=fmt,
-                       description="The built-in Saturn-Enceladus quasi-periodic torus (6D), "
-                                   "from the shipped invariant-circle seed.")
-    d.add_argument("--n", type=_count, default=3000, help="number of points (approximate)")
-    d.add_argument("--sampling", choices=["trajectory", "stroboscopic"], default="trajectory",
-                   help="trajectory arcs or stroboscopic circles")
-    d.add_argument("--units", choices=["nondimensional", "km"], default="nondimensional",
-                   help="nondimensional, or km, km/s and s")
+    d = _dataset_parser(sub, "default", fmt)
+    _add_torus_sampling_options(d, "trajectory arcs or stroboscopic circles")
     d.add_argument("--recompute", action="store_true",
                    help="solve the invariant circle again instead of using the shipped seed")
-    d.add_argument("--extra-columns", action="store_true",
-                   help="CSV: append the Jacobi constant and time columns (jacobi, t)")
-    _add_output(d)
-    d.set_defaults(func=_with_outputs(_run_default))
+    _finish_dataset(d, _run_default)
 
-    o = sub.add_parser("orbit", help="a periodic orbit sampled over one period",
-                       formatter_class=fmt,
-                       description="Halo or planar Lyapunov orbit by differential correction; "
-                                   "prints the period, closure error and stability index and "
-                                   "stores the monodromy eigenvalues in the metadata.")
+    o = _dataset_parser(sub, "orbit", fmt)
     _add_orbit_options(o, family=True)
     o.add_argument("--n", type=_count, default=500, help="samples over one period")
-    o.add_argument("--units", choices=["nondimensional", "km"], default="nondimensional",
-                   help="nondimensional, or km, km/s and s")
-    o.add_argument("--extra-columns", action="store_true",
-                   help="CSV: append the Jacobi constant and time columns (jacobi, t)")
-    _add_output(o)
-    o.set_defaults(func=_with_outputs(_run_orbit))
+    _add_units_options(o)
+    _finish_dataset(o, _run_orbit)
 
     lib = sub.add_parser("libration", help="L1..L5 positions and Jacobi constants (JSON)",
                          description="The five libration points L1..L5 of a CR3BP system "

@@ -13,7 +13,7 @@ How it is made (all of it by this package, nothing downloaded):
 4. Points at uniform time steps along one quasi-periodic trajectory made of one-period arcs
    restarted on the invariant circle (``qp_torus.sample_torus``), DOP853 at 1e-12.
 
-Steps 1-3 take ~10-20 s, so the solved circle ships as a small seed, ``_enceladus_seed.py``,
+Steps 1-3 take ~10-20 s, so the solved circle ships as a small seed, ``enceladus_seed.py``,
 written by ``python -m torus_core.datasets.make_seed``; :func:`default_cloud` checks
 the seed's invariance (one integration of its nodes) and only integrates the arcs (~2 s). If the
 seed is missing or was made for another mass parameter, the circle is recomputed.
@@ -49,7 +49,7 @@ DEFAULT_SPEC = {
 DEFAULT_N_POINTS = 3000
 
 #: Where the shipped seed module lives (rewritten by ``python -m torus_core.datasets.make_seed``).
-SEED_PATH = Path(__file__).with_name("_enceladus_seed.py")
+SEED_PATH = Path(__file__).with_name("enceladus_seed.py")
 
 
 def compute_default_circle(progress=None) -> InvariantCircle:
@@ -101,7 +101,7 @@ def write_seed(path=SEED_PATH) -> InvariantCircle:
 
 def _circle_from_seed():
     try:
-        from . import _enceladus_seed as seed
+        from . import enceladus_seed as seed
     except ImportError:
         return None
     if seed.SPEC != DEFAULT_SPEC or seed.MU != SYSTEMS[DEFAULT_SPEC["system"]].mu:
@@ -117,7 +117,7 @@ def _circle_from_seed():
                           info={"stability_index": seed.ORBIT_STABILITY_INDEX})
     circle = InvariantCircle(np.array(seed.NODES), seed.RHO, seed.PERIOD, system, orbit,
                              residual=seed.NODE_RESIDUAL,
-                             info={"source": "shipped seed torus_core/datasets/_enceladus_seed.py",
+                             info={"source": "shipped seed torus_core/datasets/enceladus_seed.py",
                                    "solve_seconds": seed.SOLVE_SECONDS,
                                    "orbit_stability_index": seed.ORBIT_STABILITY_INDEX})
     return circle

@@ -4,7 +4,7 @@
 
 Solves DEFAULT_SPEC (torus_core/datasets/default.py) from scratch -- southern L2 halo of
 Saturn-Enceladus by differential correction, GMOS invariant circle continued in amplitude --
-and rewrites torus_core/datasets/_enceladus_seed.py (about 20-30 s).
+and rewrites torus_core/datasets/enceladus_seed.py (about 20-30 s).
 """
 import sys
 
