@@ -206,6 +206,8 @@ def test_noisy_standard_torus_meshes_on_the_noisy_points(sigma, seed):
     r = validate(mesh.vertices, mesh.faces)
     assert r.closed and r.vertex_manifold and r.consistently_oriented and r.genus == 1
     assert r.unreferenced_vertices == 0 and r.n_components == 1
+    # validate() (and so 'torus-mesh check') judges the spikes as the pipeline did: no folds
+    assert r.folded_edges == 0 and r.is_torus
     # zero folds against the closest-point angles; at 0.3 x spacing one triangle in ~4,000
     # can still fold at a pair closer than 0.03 spacings (its order is below the resolution
     # of any local surface fit: seed 2)

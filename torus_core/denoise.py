@@ -27,7 +27,7 @@ from scipy.spatial import cKDTree
 from ._chunks import for_row_chunks
 
 __all__ = ["NOISE_RESIDUAL", "NOISE_GROWTH", "FIT_NEIGHBOURS", "NoiseEstimate",
-           "estimate_noise", "denoised_points"]
+           "estimate_noise", "denoised_points", "fold_positions"]
 
 #: A cloud is noisy when the median residual (per normal direction) of its points off the
 #: quadric of their 12 nearest neighbours is above this fraction of the median
@@ -152,3 +152,14 @@ def denoised_points(points, rounds=DENOISE_ROUNDS, k=None) -> np.ndarray:
         for_row_chunks(work, n)
         fitted = out
     return fitted
+
+
+def fold_positions(points, seed=0):
+    """The positions folds are judged on, and the noise verdict: ``points`` (N, D) float64
+    (already in the fold test's metric) when the cloud is not measurably noisy, else their
+    :func:`denoised_points`. The pipeline and :func:`torus_core.validation.validate` both use
+    this, so that ``torus-mesh check`` judges a mesh as ``mesh`` did.
+
+    Returns ((N, D) float64, NoiseEstimate)."""
+    noise = estimate_noise(points, seed=seed)
+    return (denoised_points(points) if noise.noisy else points), noise

@@ -34,7 +34,7 @@ import numpy as np
 
 from .coarse import extend_parameterization, graph_loop, loop_region, subsample
 from .cycles import cycle_incidence, minimum_cycle_basis
-from .denoise import denoised_points, estimate_noise
+from .denoise import fold_positions
 from .errors import (InputError, NonManifoldError, NotATorusError, ParameterizationFoldError,
                      TorusMeshError)
 from .attempts import K_CANDIDATES, Attempt, candidates, run_attempts
@@ -175,9 +175,8 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
     fold_x = unique * choice.factors
     # a noisy cloud's spikes are not folds: every step (graph, tangent planes, harmonic map,
     # flips, fold test) then works on locally denoised positions; the vertices stay the input
-    noise = estimate_noise(fold_x, seed=seed)
+    denoised, noise = fold_positions(fold_x, seed=seed)
     if noise.noisy:
-        denoised = denoised_points(fold_x)
         x = x + (denoised - fold_x) * (factors / choice.factors)
         fold_x = denoised
     n = len(x)

@@ -178,12 +178,15 @@ def fold_metric(points, fold_scale="auto"):
     scales them by :func:`torus_core.graph.auto_scale` (a change of units cannot fold a
     surface, but units differing by orders of magnitude would dominate the dot products, and a
     near-constant noise column must not be blown up to the size of the others, as unit
-    variance would); None: as given (already in that metric)."""
+    variance would), then, on a measurably noisy cloud, moves them to their locally denoised
+    positions as the pipeline does (:func:`torus_core.denoise.fold_positions`: a noise spike
+    is not a fold); None: as given (already in that metric)."""
     if fold_scale is None or len(points) < 3:
         return points
+    from .denoise import fold_positions
     from .graph import auto_scale
 
-    return points * auto_scale(points).factors
+    return fold_positions(points * auto_scale(points).factors)[0]
 
 
 def folded_across(points, faces, h1, h2, fold_scale="auto"):
