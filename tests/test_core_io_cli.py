@@ -164,3 +164,26 @@ def test_console_script_runs_demo(tmp_path):
     assert validate(mesh.vertices, mesh.faces).is_torus
     rep = json.loads((tmp_path / "report.json").read_text())
     assert rep["n_vertices"] == mesh.n_vertices
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_cli_mesh_takes_a_column_named_t_as_time_not_geometry(tmp_path, capsys, seed):
+    # a generator CSV with --extra-columns: states, a numerically constant invariant and the
+    # sample times; t grows without bound, so as an eighth coordinate it would not be a torus
+    p, _, c, _ = cloud("flat6", 800, seed=seed)
+    p = p / [1, 1, 1, 1e4, 1e4, 1e4]
+    rng = np.random.default_rng(seed)
+    invariant = 3.0 + 1e-14 * rng.standard_normal(len(p))
+    t = np.arange(len(p)) * 0.37
+    path = tmp_path / "gen.csv"
+    write_points(path, np.column_stack([p, invariant, t]), c + ["jacobi", "t"])
+    assert main(["mesh", str(path), "-o", str(tmp_path / "m.npz")]) == 0
+    assert "'t' is taken as the time column" in capsys.readouterr().err
+    m = read_mesh(tmp_path / "m.npz")
+    assert m.columns == c + ["jacobi"] and m.time_column == "t"
+    np.testing.assert_array_equal(m.data["t"], t[m.input_index])
+    assert validate(m.vertices, m.faces).is_torus
+    # --time-column "" makes t a coordinate again: then the cloud is no torus and is refused
+    assert main(["mesh", str(path), "-o", str(tmp_path / "n.npz"), "--time-column", "",
+                 "--quiet"]) == 2
+    assert not (tmp_path / "n.npz").exists()

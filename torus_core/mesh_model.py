@@ -21,12 +21,16 @@ import numpy as np
 
 from .errors import FileFormatError, InputError
 
-__all__ = ["ColumnSplit", "split_columns", "attach_data", "fit_models", "evaluate",
+__all__ = ["ColumnSplit", "TIME_COLUMN_NAMES", "split_columns", "attach_data", "fit_models", "evaluate",
            "sample_parameters", "sample_states",
            "storage_arrays", "restore_storage", "sidecar_path", "write_ply_sidecar",
            "read_ply_sidecar", "ply_data_properties", "MODELS"]
 
 MODELS = ("smooth", "linear")
+#: Without ``time_column`` (None), the first column with one of these names (any case) is the
+#: time column: sample times are never a coordinate of a compact torus, and a generator CSV
+#: with ``--extra-columns`` (jacobi, t) must not be meshed with t as an eighth coordinate.
+TIME_COLUMN_NAMES = ("t", "time")
 _DATA_PREFIX = "data__"
 
 
@@ -58,7 +62,8 @@ def split_columns(points, columns, geometry=None, time_column=None) -> ColumnSpl
 
     geometry : names or 0-based indices (list, or one comma-separated string); default: every
         column except the time column
-    time_column : name or index of the time column (never geometry), or None
+    time_column : name or index of the time column (never geometry); None: the first column
+        named as in :data:`TIME_COLUMN_NAMES` that ``geometry`` does not list, if any; "": none
     """
     pts = np.asarray(points, dtype=np.float64)
     cols = [str(c) for c in columns]
@@ -74,8 +79,11 @@ def split_columns(points, columns, geometry=None, time_column=None) -> ColumnSpl
             raise InputError(f"column index {i} is out of range (0..{len(cols) - 1})")
         return i
 
-    t_idx = None if time_column in (None, "") else index(str(time_column))
     wanted = _names(geometry)
+    if time_column is None:
+        named = [c for c in cols if c.lower() in TIME_COLUMN_NAMES and c not in wanted]
+        time_column = named[0] if named else ""
+    t_idx = None if time_column == "" else index(str(time_column))
     if wanted:
         g = [index(t) for t in wanted]
         if len(set(g)) != len(g):

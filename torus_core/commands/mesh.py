@@ -162,6 +162,10 @@ def cmd_mesh(args):
     with OutputSet([out, args.report], inputs=[args.input]):  # all checked before the work
         points, columns = read_points(args.input, delimiter=args.delimiter, header=args.header)
         split = split_columns(points, columns, args.columns, args.time_column)
+        if split.time_column is not None and args.time_column is None and not args.quiet:
+            print(f"torus-mesh: column {split.time_column!r} is taken as the time column (data, "
+                  "not a coordinate); --time-column \"\" makes it a coordinate",
+                  file=sys.stderr)
         _check_columns(split.columns, args, out)
         mesh = attach_data(_run_pipeline(split.geometry, split.columns, args), split)
         describe(mesh, input_metadata(args.input))
@@ -332,7 +336,8 @@ def register(sub):
                         "others travel with the points as data (default: all but the time column)")
     p.add_argument("--time-column", metavar="NAME",
                    help="column of sample times along one trajectory (data, never geometry): "
-                        "enables 'torus-mesh frequencies' and dynamical phases")
+                        "enables 'torus-mesh frequencies' and dynamical phases (default: a "
+                        "column named t or time, if any; \"\" for none)")
     p.add_argument("--model", action="store_true",
                    help="fit the smooth model of the torus (with --time-column: frequencies and "
                         "dynamical phases too) and store it with the mesh (see 'sample')")
