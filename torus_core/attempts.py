@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 from .errors import DisconnectedGraphError, InputError, TorusMeshError
 
 __all__ = ["Attempt", "AttemptLog", "TIME_FACTOR", "MIN_ATTEMPTS", "K_CANDIDATES", "SUBSAMPLE_CANDIDATES",
-           "SECTOR_POSITION", "SECTOR_K",
-           "candidates", "run_attempts"]
+           "SECTOR_POSITION", "SECTOR_K", "SUBSAMPLE_POINTS_AROUND", "WHOLE_CLOUD_FRACTION",
+           "subsample_floor", "candidates", "run_attempts"]
 
 #: New attempts start only while the total stays within about this many first-attempt times.
 TIME_FACTOR = 3.0
@@ -29,6 +29,16 @@ K_CANDIDATES = (10, 14, 8, 12, 18, 6)
 SECTOR_POSITION, SECTOR_K = 2, 10
 #: Fast path: subsample sizes; a thin loop needs more subsample points to be resolved.
 SUBSAMPLE_CANDIDATES = (1500, 3000, 5000)
+#: Points around the thinner loop that the fast path's subsample should keep: the exact method
+#: needs about 9 (:data:`torus_core.homology.POINTS_AROUND_NEEDED`), plus a margin for the
+#: subsample's coarser, less even spacing. A thin torus whose estimate
+#: (:func:`torus_core.homology.thin_loop_estimate`) says the default subsample keeps fewer
+#: starts at the size that keeps this many.
+SUBSAMPLE_POINTS_AROUND = 12.0
+#: A subsample that would need more than this fraction of the cloud is no cheaper than the
+#: cloud itself: the exact path then runs on every point (CR3BP tori at 2 % amplitude and 10^4
+#: points, about 12 points around the thin loop: refused by every subsample, meshed exactly).
+WHOLE_CLOUD_FRACTION = 0.6
 
 
 @dataclass(frozen=True)
@@ -67,18 +77,46 @@ def _short(message, limit=160):
     return m if len(m) <= limit else m[:limit - 3] + "..."
 
 
-def candidates(k, fast) -> list[Attempt]:
+def subsample_floor(points_around, n_points):
+    """Smallest fast-path subsample that keeps :data:`SUBSAMPLE_POINTS_AROUND` points around
+    the thinner loop, given the whole cloud's estimate ``points_around`` (None: not a thin tube,
+    no floor). Returns None (the default sizes do), an int, or ``n_points`` when the subsample
+    would need more than :data:`WHOLE_CLOUD_FRACTION` of the cloud (then: the exact path)."""
+    if points_around is None or points_around <= 0:
+        return None
+    # points around a loop scale like sqrt(count) at a fixed shape
+    size = int(n_points * (SUBSAMPLE_POINTS_AROUND / points_around) ** 2)
+    if size <= SUBSAMPLE_CANDIDATES[0]:
+        return None
+    return n_points if size > WHOLE_CLOUD_FRACTION * n_points else size
+
+
+def candidates(k, fast, min_subsample=None, n_points=None) -> list[Attempt]:
     """Settings to try, best first. ``k`` None: the automatic list; else exactly that k (on the
-    fast path still with growing subsamples, which do not change the user's k)."""
+    fast path still with growing subsamples, which do not change the user's k).
+
+    ``min_subsample`` (fast path, from :func:`subsample_floor`): the smallest subsample worth
+    meshing; ``n_points`` or more: the exact path on the whole cloud (settings without a
+    subsample)."""
     ks = list(K_CANDIDATES) if k is None else [int(k)]
+    if fast and min_subsample is not None and n_points is not None and \
+            min_subsample >= n_points:
+        fast = False
     if not fast:
         out = [Attempt(kk) for kk in ks]
         if k is None:
             out.insert(SECTOR_POSITION, Attempt(SECTOR_K, graph="sectors"))
         return out
     # the subsample first (a thin loop needs more subsample points), then k
-    big, bigger = SUBSAMPLE_CANDIDATES[1], SUBSAMPLE_CANDIDATES[-1]
-    out = [Attempt(ks[0], SUBSAMPLE_CANDIDATES[0]), Attempt(ks[0], big)]
+    sizes = list(SUBSAMPLE_CANDIDATES)
+    if min_subsample is not None:
+        limit = n_points or max(sizes + [min_subsample])
+        sizes = [min_subsample] + [s for s in sizes if s > 1.3 * min_subsample]
+        sizes += [min(limit, 2 * sizes[0])] * (3 - len(sizes))
+    # a "subsample" of the whole cloud is the exact path (no subsample)
+    first, big, bigger = (s if n_points is None or s < n_points else None
+                          for s in (sizes[0], sizes[1], sizes[-1]))
+    out = [Attempt(ks[0], first), Attempt(ks[0], big)]
     out += [Attempt(kk, big) for kk in ks[1:2]] + [Attempt(ks[0], bigger)]
     out += [Attempt(kk, big) for kk in ks[2:3]] + [Attempt(kk, bigger) for kk in ks[1:]]
     seen, uniq = set(), []

@@ -14,7 +14,8 @@ point off the quadric of its neighbours, relative to the spacing, is large, *and
 not grow with the neighbourhood. On a smooth but curved or thin surface the residual is the
 quadric's cubic error, which grows like the neighbourhood's radius cubed (about 3x from 12 to
 24 neighbours, measured on clean tori, CR3BP tori and standard-map tori); on noise it stays
-flat or shrinks (0.8-1.0x). A clean cloud's fold points are its points, unchanged.
+flat or shrinks a little (0.8-1.0x; a residual that falls by half or more is a
+neighbourhood too small to see the surface, not noise). A clean cloud's fold points are its points, unchanged.
 """
 from __future__ import annotations
 
@@ -26,7 +27,7 @@ from scipy.spatial import cKDTree
 
 from ._chunks import for_row_chunks
 
-__all__ = ["NOISE_RESIDUAL", "NOISE_GROWTH", "FIT_NEIGHBOURS", "NoiseEstimate",
+__all__ = ["NOISE_RESIDUAL", "NOISE_GROWTH", "NOISE_GROWTH_MIN", "FIT_NEIGHBOURS", "NoiseEstimate",
            "estimate_noise", "denoised_points", "fold_positions"]
 
 #: A cloud is noisy when the median residual (per normal direction) of its points off the
@@ -37,6 +38,12 @@ NOISE_RESIDUAL = 0.02
 #: ... and the residual off the quadric of 24 neighbours is below this many times that of 12
 #: (noise: 0.8-1.0; curvature and sampling, clean clouds of the robustness grid: 1.34-117).
 NOISE_GROWTH = 1.15
+#: ... and above this many times (noise: the 12-point fit's prediction error makes the ratio
+#: about sqrt((1 + 6/24) / (1 + 6/12)) = 0.91, measured 0.8-0.98; a residual that falls
+#: 2-4x from 12 to 24 neighbours is a 12-point fit that cannot see the surface: a thin tube
+#: with about 12 points around, CR3BP tori at 2 % amplitude and 10^4 points, measured
+#: 0.23-0.55. Denoising such a cloud moved its points across the tube and lost the thin loop).
+NOISE_GROWTH_MIN = 0.7
 #: Neighbours of the quadric fits (the small and large neighbourhood of the noise test; the
 #: projection uses the large one, whose fit averages the noise out best).
 FIT_NEIGHBOURS = (12, 24)
@@ -128,7 +135,7 @@ def estimate_noise(points, seed=0) -> NoiseEstimate:
                                                        foot=False)[1], axis=1)))
          / np.sqrt(d - 2) / spacing for k in (small, large)]
     growth = r[1] / r[0] if r[0] > 0 else float("inf")
-    return NoiseEstimate(r[0], growth, bool(r[0] > NOISE_RESIDUAL and growth < NOISE_GROWTH))
+    return NoiseEstimate(r[0], growth, bool(r[0] > NOISE_RESIDUAL and NOISE_GROWTH_MIN < growth < NOISE_GROWTH))
 
 
 def denoised_points(points, rounds=DENOISE_ROUNDS, k=None) -> np.ndarray:

@@ -37,7 +37,7 @@ from .cycles import cycle_incidence, minimum_cycle_basis
 from .denoise import fold_positions
 from .errors import (InputError, NonManifoldError, NotATorusError, ParameterizationFoldError,
                      TorusMeshError)
-from .attempts import K_CANDIDATES, Attempt, candidates, run_attempts
+from .attempts import K_CANDIDATES, Attempt, candidates, run_attempts, subsample_floor
 from .graph import (auto_scale, check_points, knn_graph, merge_duplicates, merge_near_duplicates,
                     neighbour_table, scale_points, tangent_planes)
 from .homology import (POINTS_AROUND_NEEDED, check_surface_dimension, hole_likeness,
@@ -186,13 +186,27 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
     mode = cycles if cycles != "auto" else ("exact" if n <= EXACT_MAX_POINTS else "fast")
     if progress and scale_note.startswith("auto") and np.any(factors != 1.0):
         progress(f"scale {scale_note}", 0.0)  # what the automatic scaling chose, when it scaled
+    thin_memo = []
+
+    def thin_loop():
+        """The thin-loop estimate of the cloud (computed once, when first needed)."""
+        if not thin_memo:
+            thin_memo.append(thin_loop_estimate(x, seed=seed))
+        return thin_memo[0]
+
+    floor = None
+    if mode == "fast" and cycles == "auto":
+        # a thin torus: the estimate sizes the subsample so that it keeps the thin loop, or
+        # picks the exact path on every point when no subsample much smaller than the cloud does
+        floor = subsample_floor(getattr(thin_loop(), "points_around", None), n)
+    settings = candidates(k, mode == "fast", min_subsample=floor, n_points=n)
     tried = []
 
     def attempt(setting):
         if progress and tried:
             progress(f"retry with {setting.label()}", stage.fraction)
         tried.append(setting)
-        return _mesh_attempt(x, fold_x, setting, mode, triangulation, seed, stage)
+        return _mesh_attempt(x, fold_x, setting, triangulation, seed, stage)
 
     def under_sampled(e, margin=1.0):
         """UnderSampledError when the refused cloud is a tube with too few points around
@@ -200,7 +214,7 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
         if not isinstance(e, (NotATorusError, ParameterizationFoldError, NonManifoldError)) \
                 or "one-dimensional" in str(e):
             return None
-        thin = thin_loop_estimate(x, seed=seed)
+        thin = thin_loop()
         if thin is None or thin.points_around >= margin * POINTS_AROUND_NEEDED:
             return None
         log = getattr(e, "attempts", None)
@@ -208,7 +222,7 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
 
     try:
         # far below the need no other k helps: refuse after the first attempt
-        out, log = run_attempts(attempt, candidates(k, mode == "fast"), n,
+        out, log = run_attempts(attempt, settings, n,
                                 automatic_k=k is None,
                                 hopeless=lambda e: under_sampled(e, HOPELESS_FRACTION))
     except TorusMeshError as e:
@@ -219,7 +233,8 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
     diag = {"n_input": int(len(raw)), "n_vertices": int(n), "dimension": int(x.shape[1]),
             "merged_duplicates": int(len(raw) - n), "duplicate_radius": radius,
             "k": int(out.k), "scale": scale_note, "scale_factors": factors.tolist(),
-            "triangulation": triangulation, "cycles": mode, "attempts": log.as_list(),
+            "triangulation": triangulation, "cycles": "fast" if out.fast else "exact",
+            "attempts": log.as_list(),
             "noise": noise.as_dict()}
     diag.update(out.diagnostics)
     diag["stage_seconds"] = stage.times
@@ -237,15 +252,17 @@ class AttemptResult:
     loops: Loops
     graph_edges: np.ndarray
     diagnostics: dict
+    fast: bool = False
 
 
-def _mesh_attempt(x, fold_x, setting, mode, triangulation, seed, stage) -> AttemptResult:
-    """Steps 1-7 on the scaled, distinct points x (n, D) with the neighbourhood size (and
-    fast-path subsample size) of ``setting`` (:class:`torus_core.attempts.Attempt`); folds
-    judged on ``fold_x`` (n, D)."""
+def _mesh_attempt(x, fold_x, setting, triangulation, seed, stage) -> AttemptResult:
+    """Steps 1-7 on the scaled, distinct points x (n, D) with the neighbourhood size and graph
+    of ``setting`` (:class:`torus_core.attempts.Attempt`): the fast path when it has a
+    subsample size, else the exact path; folds judged on ``fold_x`` (n, D)."""
     k = setting.k
     diag = {}
-    if mode == "fast":
+    fast = bool(setting.subsample)
+    if fast:
         # the subsample's exact run needs nothing from the full graph: run it alongside
         sub = subsample(len(x), size=setting.subsample, seed=seed, points=x)
         pool = ThreadPoolExecutor(1)
@@ -255,19 +272,19 @@ def _mesh_attempt(x, fold_x, setting, mode, triangulation, seed, stage) -> Attem
     # 1. the neighbour graph and the co-closedness weights
     graph, edge_weights = _neighbour_graph(x, k, stage, diag, fold_x, setting.graph)
     # 2. - 7. cycles, one-forms, (u, v), mesh, sidedness, validation
-    if mode == "fast":
+    if fast:
         meshed, loops = _mesh_fast(graph, edge_weights, sub, coarse_run.result, triangulation,
                                    seed, stage, diag)
     else:
         meshed, loops = _mesh_exact(graph, edge_weights, triangulation, seed, stage, diag)
-    return AttemptResult(k, meshed, loops, graph.edges, diag)
+    return AttemptResult(k, meshed, loops, graph.edges, diag, fast)
 
 
 def _subsample_attempt(x, fold_x, k, triangulation, seed) -> AttemptResult:
     """The fast path's exact run on the subsample x (s, D): one attempt at exactly k (the
     caller's attempts vary k and the subsample), its stage times in its diagnostics."""
     stage = StageTimer()
-    out = _mesh_attempt(x, fold_x, Attempt(k), "exact", triangulation, seed, stage)
+    out = _mesh_attempt(x, fold_x, Attempt(k), triangulation, seed, stage)
     out.diagnostics["stage_seconds"] = stage.times
     return out
 
