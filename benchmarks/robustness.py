@@ -59,7 +59,7 @@ def _circle_path(cache, system, a):
     return Path(cache) / "circles" / f"{system}_a{a}.npz"
 
 
-def _cloud_path(cache, cell_name, seed):
+def cloud_path(cache, cell_name, seed):
     safe = re.sub(r"[^A-Za-z0-9.=-]+", "_", cell_name)
     return Path(cache) / "clouds" / f"{safe}_s{seed}.npz"
 
@@ -110,15 +110,15 @@ def work_cloud(cache, cell_name, seed):
     info = dict(cloud.info, generation_seconds=time.perf_counter() - t0,
                 points_around_thinner_loop=points_around_thinner_loop(cloud.points,
                                                                        cloud.angles))
-    _save_npz(_cloud_path(cache, cell_name, seed), points=cloud.points, angles=cloud.angles,
+    _save_npz(cloud_path(cache, cell_name, seed), points=cloud.points, angles=cloud.angles,
               columns=np.array(cloud.columns), info=np.array(json.dumps(info)))
     return info
 
 
-def _load_cloud(cache, cell_name, seed):
+def load_cloud(cache, cell_name, seed):
     import numpy as np
 
-    with np.load(_cloud_path(cache, cell_name, seed)) as z:
+    with np.load(cloud_path(cache, cell_name, seed)) as z:
         return z["points"], z["angles"], [str(c) for c in z["columns"]], json.loads(str(z["info"]))
 
 
@@ -159,7 +159,7 @@ def work_mesh(cache, cell_name, seed):
     import torus_core
     from torus_core.errors import TorusMeshError
 
-    points, angles, _, _ = _load_cloud(cache, cell_name, seed)
+    points, angles, _, _ = load_cloud(cache, cell_name, seed)
     t0 = time.perf_counter()
     try:
         mesh = torus_core.mesh_torus(points)
@@ -181,7 +181,7 @@ def work_peer(cache, cell_name, seed, time_limit):
 
     from torus_core import NonManifoldError, NonOrientableError, orient_faces
 
-    points, angles, _, _ = _load_cloud(cache, cell_name, seed)
+    points, angles, _, _ = load_cloud(cache, cell_name, seed)
     radius = float(np.sqrt(np.mean(np.sum((points - points.mean(0)) ** 2, axis=1))))
     t0 = time.perf_counter()
     tc = gudhi.TangentialComplex(intrinsic_dim=2, points=points)
@@ -460,9 +460,9 @@ def main(argv=None):
     todo = []
     for c in cells:
         for s in seeds:
-            path = _cloud_path(cache, c.name, s)
+            path = cloud_path(cache, c.name, s)
             if path.exists():
-                clouds[(c.name, s)] = _load_cloud(cache, c.name, s)[3]
+                clouds[(c.name, s)] = load_cloud(cache, c.name, s)[3]
             else:
                 todo.append(((c.name, s), ["cloud", cache, c.name, s], 1800))
     clouds.update(run_all(todo, args.jobs, "cloud"))
@@ -476,7 +476,7 @@ def main(argv=None):
 
 
 def _peer_path(cache, key, time_limit):
-    return Path(cache) / "peers" / (_cloud_path(cache, *key).stem + f"_t{time_limit:g}.json")
+    return Path(cache) / "peers" / (cloud_path(cache, *key).stem + f"_t{time_limit:g}.json")
 
 
 def render(args, cache, argv, elapsed, clouds, meshes, code, when):

@@ -17,7 +17,8 @@ from scipy.spatial import cKDTree
 
 from .errors import NotATorusError, UnderSampledError
 
-__all__ = ["GAP_RATIO", "SPHERE_RATIO", "POINTS_AROUND_NEEDED", "ThinLoop", "thin_loop_estimate",
+__all__ = ["GAP_RATIO", "SPHERE_RATIO", "POINTS_AROUND_NEEDED", "POINTS_AROUND_SUGGESTED",
+           "ThinLoop", "thin_loop_estimate",
            "under_sampled_error", "check_surface_dimension", "HOLE_LIKE", "LoopCandidates",
            "hole_likeness", "loop_candidates",
            "not_a_torus_after_tries"]
@@ -113,8 +114,23 @@ def thin_loop_estimate(points, probes=400, seed=0) -> ThinLoop | None:
     return None
 
 
+#: Points around the thinner loop a denser sample should aim for, in the refusal of a cloud
+#: at the limit (an estimate of about :data:`POINTS_AROUND_NEEDED` or more).
+POINTS_AROUND_SUGGESTED = 12
+
+
 def under_sampled_error(estimate: ThinLoop, n, detail=""):
     """The refusal of an under-sampled thin torus, in numbers."""
+    around = estimate.points_around
+    if around >= POINTS_AROUND_NEEDED - 0.5:
+        # at the limit: "about 9 around, needs about 9" would read as a contradiction
+        suggested = int(np.ceil(n * (POINTS_AROUND_SUGGESTED / around) ** 2))
+        return UnderSampledError(
+            f"the cloud is too sparse around its thinner loop: about {around:.1f} points around "
+            f"it (an estimate, on strand-sampled clouds up to ~15 % high), at the limit of the "
+            f"about {POINTS_AROUND_NEEDED} that meshing needs; sample the torus more densely: "
+            f"about {_round_count(suggested)} points ({POINTS_AROUND_SUGGESTED} around) at this "
+            f"shape (now {n}){detail}")
     return UnderSampledError(
         f"the cloud is too sparse around its thinner loop: about {estimate.points_around:.0f} "
         f"points around it; meshing needs about {POINTS_AROUND_NEEDED}: about "

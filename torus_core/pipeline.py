@@ -62,6 +62,10 @@ CYCLE_MODES = ("auto", "exact", "fast")
 #: A refused cloud with fewer than this fraction of the points around its thinner loop that
 #: meshing needs is refused at once (no other neighbourhood size can resolve it).
 HOPELESS_FRACTION = 0.7
+#: A cloud refused by every attempt is called under-sampled when the thin-loop estimate is
+#: below this many times the need: the estimate reads 5-17 % high on CR3BP tori (measured
+#: against the true angles: 9.4-9.8 on a trajectory cloud with 8.0 around).
+REFUSED_FRACTION = 1.1
 #: Largest k accepted: the cycle stage grows like k^2 (1,500 points: 2 s at k = 10, 17 s at 40).
 MAX_K = 40
 #: ``cycles="auto"`` uses the exact minimum cycle basis up to this many points.
@@ -226,7 +230,7 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
                                 automatic_k=k is None,
                                 hopeless=lambda e: under_sampled(e, HOPELESS_FRACTION))
     except TorusMeshError as e:
-        verdict = under_sampled(e)
+        verdict = under_sampled(e, REFUSED_FRACTION)
         if verdict is not None:
             raise verdict from None
         raise
