@@ -304,6 +304,50 @@ def test_under_sampled_thin_torus_is_refused_in_numbers(seed):
     assert "locally three-dimensional" not in msg
 
 
+def test_refusal_at_the_limit_reads_without_contradiction():
+    from torus_core.homology import ThinLoop, under_sampled_error
+
+    msg = str(under_sampled_error(ThinLoop(9.4, 0.3, 1834), 2000))
+    # not "about 9 around; needs about 9: about 1,800 points (now 2000)"
+    assert "about 9.4 points around" in msg and "at the limit" in msg
+    assert "about 3,300 points (12 around)" in msg  # 2000 x (12 / 9.4)^2 = 3,259
+    low = str(under_sampled_error(ThinLoop(5.0, 0.3, 6480), 2000))
+    assert "about 5 points around" in low and "about 6,500 points" in low
+
+
+def test_subsample_floor_keeps_the_thin_loop():
+    from torus_core.attempts import subsample_floor
+
+    assert subsample_floor(None, 10000) is None
+    assert subsample_floor(30.0, 10000) is None  # 1,111 keep 10 around: the default 1,500 does
+    assert subsample_floor(15.0, 10000) == 4444  # (10 / 15)^2 x 10,000
+    assert subsample_floor(12.2, 9660) == 9660  # 6,490 would be > 60 %: the whole cloud
+    sizes = [a.subsample for a in candidates(None, True, 4444, 10000)]
+    assert sizes[:2] == [4444, None]  # then the exact path on every point
+    whole = candidates(None, True, 9660, 9660)
+    assert whole[0] == Attempt(10) and whole[1] == Attempt(10, 3000)
+
+
+@pytest.mark.parametrize("seed", (0, 1))
+def test_thin_grid_torus_above_the_exact_limit(seed):
+    # 6,000 points on a sheared 500 x 12 grid of a flat torus in R^4 with aspect 0.024: 12
+    # points around the thin loop. The default 1,500-point subsample keeps about 6 (refused
+    # before); the thin-loop estimate now picks a sample that resolves it at the first attempt
+    rng = np.random.default_rng(seed)
+    i, j = np.meshgrid(np.arange(500), np.arange(12), indexing="ij")
+    i, j = i.ravel(), j.ravel()
+    ang = np.c_[2 * np.pi * (i + rng.uniform()) / 500,
+                2 * np.pi * (j + (i * 0.381966) % 1 + rng.uniform()) / 12]
+    rho = 12 / 500
+    p = np.c_[np.cos(ang[:, 0]), np.sin(ang[:, 0]), rho * np.cos(ang[:, 1]),
+              rho * np.sin(ang[:, 1])]
+    order = rng.permutation(len(p))
+    p, ang = p[order], ang[order]
+    mesh = mesh_torus(p)
+    assert_good_torus(mesh, p, ang)
+    assert len(mesh.diagnostics["attempts"]) == 1
+
+
 def test_thin_loop_estimate_is_none_for_well_sampled_and_volume_clouds():
     p, _, _ = standard_torus(1500, sampling="area", seed=0)
     assert thin_loop_estimate(p) is None

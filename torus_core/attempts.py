@@ -12,7 +12,8 @@ from dataclasses import dataclass, field
 
 from .errors import DisconnectedGraphError, InputError, TorusMeshError
 
-__all__ = ["Attempt", "AttemptLog", "TIME_FACTOR", "MIN_ATTEMPTS", "K_CANDIDATES", "SUBSAMPLE_CANDIDATES",
+__all__ = ["Attempt", "AttemptLog", "TIME_FACTOR", "MIN_ATTEMPTS", "SLOW_ATTEMPT_SECONDS",
+           "K_CANDIDATES", "SUBSAMPLE_CANDIDATES",
            "SECTOR_POSITION", "SECTOR_K", "SUBSAMPLE_POINTS_AROUND", "WHOLE_CLOUD_FRACTION",
            "subsample_floor", "candidates", "run_attempts"]
 
@@ -21,6 +22,9 @@ TIME_FACTOR = 3.0
 #: ... but at least this many are made: a refused attempt often stops early (at the loop test
 #: or the first triangulation), so its time underestimates that of one that meshes.
 MIN_ATTEMPTS = 4
+#: ... unless the first attempt took at least this long (seconds): then its time is
+#: representative and the time budget alone decides.
+SLOW_ATTEMPT_SECONDS = 2.0
 #: Neighbourhood sizes in order of expected success: the default, then larger neighbourhoods
 #: (noise, trajectory strands far apart, sparse rows), then smaller ones (thin loops), then more.
 K_CANDIDATES = (10, 14, 8, 12, 18, 6)
@@ -34,7 +38,7 @@ SUBSAMPLE_CANDIDATES = (1500, 3000, 5000)
 #: subsample's coarser, less even spacing. A thin torus whose estimate
 #: (:func:`torus_core.homology.thin_loop_estimate`) says the default subsample keeps fewer
 #: starts at the size that keeps this many.
-SUBSAMPLE_POINTS_AROUND = 12.0
+SUBSAMPLE_POINTS_AROUND = 10.0
 #: A subsample that would need more than this fraction of the cloud is no cheaper than the
 #: cloud itself: the exact path then runs on every point (CR3BP tori at 2 % amplitude and 10^4
 #: points, about 12 points around the thin loop: refused by every subsample, meshed exactly).
@@ -101,7 +105,11 @@ def candidates(k, fast, min_subsample=None, n_points=None) -> list[Attempt]:
     ks = list(K_CANDIDATES) if k is None else [int(k)]
     if fast and min_subsample is not None and n_points is not None and \
             min_subsample >= n_points:
-        fast = False
+        # the exact path on every point first (strand- and grid-sampled clouds resolve the thin
+        # loop there), then the default subsamples: a well-spaced subsample is more even than
+        # a random cloud, whose kNN graph can have holes as long as the thin loop
+        exact = candidates(k, False)
+        return exact[:1] + candidates(k, True)[1:3] + exact[1:]
     if not fast:
         out = [Attempt(kk) for kk in ks]
         if k is None:
@@ -113,8 +121,8 @@ def candidates(k, fast, min_subsample=None, n_points=None) -> list[Attempt]:
         limit = n_points or max(sizes + [min_subsample])
         sizes = [min_subsample] + [s for s in sizes if s > 1.3 * min_subsample]
         sizes += [min(limit, 2 * sizes[0])] * (3 - len(sizes))
-    # a "subsample" of the whole cloud is the exact path (no subsample)
-    first, big, bigger = (s if n_points is None or s < n_points else None
+    # a "subsample" of most of the cloud is the exact path on all of it (no subsample)
+    first, big, bigger = (s if n_points is None or s <= WHOLE_CLOUD_FRACTION * n_points else None
                           for s in (sizes[0], sizes[1], sizes[-1]))
     out = [Attempt(ks[0], first), Attempt(ks[0], big)]
     out += [Attempt(kk, big) for kk in ks[1:2]] + [Attempt(ks[0], bigger)]
@@ -170,7 +178,8 @@ def run_attempts(attempt_fn, settings, n_points, time_factor=TIME_FACTOR, automa
                 todo = todo[:i + 1] + larger
             elapsed = time.perf_counter() - start
             mean = elapsed / len(log.entries)
-            if i + 1 < len(todo) and len(log.entries) >= MIN_ATTEMPTS and \
+            enough = len(log.entries) >= MIN_ATTEMPTS or first_seconds >= SLOW_ATTEMPT_SECONDS
+            if i + 1 < len(todo) and enough and \
                     elapsed + mean > time_factor * 1.1 * first_seconds:
                 break
             i += 1
