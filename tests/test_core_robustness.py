@@ -315,6 +315,14 @@ def test_refusal_at_the_limit_reads_without_contradiction():
     assert "about 5 points around" in low and "about 6,500 points" in low
 
 
+def test_barely_sampled_clouds_try_smaller_neighbourhoods_next():
+    from torus_core.attempts import thin_loop_first
+
+    rest = candidates(None, fast=False)[1:]  # after k = 10 was refused
+    assert [s.k for s in rest] == [14, 10, 8, 12, 18, 6]
+    assert [s.k for s in thin_loop_first(rest)] == [8, 14, 10, 12, 18, 6]
+
+
 def test_subsample_floor_keeps_the_thin_loop():
     from torus_core.attempts import subsample_floor
 

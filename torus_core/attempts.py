@@ -15,7 +15,7 @@ from .errors import DisconnectedGraphError, InputError, TorusMeshError
 __all__ = ["Attempt", "AttemptLog", "TIME_FACTOR", "MIN_ATTEMPTS", "SLOW_ATTEMPT_SECONDS",
            "K_CANDIDATES", "SUBSAMPLE_CANDIDATES",
            "SECTOR_POSITION", "SECTOR_K", "SUBSAMPLE_POINTS_AROUND", "WHOLE_CLOUD_FRACTION",
-           "subsample_floor", "candidates", "run_attempts"]
+           "subsample_floor", "candidates", "thin_loop_first", "run_attempts"]
 
 #: New attempts start only while the total stays within about this many first-attempt times.
 TIME_FACTOR = 3.0
@@ -135,14 +135,24 @@ def candidates(k, fast, min_subsample=None, n_points=None) -> list[Attempt]:
     return uniq
 
 
+def thin_loop_first(settings, default_k=K_CANDIDATES[0]):
+    """The remaining ``settings`` with the smaller neighbourhoods (``8 <= k < default_k``) first:
+    for a torus whose thin loop is barely sampled, a smaller graph does not reach across the
+    tube (measured: CR3BP tori at 8-9 points around that meshed did so at k = 8, after k = 10,
+    14 and the sector graph). Stable otherwise."""
+    return sorted(settings, key=lambda s: not 8 <= s.k < default_k)
+
+
 def run_attempts(attempt_fn, settings, n_points, time_factor=TIME_FACTOR, automatic_k=True,
-                 hopeless=None):
+                 hopeless=None, reorder=None):
     """Call ``attempt_fn(setting)`` for the settings in order until one returns.
 
     Retried: every TorusMeshError but InputError (a bad option stays bad). A disconnected graph
     moves on to the candidates with a larger k, first the smallest k that connects it (when
     ``automatic_k``: the user did not fix k). ``hopeless`` : optional callable(error) -> an
-    exception to raise instead of trying further (e.g. a cloud too sparse for any k), or None. Returns (result, AttemptLog). Raises the
+    exception to raise instead of trying further (e.g. a cloud too sparse for any k), or None.
+    ``reorder`` : optional callable(error, remaining settings) -> remaining settings, called
+    after the first refusal (e.g. :func:`thin_loop_first`). Returns (result, AttemptLog). Raises the
     first attempt's error type with a message that lists what was tried.
     """
     log = AttemptLog()
@@ -167,6 +177,8 @@ def run_attempts(attempt_fn, settings, n_points, time_factor=TIME_FACTOR, automa
             if verdict is not None:
                 verdict.attempts = log
                 raise verdict from None
+            if reorder is not None and len(log.entries) == 1 and automatic_k:
+                todo = todo[:i + 1] + list(reorder(e, todo[i + 1:]))
             if isinstance(e, DisconnectedGraphError):
                 # only a larger k can connect it; the smallest that does comes first
                 larger = [s for s in todo[i + 1:] if s.k > setting.k]

@@ -37,7 +37,8 @@ from .cycles import cycle_incidence, minimum_cycle_basis
 from .denoise import fold_positions
 from .errors import (InputError, NonManifoldError, NotATorusError, ParameterizationFoldError,
                      TorusMeshError)
-from .attempts import K_CANDIDATES, Attempt, candidates, run_attempts, subsample_floor
+from .attempts import (K_CANDIDATES, Attempt, candidates, run_attempts, subsample_floor,
+                       thin_loop_first)
 from .graph import (auto_scale, check_points, knn_graph, merge_duplicates, merge_near_duplicates,
                     neighbour_table, scale_points, tangent_planes)
 from .homology import (POINTS_AROUND_NEEDED, check_surface_dimension, hole_likeness,
@@ -66,6 +67,9 @@ HOPELESS_FRACTION = 0.7
 #: below this many times the need: the estimate reads 5-17 % high on CR3BP tori (measured
 #: against the true angles: 9.4-9.8 on a trajectory cloud with 8.0 around).
 REFUSED_FRACTION = 1.1
+#: A refused cloud with fewer than this many times the needed points around its thinner loop
+#: tries the smaller neighbourhoods next (:func:`torus_core.attempts.thin_loop_first`).
+REORDER_FRACTION = 1.2
 #: Largest k accepted: the cycle stage grows like k^2 (1,500 points: 2 s at k = 10, 17 s at 40).
 MAX_K = 40
 #: ``cycles="auto"`` uses the exact minimum cycle basis up to this many points.
@@ -224,11 +228,17 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
         log = getattr(e, "attempts", None)
         return under_sampled_error(thin, n, f" (tried {log.labels()})" if log else "")
 
+    def barely_sampled():
+        thin = thin_loop()
+        return thin is not None and thin.points_around < REORDER_FRACTION * POINTS_AROUND_NEEDED
+
     try:
         # far below the need no other k helps: refuse after the first attempt
         out, log = run_attempts(attempt, settings, n,
                                 automatic_k=k is None,
-                                hopeless=lambda e: under_sampled(e, HOPELESS_FRACTION))
+                                hopeless=lambda e: under_sampled(e, HOPELESS_FRACTION),
+                                reorder=lambda e, rest: thin_loop_first(rest)
+                                if barely_sampled() else rest)
     except TorusMeshError as e:
         verdict = under_sampled(e, REFUSED_FRACTION)
         if verdict is not None:
