@@ -95,12 +95,14 @@ def main(argv=None):
     ap.add_argument("--old", required=True, help="source tree of the old code (has torus_core/)")
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--cache", default=str(ROOT / ".robustness-cache"))
+    ap.add_argument("--only", default="", help="only clouds whose name contains this text")
     args = ap.parse_args(argv)
     sys.path.insert(0, str(ROOT))
     cache = Path(args.cache)
     clouds = synthetic_clouds(cache / "timing")
     clouds += [(name, cloud_path(cache, name, 0)) for name in GRID_CLOUDS
                if cloud_path(cache, name, 0).exists()]
+    clouds = [(name, path) for name, path in clouds if args.only in name]
     old, new = start(Path(args.old).resolve()), start(ROOT)
     times = {name: ([], []) for name, _ in clouds}
     last = {}
@@ -111,7 +113,8 @@ def main(argv=None):
                 times[name][i].append(r["seconds"] if r["ok"] else float("nan"))
                 if i:
                     last[name] = r
-            print(f"  rep {rep + 1}: {name}", file=sys.stderr, flush=True)
+            print(f"  rep {rep + 1}: {name}: old {times[name][0][-1]:.2f} s, new "
+                  f"{times[name][1][-1]:.2f} s", file=sys.stderr, flush=True)
     for w in (old, new):
         w.stdin.close()
         w.wait()
