@@ -332,6 +332,8 @@ def test_subsample_floor_keeps_the_thin_loop():
     assert subsample_floor(12.2, 9660) == 9660  # 6,490 would be > 60 %: the whole cloud
     sizes = [a.subsample for a in candidates(None, True, 4444, 10000)]
     assert sizes[:2] == [4444, None]  # then the exact path on every point
+    # no floor: the default subsamples, also when the user asks for the fast path on few points
+    assert [a.subsample for a in candidates(None, True, None, 800)][:4] == [1500, 3000, 3000, 5000]
     whole = candidates(None, True, 9660, 9660)
     assert whole[0] == Attempt(10) and whole[1] == Attempt(10, 3000)
 

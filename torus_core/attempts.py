@@ -122,7 +122,8 @@ def candidates(k, fast, min_subsample=None, n_points=None) -> list[Attempt]:
         sizes = [min_subsample] + [s for s in sizes if s > 1.3 * min_subsample]
         sizes += [min(limit, 2 * sizes[0])] * (3 - len(sizes))
     # a "subsample" of most of the cloud is the exact path on all of it (no subsample)
-    first, big, bigger = (s if n_points is None or s <= WHOLE_CLOUD_FRACTION * n_points else None
+    whole = min_subsample is not None and n_points is not None
+    first, big, bigger = (None if whole and s > WHOLE_CLOUD_FRACTION * n_points else s
                           for s in (sizes[0], sizes[1], sizes[-1]))
     out = [Attempt(ks[0], first), Attempt(ks[0], big)]
     out += [Attempt(kk, big) for kk in ks[1:2]] + [Attempt(ks[0], bigger)]
