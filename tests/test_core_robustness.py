@@ -323,6 +323,27 @@ def test_barely_sampled_clouds_try_smaller_neighbourhoods_next():
     assert [s.k for s in thin_loop_first(rest)] == [8, 14, 10, 12, 18, 6]
 
 
+def test_under_sampled_clouds_are_refused_after_fewer_attempts():
+    import time
+
+    from torus_core.attempts import MIN_ATTEMPTS, MIN_ATTEMPTS_THIN, run_attempts
+
+    def refuse(setting, calls):
+        calls.append(setting)
+        time.sleep(0.05)  # equal times: the 3x budget alone would stop after 3
+        raise NotATorusError("no loops")
+
+    counts = []
+    for plan in (None, lambda e, rest: (rest, MIN_ATTEMPTS_THIN)):
+        calls = []
+        with pytest.raises(NotATorusError) as e:
+            run_attempts(lambda s: refuse(s, calls), candidates(None, fast=False), 1000,
+                         replan=plan)
+        assert f"tried {len(calls)} settings" in str(e.value)
+        counts.append(len(calls))
+    assert counts[0] >= MIN_ATTEMPTS and MIN_ATTEMPTS_THIN <= counts[1] <= 3
+
+
 def test_subsample_floor_keeps_the_thin_loop():
     from torus_core.attempts import subsample_floor
 

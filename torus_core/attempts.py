@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 from .errors import DisconnectedGraphError, InputError, TorusMeshError
 
-__all__ = ["Attempt", "AttemptLog", "TIME_FACTOR", "MIN_ATTEMPTS", "SLOW_ATTEMPT_SECONDS",
+__all__ = ["Attempt", "AttemptLog", "TIME_FACTOR", "MIN_ATTEMPTS", "MIN_ATTEMPTS_THIN",
            "K_CANDIDATES", "SUBSAMPLE_CANDIDATES",
            "SECTOR_POSITION", "SECTOR_K", "SUBSAMPLE_POINTS_AROUND", "WHOLE_CLOUD_FRACTION",
            "subsample_floor", "candidates", "thin_loop_first", "run_attempts"]
@@ -22,9 +22,10 @@ TIME_FACTOR = 3.0
 #: ... but at least this many are made: a refused attempt often stops early (at the loop test
 #: or the first triangulation), so its time underestimates that of one that meshes.
 MIN_ATTEMPTS = 4
-#: ... unless the first attempt took at least this long (seconds): then its time is
-#: representative and the time budget alone decides.
-SLOW_ATTEMPT_SECONDS = 2.0
+#: ... but only this many for a cloud whose thin loop the estimate finds under-sampled (the
+#: default and k = 8, see :func:`thin_loop_first`): those are refused on the time budget, which
+#: does not depend on the load of the machine as a wall-clock threshold would.
+MIN_ATTEMPTS_THIN = 2
 #: Neighbourhood sizes in order of expected success: the default, then larger neighbourhoods
 #: (noise, trajectory strands far apart, sparse rows), then smaller ones (thin loops), then more.
 K_CANDIDATES = (10, 14, 8, 12, 18, 6)
@@ -145,21 +146,23 @@ def thin_loop_first(settings, default_k=K_CANDIDATES[0]):
 
 
 def run_attempts(attempt_fn, settings, n_points, time_factor=TIME_FACTOR, automatic_k=True,
-                 hopeless=None, reorder=None):
+                 hopeless=None, replan=None):
     """Call ``attempt_fn(setting)`` for the settings in order until one returns.
 
     Retried: every TorusMeshError but InputError (a bad option stays bad). A disconnected graph
     moves on to the candidates with a larger k, first the smallest k that connects it (when
     ``automatic_k``: the user did not fix k). ``hopeless`` : optional callable(error) -> an
     exception to raise instead of trying further (e.g. a cloud too sparse for any k), or None.
-    ``reorder`` : optional callable(error, remaining settings) -> remaining settings, called
-    after the first refusal (e.g. :func:`thin_loop_first`). Returns (result, AttemptLog). Raises the
+    ``replan`` : optional callable(error, remaining settings) -> (remaining settings, minimum
+    number of attempts), called after the first refusal (e.g. :func:`thin_loop_first` and
+    :data:`MIN_ATTEMPTS_THIN` for an under-sampled thin loop). Returns (result, AttemptLog). Raises the
     first attempt's error type with a message that lists what was tried.
     """
     log = AttemptLog()
     start = time.perf_counter()
     first_error = None
     first_seconds = None
+    min_attempts = MIN_ATTEMPTS
     todo = [s for s in settings if s.k < n_points]
     i = 0
     while i < len(todo):
@@ -178,8 +181,9 @@ def run_attempts(attempt_fn, settings, n_points, time_factor=TIME_FACTOR, automa
             if verdict is not None:
                 verdict.attempts = log
                 raise verdict from None
-            if reorder is not None and len(log.entries) == 1 and automatic_k:
-                todo = todo[:i + 1] + list(reorder(e, todo[i + 1:]))
+            if replan is not None and len(log.entries) == 1 and automatic_k:
+                rest, min_attempts = replan(e, todo[i + 1:])
+                todo = todo[:i + 1] + list(rest)
             if isinstance(e, DisconnectedGraphError):
                 # only a larger k can connect it; the smallest that does comes first
                 larger = [s for s in todo[i + 1:] if s.k > setting.k]
@@ -191,8 +195,7 @@ def run_attempts(attempt_fn, settings, n_points, time_factor=TIME_FACTOR, automa
                 todo = todo[:i + 1] + larger
             elapsed = time.perf_counter() - start
             mean = elapsed / len(log.entries)
-            enough = len(log.entries) >= MIN_ATTEMPTS or first_seconds >= SLOW_ATTEMPT_SECONDS
-            if i + 1 < len(todo) and enough and \
+            if i + 1 < len(todo) and len(log.entries) >= min_attempts and \
                     elapsed + mean > time_factor * 1.1 * first_seconds:
                 break
             i += 1

@@ -37,8 +37,8 @@ from .cycles import cycle_incidence, minimum_cycle_basis
 from .denoise import fold_positions
 from .errors import (InputError, NonManifoldError, NotATorusError, ParameterizationFoldError,
                      TorusMeshError)
-from .attempts import (K_CANDIDATES, Attempt, candidates, run_attempts, subsample_floor,
-                       thin_loop_first)
+from .attempts import (K_CANDIDATES, MIN_ATTEMPTS, MIN_ATTEMPTS_THIN, Attempt, candidates,
+                       run_attempts, subsample_floor, thin_loop_first)
 from .graph import (auto_scale, check_points, knn_graph, merge_duplicates, merge_near_duplicates,
                     neighbour_table, scale_points, tangent_planes)
 from .homology import (POINTS_AROUND_NEEDED, check_surface_dimension, hole_likeness,
@@ -228,17 +228,20 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
         log = getattr(e, "attempts", None)
         return under_sampled_error(thin, n, f" (tried {log.labels()})" if log else "")
 
-    def barely_sampled():
+    def replan(error, rest):
+        """After the first refusal: a barely sampled thin loop tries k = 8 next; an
+        under-sampled one needs fewer attempts before the time budget may stop them."""
         thin = thin_loop()
-        return thin is not None and thin.points_around < REORDER_FRACTION * POINTS_AROUND_NEEDED
+        around = np.inf if thin is None else thin.points_around / POINTS_AROUND_NEEDED
+        return (thin_loop_first(rest) if around < REORDER_FRACTION else rest,
+                MIN_ATTEMPTS_THIN if around < 1.0 else MIN_ATTEMPTS)
 
     try:
         # far below the need no other k helps: refuse after the first attempt
         out, log = run_attempts(attempt, settings, n,
                                 automatic_k=k is None,
                                 hopeless=lambda e: under_sampled(e, HOPELESS_FRACTION),
-                                reorder=lambda e, rest: thin_loop_first(rest)
-                                if barely_sampled() else rest)
+                                replan=replan)
     except TorusMeshError as e:
         verdict = under_sampled(e, REFUSED_FRACTION)
         if verdict is not None:
