@@ -116,13 +116,14 @@ def loop_region(sub_faces, sub_loop, nearest, rings=2):
     return np.flatnonzero(inside[nearest])
 
 
-def graph_loop(points, edges, lengths, waypoints, region=None):
+def graph_loop(points, edges, lengths, waypoints, region=None, edge_id=None):
     """A closed walk in the graph through ``waypoints`` (consecutive ones joined by shortest
     paths), with back-and-forth detours removed so every vertex appears once.
 
     The search runs on the subgraph induced by ``region`` (e.g. :func:`loop_region`), so its
-    cost does not grow with n; if the region does not connect the waypoints, the whole graph is
-    searched.
+    cost does not grow with n when ``edge_id`` (n, m) int64, the graph's neighbour table of edge
+    ids (:func:`torus_core.graph.neighbour_table`), says which edges touch the region; if the
+    region does not connect the waypoints, the whole graph is searched.
 
     Returns (L,) int64 vertex indices.
     """
@@ -132,7 +133,8 @@ def graph_loop(points, edges, lengths, waypoints, region=None):
     # a shortest path between neighbouring waypoints is short: cap the search radius
     limit = 3 * hop + 2 * float(lengths.max())
     keep = np.arange(n) if region is None else np.union1d(region, w)
-    walk = _walk(n, edges, lengths, w, keep, limit)
+    near = None if edge_id is None or region is None else np.unique(edge_id[keep])
+    walk = _walk(n, edges, lengths, w, keep, limit, near)
     if walk is None:
         walk = _walk(n, edges, lengths, w, np.arange(n), np.inf)
     out, pos = [], {}
@@ -147,15 +149,18 @@ def graph_loop(points, edges, lengths, waypoints, region=None):
     return np.array(out, dtype=np.int64)
 
 
-def _walk(n, edges, lengths, w, keep, limit):
+def _walk(n, edges, lengths, w, keep, limit, near=None):
     """Concatenated shortest paths between consecutive waypoints within the vertex set
-    ``keep`` (global indices), or None if some pair is not connected there."""
+    ``keep`` (global indices), or None if some pair is not connected there. ``near``: ids of
+    the edges touching ``keep`` (may hold -1 padding), else all edges are looked at."""
     local = np.full(n, -1, np.int64)
     local[keep] = np.arange(len(keep))
-    inside = (local[edges[:, 0]] >= 0) & (local[edges[:, 1]] >= 0)
-    le = local[edges[inside]]
+    cand = np.arange(len(edges)) if near is None else near[near >= 0]
+    ce = local[edges[cand]]
+    inside = (ce[:, 0] >= 0) & (ce[:, 1] >= 0)
+    le = ce[inside]
     m = len(keep)
-    g = sp.csr_matrix((lengths[inside], (le[:, 0], le[:, 1])), shape=(m, m))
+    g = sp.csr_matrix((lengths[cand[inside]], (le[:, 0], le[:, 1])), shape=(m, m))
     g = g + g.T
     lw = local[w]
     sources, row = np.unique(lw, return_inverse=True)

@@ -110,14 +110,15 @@ def _quadric_fit(points, own_points, nbr, foot=True):
     return foot, residual
 
 
-def estimate_noise(points, seed=0) -> NoiseEstimate:
+def estimate_noise(points, seed=0, tree=None) -> NoiseEstimate:
     """Is the cloud ``points`` (N, D) float64 (in the fold test's metric) measurably noisy?
-    See the module docstring and :data:`NOISE_RESIDUAL`, :data:`NOISE_GROWTH`."""
+    See the module docstring and :data:`NOISE_RESIDUAL`, :data:`NOISE_GROWTH`. ``tree``: an
+    optional cKDTree of ``points``."""
     n, d = points.shape
     small, large = FIT_NEIGHBOURS
     if n <= large + 1 or d < 3:
         return NoiseEstimate(0.0, float("nan"), False)
-    tree = cKDTree(points)
+    tree = cKDTree(points) if tree is None else tree
     rows = np.arange(n) if n <= NOISE_SAMPLE else \
         np.sort(np.random.default_rng(seed).choice(n, NOISE_SAMPLE, replace=False))
     dist, nb = tree.query(points[rows], large + 1)
@@ -154,12 +155,13 @@ def denoised_points(points, rounds=DENOISE_ROUNDS, k=None) -> np.ndarray:
     return fitted
 
 
-def fold_positions(points, seed=0):
+def fold_positions(points, seed=0, tree=None):
     """The positions folds are judged on, and the noise verdict: ``points`` (N, D) float64
     (already in the fold test's metric) when the cloud is not measurably noisy, else their
     :func:`denoised_points`. The pipeline and :func:`torus_core.validation.validate` both use
-    this, so that ``torus-mesh check`` judges a mesh as ``mesh`` did.
+    this, so that ``torus-mesh check`` judges a mesh as ``mesh`` did. ``tree``: an optional
+    cKDTree of ``points`` (the pipeline shares one).
 
     Returns ((N, D) float64, NoiseEstimate)."""
-    noise = estimate_noise(points, seed=seed)
+    noise = estimate_noise(points, seed=seed, tree=tree)
     return (denoised_points(points) if noise.noisy else points), noise

@@ -128,29 +128,52 @@ def merge_duplicates(points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return points[kept], kept.astype(np.int64), rank[inverse.reshape(-1)].astype(np.int64)
 
 
-def nn_spacing(points, sample=20000, seed=0) -> float:
-    """Median distance to the nearest other point (over at most ``sample`` random points)."""
+def nn_spacing(points, sample=20000, seed=0, tree=None) -> float:
+    """Median distance to the nearest other point (over at most ``sample`` random points).
+    ``tree``: a cKDTree of ``points`` when the caller has one."""
     n = len(points)
     probe = points if n <= sample else points[np.random.default_rng(seed).choice(n, sample, False)]
-    d, _ = cKDTree(points).query(probe, k=2, workers=min(2, os.cpu_count() or 1))
+    tree = cKDTree(points) if tree is None else tree
+    d, _ = tree.query(probe, k=2, workers=min(2, os.cpu_count() or 1))
     return float(np.median(d[:, 1]))
 
 
-def merge_near_duplicates(points, tolerance=DUPLICATE_TOLERANCE) -> tuple[np.ndarray, np.ndarray, float]:
+def _pairs_within(tree, points, radius):
+    """(P, 2) int64 pairs i < j of rows at most ``radius`` apart (cKDTree.query_pairs).
+
+    query_pairs walks the whole tree (7 s at 10^6 points); a point of such a pair has its
+    nearest other point within the radius, so one bounded nearest-neighbour query (both
+    cores, pruned at the radius) finds the few candidates, and only they are searched."""
+    bound = np.nextafter(radius, np.inf)  # the query's bound is strict, the radius is not
+    d, _ = tree.query(points, k=2, distance_upper_bound=bound,
+                      workers=min(2, os.cpu_count() or 1))
+    close = np.flatnonzero(d[:, 1] <= radius)
+    if not len(close):
+        return np.zeros((0, 2), np.int64)
+    found = tree.query_ball_point(points[close], radius)
+    i = np.repeat(close, [len(f) for f in found])
+    j = np.concatenate([np.asarray(f, np.int64) for f in found])
+    keep = i < j
+    return np.stack([i[keep], j[keep]], axis=1).astype(np.int64)
+
+
+def merge_near_duplicates(points, tolerance=DUPLICATE_TOLERANCE,
+                          tree=None) -> tuple[np.ndarray, np.ndarray, float]:
     """Merge rows closer than ``tolerance`` x the median nearest-neighbour spacing.
 
     Parameters
     ----------
     points : (N, D) float64, distinct rows, in the coordinates distances are taken in
+    tree : optional cKDTree of ``points`` (built here when omitted)
 
     Returns (kept (M,) int64 sorted rows that stay, inverse (N,) int64 index into ``kept`` of
     every row, radius float: the absolute merge distance used). Each cluster of rows within the
     radius of each other (transitively) keeps its first row.
     """
     n = len(points)
-    radius = tolerance * nn_spacing(points)
-    pairs = cKDTree(points).query_pairs(radius, output_type="ndarray") if radius > 0 else \
-        np.zeros((0, 2), np.int64)
+    tree = cKDTree(points) if tree is None else tree
+    radius = tolerance * nn_spacing(points, tree=tree)
+    pairs = _pairs_within(tree, points, radius) if radius > 0 else np.zeros((0, 2), np.int64)
     if not len(pairs):
         return np.arange(n, dtype=np.int64), np.arange(n, dtype=np.int64), float(radius)
     g = sp.csr_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
@@ -410,7 +433,7 @@ def _sector_edges(tree, points, k):
     return np.stack([src, g.indices.astype(np.int64)], axis=1)
 
 
-def knn_graph(points, k, kind="knn") -> tuple[np.ndarray, np.ndarray]:
+def knn_graph(points, k, kind="knn", tree=None) -> tuple[np.ndarray, np.ndarray]:
     """Symmetric k-nearest-neighbour graph (an edge where either point is among the other's k).
 
     Parameters
@@ -420,6 +443,7 @@ def knn_graph(points, k, kind="knn") -> tuple[np.ndarray, np.ndarray]:
     kind : "knn" (the paper's graph) or "sectors" (k // 2 nearest plus the nearest in each of
         :data:`SECTORS` directions of the tangent plane: a cloud sampled along strands whose
         spacing across is several times the spacing along still gets edges across them)
+    tree : optional cKDTree of ``points`` (built here when omitted; 1 s at 10^6 points in R^6)
 
     Returns
     -------
@@ -433,7 +457,7 @@ def knn_graph(points, k, kind="knn") -> tuple[np.ndarray, np.ndarray]:
     if not 3 <= k < n:
         raise InputError(f"k = {k} neighbours is not usable for {n} points; use 3 <= k < N "
                          "(typical: 8 to 14)")
-    tree = cKDTree(points)
+    tree = cKDTree(points) if tree is None else tree
     edges = _knn_edges(tree, points, k) if kind == "knn" else _sector_edges(tree, points, k)
     ncomp, labels = graph_components(n, edges)
     if ncomp > 1:

@@ -227,18 +227,18 @@ def local_affine_smoothing(uv, nbr, offsets2d, sweeps=3):
     offset_row = np.empty(nbr.shape)
     for_row_chunks(lambda rows: offset_row.__setitem__(rows, _offset_rows(offsets2d[rows],
                                                                           nbr[rows] >= 0)), n)
+    # a sweep is uv_i + sum_j P_ij wrap(uv_j - uv_i). Vertices move by far less than half a
+    # period, so each edge's wrap is the same whole shift in every sweep: the sweep is linear,
+    # one sparse product (n x n, no padding) plus a constant
+    row, slot = np.nonzero(nbr >= 0)
+    col, p = nbr[row, slot], offset_row[row, slot]
+    weights = sp.csr_matrix((p, (row, col)), shape=(n, n))
+    shift = -np.round(uv[col] - uv[row])
+    const = np.column_stack([np.bincount(row, p * shift[:, c], minlength=n) for c in range(2)])
+    keep = (1.0 - np.bincount(row, p, minlength=n))[:, None]  # 0 up to rounding
     start = uv.copy()
     for _ in range(sweeps):
-        new = np.empty_like(uv)
-
-        def sweep(rows, uv=uv, new=new):
-            t = nbr[rows]
-            du = wrap(uv[np.where(t >= 0, t, 0)] - uv[rows][:, None, :])
-            # padding has offset_row 0
-            new[rows] = uv[rows] + np.einsum("nk,nkj->nj", offset_row[rows], du)
-
-        for_row_chunks(sweep, n)
-        uv = new
+        uv = weights @ uv + keep * uv + const
     moved = wrap(uv - start)
     return np.mod(uv, 1.0), float(np.abs(moved).max())
 

@@ -31,6 +31,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .coarse import extend_parameterization, graph_loop, loop_region, subsample
 from .cycles import cycle_incidence, minimum_cycle_basis
@@ -168,17 +169,23 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
     else:
         x, factors = scale_points(unique, scale)
         scale_note = scale if isinstance(scale, str) else "weights"
-    near, _, radius = merge_near_duplicates(x)
+    # one search tree of x serves the duplicate merge, the noise test and the kNN graph (each
+    # build is ~1 s at 10^6 points) as long as those look at these very points
+    tree = cKDTree(x)
+    near, _, radius = merge_near_duplicates(x, tree=tree)
     if len(near) < len(x):
         unique, kept, x = unique[near], kept[near], x[near]
         check_points(unique, cols)
+        tree = cKDTree(x)
     fold_x = unique * choice.factors
     # a noisy cloud's spikes are not folds: every step (graph, tangent planes, harmonic map,
     # flips, fold test) then works on locally denoised positions; the vertices stay the input
-    denoised, noise = fold_positions(fold_x, seed=seed)
+    denoised, noise = fold_positions(fold_x, seed=seed,
+                                     tree=tree if np.array_equal(fold_x, x) else None)
     if noise.noisy:
         x = x + (denoised - fold_x) * (factors / choice.factors)
         fold_x = denoised
+        tree = None
     n = len(x)
     if k is not None and not 3 <= k < n:
         raise InputError(f"k = {k} neighbours is not usable for {n} points; use 3 <= k < N "
@@ -192,7 +199,7 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
         if progress and tried:
             progress(f"retry with {setting.label()}", stage.fraction)
         tried.append(setting)
-        return _mesh_attempt(x, fold_x, setting, mode, triangulation, seed, stage)
+        return _mesh_attempt(x, fold_x, setting, mode, triangulation, seed, stage, tree)
 
     def under_sampled(e, margin=1.0):
         """UnderSampledError when the refused cloud is a tube with too few points around
@@ -239,10 +246,11 @@ class AttemptResult:
     diagnostics: dict
 
 
-def _mesh_attempt(x, fold_x, setting, mode, triangulation, seed, stage) -> AttemptResult:
+def _mesh_attempt(x, fold_x, setting, mode, triangulation, seed, stage,
+                  tree=None) -> AttemptResult:
     """Steps 1-7 on the scaled, distinct points x (n, D) with the neighbourhood size (and
     fast-path subsample size) of ``setting`` (:class:`torus_core.attempts.Attempt`); folds
-    judged on ``fold_x`` (n, D)."""
+    judged on ``fold_x`` (n, D); ``tree`` an optional cKDTree of x."""
     k = setting.k
     diag = {}
     if mode == "fast":
@@ -253,7 +261,7 @@ def _mesh_attempt(x, fold_x, setting, mode, triangulation, seed, stage) -> Attem
                                  seed)
         pool.shutdown(wait=False)
     # 1. the neighbour graph and the co-closedness weights
-    graph, edge_weights = _neighbour_graph(x, k, stage, diag, fold_x, setting.graph)
+    graph, edge_weights = _neighbour_graph(x, k, stage, diag, fold_x, setting.graph, tree)
     # 2. - 7. cycles, one-forms, (u, v), mesh, sidedness, validation
     if mode == "fast":
         meshed, loops = _mesh_fast(graph, edge_weights, sub, coarse_run.result, triangulation,
@@ -291,11 +299,11 @@ def _check_options(k, triangulation, cycles, seed):
         raise InputError(f"cycles must be one of {', '.join(CYCLE_MODES)}, not {cycles!r}")
 
 
-def _neighbour_graph(x, k, stage, diag, fold_x=None, kind="knn"):
-    """Step 1: kNN graph, spanning tree, tangent planes and symmetric mean value weights.
-    Returns (CloudGraph, edge weights (E,) float64)."""
+def _neighbour_graph(x, k, stage, diag, fold_x=None, kind="knn", search_tree=None):
+    """Step 1: kNN graph, spanning tree, tangent planes and symmetric mean value weights
+    (``search_tree`` an optional cKDTree of x). Returns (CloudGraph, edge weights (E,) float64)."""
     with stage("graph"):
-        edges, lengths = knn_graph(x, k, kind)
+        edges, lengths = knn_graph(x, k, kind, tree=search_tree)
         nbr, eid, sgn = neighbour_table(len(x), edges)
         tree = spanning_tree(len(x), edges)
     with stage("tangent_planes"):
@@ -318,7 +326,7 @@ def _mesh_fast(graph, edge_weights, sub, coarse_result, triangulation, seed, sta
         uv0, nearest = extend_parameterization(x, sub, coarse.meshed.faces, coarse.meshed.uv)
         omega0 = wrapped_differences(uv0, edges)
         loop_vertices = [graph_loop(x, edges, graph.lengths, sub[c],
-                                    loop_region(coarse.meshed.faces, c, nearest))
+                                    loop_region(coarse.meshed.faces, c, nearest), graph.edge_id)
                          for c in (coarse.loops.toroidal, coarse.loops.poloidal)]
     diag.update(subsample_size=int(len(sub)),
                 subsample_stage_seconds=coarse.diagnostics["stage_seconds"])

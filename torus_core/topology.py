@@ -80,7 +80,7 @@ def mesh_edges(faces) -> MeshEdges:
     lo, hi = np.minimum(src, dst), np.maximum(src, dst)
     n = max(int(f.max()) + 1 if f.size else 0, 1)
     key = lo * n + hi
-    order = np.argsort(key, kind="stable")
+    order = _stable_argsort(key, n * n)
     sk = key[order]
     new = np.r_[True, sk[1:] != sk[:-1]] if len(sk) else np.zeros(0, bool)
     start = np.flatnonzero(new)
@@ -93,6 +93,16 @@ def mesh_edges(faces) -> MeshEdges:
     h1, h2 = order[first], order[first + 1]  # stable sort: h1 < h2
     return MeshEdges(edges=edges, edge_of_halfedge=e_of_h, counts=counts, h1=h1, h2=h2,
                      same_direction=src[h1] == src[h2])
+
+
+def _stable_argsort(key, bound):
+    """``np.argsort(key, kind="stable")`` for (k,) int64 keys in [0, bound). When the key and the
+    position fit in 63 bits together, one unstable sort of ``key * k + position`` gives the same
+    order 2-3x faster (at 10^6 points a mesh has 6e6 half-edges)."""
+    k = len(key)
+    if k < 2 or (bound - 1) > (np.iinfo(np.int64).max - k) // k:
+        return np.argsort(key, kind="stable")
+    return np.argsort(key * k + np.arange(k, dtype=np.int64)) % k
 
 
 def half_edge_vertices(faces, h):
