@@ -108,3 +108,75 @@ def test_mending_after_swapping_two_points_gives_an_embedded_torus():
     assert report.is_torus and report.n_faces == 2 * len(q)
     flipped, _ = planar_delaunay_flips(q2, BASIS, mended)
     assert _face_set(flipped) == _face_set(periodic_delaunay(q2, BASIS))
+
+
+# -- building blocks made faster for 10^6 points (issue 15) -----------------------------------
+
+def test_multigrid_cg_matches_a_direct_solve_on_a_knn_laplacian():
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import spsolve
+    from torus_core.multigrid import COARSE_SIZE, multigrid_solve
+    from torus_core.one_forms import graph_laplacian
+
+    rng = np.random.default_rng(3)
+    t = rng.random((12000, 2)) * 2 * np.pi  # a flat torus in R^4: a surface-like graph
+    p = np.c_[np.cos(t), np.sin(t)]
+    edges, lengths = knn_graph(p, 10)
+    lap = graph_laplacian(len(p), edges, 1.0 / lengths)
+    a = lap[1:, 1:].tocsc()
+    b = rng.normal(size=(len(p) - 1, 2))
+    want = np.column_stack([spsolve(a, b[:, c]) for c in range(2)])
+    got = multigrid_solve(a, b)
+    assert got.converged and 3 <= got.iterations < 60  # a V-cycle, not plain CG (~300)
+    assert len(p) > 3 * COARSE_SIZE  # at least two levels were used
+    assert np.abs(got.values - want).max() < 1e-8 * np.abs(want).max()
+    # a singular system (two separate pieces, one not pinned) is reported, not returned
+    two = sp.block_diag([a, lap]).tocsr()
+    assert not multigrid_solve(two, np.r_[b, rng.normal(size=(len(p), 2))], maxiter=40).converged
+
+
+def test_laplacians_without_pardiso_use_multigrid_from_its_threshold(monkeypatch):
+    from torus_core import one_forms
+    from torus_core.one_forms import graph_laplacian, solve_laplacian
+
+    rng = np.random.default_rng(4)
+    t = rng.random((6000, 2)) * 2 * np.pi
+    p = np.c_[np.cos(t), np.sin(t)]
+    edges, lengths = knn_graph(p, 8)
+    lap = graph_laplacian(len(p), edges, 1.0 / lengths)
+    rhs = rng.normal(size=(len(p), 2))
+    rhs -= rhs.mean(axis=0)
+    monkeypatch.setattr(one_forms, "pardiso_solver", lambda: None)
+    direct = solve_laplacian(lap, rhs)
+    monkeypatch.setattr(one_forms, "MULTIGRID_MIN_UNKNOWNS", 5000)
+    cg = solve_laplacian(lap, rhs)
+    assert (direct.solver, cg.solver) == ("superlu", "multigrid-cg")
+    assert np.all(cg.values[0] == 0)
+    assert np.abs(cg.values - direct.values).max() < 1e-8 * np.abs(direct.values).max()
+
+
+def test_near_duplicate_pairs_are_exactly_the_pairs_within_the_radius():
+    from torus_core.graph import _pairs_within
+
+    rng = np.random.default_rng(5)
+    p = rng.random((3000, 4))
+    dup = rng.choice(3000, 300)
+    p = np.r_[p, p[dup] + 1e-9 * rng.normal(size=(300, 4)), p[dup[:7]] + 3e-9]
+    tree = cKDTree(p)
+    for r in (1e-9, 4e-9, 1e-7, 0.02):
+        want = tree.query_pairs(r, output_type="ndarray")
+        got = _pairs_within(tree, p, r)
+        assert len(got) == len(want) and len(want) > 0
+        assert set(map(tuple, got.tolist())) == set(map(tuple, want.tolist()))
+
+
+def test_half_edge_sort_is_numpys_stable_argsort():
+    from torus_core.topology import _stable_argsort
+
+    rng = np.random.default_rng(6)
+    for n, k in ((7, 50), (2000, 60000)):
+        key = rng.integers(0, n, k) * n + rng.integers(0, n, k)
+        key[: k // 3] = key[k // 3: 2 * (k // 3)]  # many ties
+        assert np.array_equal(_stable_argsort(key, n * n), np.argsort(key, kind="stable"))
+    big = np.array([3, 1, 3, 2], dtype=np.int64) * 2 ** 61  # no room for the position: fallback
+    assert np.array_equal(_stable_argsort(big, 2 ** 63 - 1), [1, 3, 0, 2])

@@ -41,10 +41,12 @@ from scipy.sparse.linalg import splu
 
 from ._chunks import for_row_chunks
 from .errors import NotATorusError, TorusMeshError
+from .multigrid import multigrid_solve
 from .parameterization import wrapped_differences
 from .topology import mesh_edges
 
 __all__ = ["mean_value_weights", "spanning_tree", "graph_laplacian", "PARDISO_MIN_UNKNOWNS",
+           "MULTIGRID_MIN_UNKNOWNS",
            "LaplacianSolution", "solve_laplacian", "spd_lu", "pardiso_solver",
            "closed_form_with_periods", "symmetric_edge_weights", "coclosed_representative",
            "harmonic_one_forms", "cotangent_weights", "harmonic_on_mesh"]
@@ -125,6 +127,10 @@ def graph_laplacian(n, edges, weights):
 
 #: PARDISO is used (when installed) from this many unknowns on; below, SuperLU is as fast.
 PARDISO_MIN_UNKNOWNS = 20000
+#: Without PARDISO, multigrid-preconditioned conjugate gradients (:mod:`torus_core.multigrid`)
+#: solve from this many unknowns on: SuperLU's fill grows faster than n (10^5: 1.4 s against
+#: 1.0 s; 10^6: ~50 s against ~15-25 s, the mesh Laplacian).
+MULTIGRID_MIN_UNKNOWNS = 100_000
 
 
 @dataclass(frozen=True)
@@ -132,8 +138,8 @@ class LaplacianSolution:
     """Result of :func:`solve_laplacian`.
 
     values : (n, k) float64 solution with ``values[0] == 0``
-    solver : "pardiso" or "superlu" (or "superlu with a ridge ..." for a disconnected graph),
-        the solver that produced ``values``
+    solver : "pardiso", "multigrid-cg" or "superlu" (or "superlu with a ridge ..." for a
+        disconnected graph), the solver that produced ``values``
     pardiso_error : why PARDISO was tried and failed (then ``solver`` is "superlu"), else None
     """
 
@@ -154,9 +160,11 @@ def solve_laplacian(lap, rhs) -> LaplacianSolution:
 
     rhs : (n, k) float64 with columns summing to 0 (they do for divergences).
     Uses PARDISO (``pypardiso``, both cores) from :data:`PARDISO_MIN_UNKNOWNS` unknowns on when
-    :func:`pardiso_solver` finds it, else SuperLU; for 10^5 points PARDISO is several times
-    faster and scales to 10^6 (see benchmarks/). When PARDISO reports an error (e.g. a tiny
-    pivot) or returns non-finite values, SuperLU solves instead and the result says why.
+    :func:`pardiso_solver` finds it; else, from :data:`MULTIGRID_MIN_UNKNOWNS` on, conjugate
+    gradients with a multigrid preconditioner to a relative residual of 1e-10 (the solution
+    agrees with a direct solve to ~1e-11); else SuperLU. When PARDISO reports an error (e.g. a
+    tiny pivot) or returns non-finite values, or CG does not converge (a disconnected graph),
+    the next solver runs instead and the result says why PARDISO failed.
 
     Returns :class:`LaplacianSolution` (``.values`` (n, k) float64).
     """
@@ -178,6 +186,11 @@ def solve_laplacian(lap, rhs) -> LaplacianSolution:
             if np.isfinite(f).all():
                 return LaplacianSolution(f, "pardiso")
             error = "non-finite solution"
+    if n >= MULTIGRID_MIN_UNKNOWNS:
+        cg = multigrid_solve(a, rhs[1:])
+        if cg.converged and np.isfinite(cg.values).all():
+            f[1:] = cg.values
+            return LaplacianSolution(f, "multigrid-cg", error)
     name = "superlu"
     try:
         f[1:] = spd_lu(a).solve(rhs[1:])

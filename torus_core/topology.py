@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._chunks import for_row_chunks
 from .errors import InputError
 
 __all__ = ["check_faces", "MeshEdges", "mesh_edges", "half_edge_vertices", "Adjacency",
@@ -174,13 +175,18 @@ def fold_test(points, a, b, c, d):
     (dihedral angle below 90 degrees) the surface is folded over itself. ``points`` (N, D)
     float64; a, b, c, d (k,) int vertex indices.
     """
-    e = points[b] - points[a]
-    e /= np.maximum(np.sqrt(np.einsum("ij,ij->i", e, e)), 1e-300)[:, None]
-    pc = points[c] - points[a]
-    pd = points[d] - points[a]
-    pc -= np.einsum("ij,ij->i", pc, e)[:, None] * e
-    pd -= np.einsum("ij,ij->i", pd, e)[:, None] * e
-    return np.einsum("ij,ij->i", pc, pd) > 0
+    out = np.empty(len(a), bool)
+
+    def rows(r):
+        # (pc - (pc.e) e / |e|^2) . (pd - (pd.e) e / |e|^2) > 0, times |e|^2: only dot products
+        # (no normalised copies), in row chunks that stay in cache
+        pa = points[a[r]]
+        e, pc, pd = points[b[r]] - pa, points[c[r]] - pa, points[d[r]] - pa
+        dot = lambda u, v: np.einsum("ij,ij->i", u, v)  # noqa: E731
+        out[r] = dot(pc, pd) * dot(e, e) - dot(pc, e) * dot(pd, e) > 0
+
+    for_row_chunks(rows, len(a), rows=1 << 16)
+    return out
 
 
 def fold_metric(points, fold_scale="auto"):

@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import Delaunay, QhullError
 
+from ._chunks import for_row_chunks
 from .errors import ParameterizationFoldError
 from .parameterization import wrap
 from .topology import Adjacency, fold_metric, folded_edges, mesh_edges
@@ -274,13 +275,20 @@ def ambient_delaunay_flips(points, faces, max_rounds=12, adjacency=None, fold_po
     fold_points = fold_metric(points) if fold_points is None else fold_points
 
     def violation(a, b, c, d):
-        # angle(c) + angle(d) > pi  <=>  sin(angle(c) + angle(d)) < 0
-        cos_c, sin_c, nc = _cos_sin(points, c, a, b)
-        cos_d, sin_d, nd = _cos_sin(points, d, a, b)
-        s = (sin_c * cos_d + cos_c * sin_d) / np.maximum(nc * nd, 1e-300)
-        bad = s < -1e-9
+        bad = np.empty(len(a), bool)
         prio = np.full(len(a), -np.inf)
-        prio[bad] = (np.arctan2(sin_c[bad], cos_c[bad]) + np.arctan2(sin_d[bad], cos_d[bad]))
+
+        def rows(r):  # row chunks: in cache, and on both cores
+            # angle(c) + angle(d) > pi  <=>  sin(angle(c) + angle(d)) < 0
+            cos_c, sin_c, nc = _cos_sin(points, c[r], a[r], b[r])
+            cos_d, sin_d, nd = _cos_sin(points, d[r], a[r], b[r])
+            s = (sin_c * cos_d + cos_c * sin_d) / np.maximum(nc * nd, 1e-300)
+            hit = s < -1e-9
+            bad[r] = hit
+            p = prio[r]  # a view: written in place
+            p[hit] = np.arctan2(sin_c[hit], cos_c[hit]) + np.arctan2(sin_d[hit], cos_d[hit])
+
+        for_row_chunks(rows, len(a), rows=1 << 16)
         return bad, prio
 
     def acceptable(new1, new2):
