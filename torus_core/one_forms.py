@@ -377,16 +377,23 @@ def cotangent_weights(points, faces):
     f = np.asarray(faces, dtype=np.int64)
     mesh = mesh_edges(f)
     edges = mesh.edges
-    w = np.zeros(len(edges))
     e_of_h = mesh.edge_of_halfedge.reshape(-1, 3)
-    for c in range(3):  # the angle at corner c is opposite the half-edge (c+1 -> c+2)
-        o, a, b = f[:, c], f[:, (c + 1) % 3], f[:, (c + 2) % 3]
-        u = points[a] - points[o]
-        v = points[b] - points[o]
-        dot = np.einsum("ij,ij->i", u, v)
-        cross = np.sqrt(np.maximum(np.einsum("ij,ij->i", u, u) * np.einsum("ij,ij->i", v, v) - dot ** 2,
-                                   1e-300))
-        w += np.bincount(e_of_h[:, (c + 1) % 3], 0.5 * dot / cross, minlength=len(edges))
+    half_cot = np.empty(f.shape)
+
+    def rows(r):  # row chunks of faces: in cache, and on both cores
+        for c in range(3):  # the angle at corner c is opposite the half-edge (c+1 -> c+2)
+            o, a, b = f[r, c], f[r, (c + 1) % 3], f[r, (c + 2) % 3]
+            u = points[a] - points[o]
+            v = points[b] - points[o]
+            dot = np.einsum("ij,ij->i", u, v)
+            cross = np.sqrt(np.maximum(np.einsum("ij,ij->i", u, u) * np.einsum("ij,ij->i", v, v)
+                                       - dot ** 2, 1e-300))
+            half_cot[r, c] = 0.5 * dot / cross
+
+    for_row_chunks(rows, len(f), rows=1 << 16)
+    # corner c's weight goes to half-edge c + 1 (an edge of a closed mesh sums two: exact in any
+    # order)
+    w = np.bincount(e_of_h[:, [1, 2, 0]].reshape(-1), half_cot.reshape(-1), minlength=len(edges))
     scale = np.median(np.abs(w))
     return edges, np.maximum(w, 1e-3 * scale)
 

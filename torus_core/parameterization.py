@@ -230,9 +230,10 @@ def local_affine_smoothing(uv, nbr, offsets2d, sweeps=3):
     # a sweep is uv_i + sum_j P_ij wrap(uv_j - uv_i). Vertices move by far less than half a
     # period, so each edge's wrap is the same whole shift in every sweep: the sweep is linear,
     # one sparse product (n x n, no padding) plus a constant
-    row, slot = np.nonzero(nbr >= 0)
-    col, p = nbr[row, slot], offset_row[row, slot]
-    weights = sp.csr_matrix((p, (row, col)), shape=(n, n))
+    valid = nbr >= 0
+    row = np.repeat(np.arange(n), valid.sum(axis=1))
+    col, p = nbr[valid], offset_row[valid]  # row by row, neighbours in increasing order: CSR
+    weights = sp.csr_matrix((p, col, np.r_[0, np.cumsum(valid.sum(axis=1))]), shape=(n, n))
     shift = -np.round(uv[col] - uv[row])
     const = np.column_stack([np.bincount(row, p * shift[:, c], minlength=n) for c in range(2)])
     keep = (1.0 - np.bincount(row, p, minlength=n))[:, None]  # 0 up to rounding
