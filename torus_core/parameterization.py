@@ -18,7 +18,7 @@ from ._tree import path_to_root_reduce
 from .errors import ParameterizationFoldError
 from .topology import mesh_edges
 
-__all__ = ["wrap", "wrapped_differences", "integrate_one_forms", "parameter_metric",
+__all__ = ["wrap", "wrapped_differences", "integrate_one_forms", "METRIC_EDGES", "parameter_metric",
            "reduced_lattice", "lattice_frame", "relocate_folded", "local_affine_smoothing"]
 
 

@@ -22,7 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .one_forms import harmonic_on_mesh
-from .parameterization import lattice_frame, parameter_metric, relocate_folded, wrapped_differences
+from .parameterization import (METRIC_EDGES, lattice_frame, parameter_metric, relocate_folded,
+                               wrapped_differences)
 from .topology import Adjacency, fold_metric, folded_across
 from .triangulation import (ambient_delaunay_flips, embedded_orientation, patch_delaunay,
                             periodic_delaunay, planar_delaunay_flips, retriangulate_around)
@@ -108,8 +109,15 @@ def triangulate(graph: CloudGraph, uv, method="periodic", seed=0, previous=None,
     Returns a :class:`FlatTorusMesh`.
     """
     n = len(graph.points)
-    du = wrapped_differences(uv, graph.edges)  # the one-form of uv on the graph edges
-    metric = parameter_metric(du, graph.lengths)
+    if method == "periodic":
+        # the metric fit reads every step-th edge only (METRIC_EDGES): wrap just those
+        step = max(1, -(-len(graph.edges) // METRIC_EDGES))
+        du = None
+        metric = parameter_metric(wrapped_differences(uv, graph.edges[::step]),
+                                  graph.lengths[::step])
+    else:
+        du = wrapped_differences(uv, graph.edges)  # the one-form of uv on the graph edges
+        metric = parameter_metric(du, graph.lengths)
     q, lattice, _ = lattice_frame(uv, metric)
     faces = None if previous is None else previous.faces
     adj = None if previous is None else previous.adjacency

@@ -145,7 +145,10 @@ def validate(vertices, faces, *, fold_scale="auto") -> ValidationReport:
     degenerate = int(np.sum((f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])))
     sorted_f = np.sort(f, axis=1)
     duplicate = 0
-    if len(f):
+    if len(f) and n ** 3 < np.iinfo(np.int64).max:  # one integer key per face: one sort
+        key = np.sort((sorted_f[:, 0] * n + sorted_f[:, 1]) * n + sorted_f[:, 2])
+        duplicate = int(np.sum(key[1:] == key[:-1]))
+    elif len(f):
         o = np.lexsort(sorted_f.T[::-1])
         sf = sorted_f[o]
         duplicate = int(np.sum(np.all(sf[1:] == sf[:-1], axis=1)))
