@@ -180,3 +180,15 @@ def test_half_edge_sort_is_numpys_stable_argsort():
         assert np.array_equal(_stable_argsort(key, n * n), np.argsort(key, kind="stable"))
     big = np.array([3, 1, 3, 2], dtype=np.int64) * 2 ** 61  # no room for the position: fallback
     assert np.array_equal(_stable_argsort(big, 2 ** 63 - 1), [1, 3, 0, 2])
+
+
+def test_periodic_delaunay_in_strips_is_the_same_triangulation():
+    for seed in (7, 8):
+        rng = np.random.default_rng(seed)
+        q = rng.random((4000, 2))
+        whole = periodic_delaunay(q, BASIS, windows=1)
+        assert len(whole) == 2 * len(q)
+        for windows in (2, 3):
+            strips = periodic_delaunay(q, BASIS, windows=windows)
+            assert len(strips) == len(whole) and _face_set(strips) == _face_set(whole)
+            assert embedded_orientation(q, BASIS, strips) == 1  # counter-clockwise

@@ -5,7 +5,8 @@ Two triangulations of the same (u, v) points:
 * ``periodic_delaunay`` (default, Tewari et al.): the Delaunay triangulation of the flat torus.
   Points are copied by lattice translations only into a margin around the fundamental domain,
   triangulated with scipy (Qhull), and each periodic triangle is kept in exactly one translate
-  (the one whose lowest-index vertex is the original copy).
+  (the one whose lowest-index vertex is the original copy). Large clouds are triangulated in
+  two strips on two threads (Qhull releases the GIL), each with its own margin.
 * ``patch_delaunay`` (the paper's): breadth-first patches of the neighbour graph grown from
   random seeds, each a disk, parameterized in its own chart by integrating the one-forms from
   the seed, Delaunay-triangulated, and merged; a triangle is kept from a patch only when all its
@@ -26,6 +27,9 @@ edges of changed faces are looked at again.
 """
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 from scipy.spatial import Delaunay, QhullError
 
@@ -34,7 +38,7 @@ from .errors import ParameterizationFoldError
 from .parameterization import wrap
 from .topology import Adjacency, fold_metric, folded_edges, mesh_edges
 
-__all__ = ["periodic_delaunay", "patch_delaunay", "ambient_delaunay_flips", "planar_delaunay_flips",
+__all__ = ["PARALLEL_DELAUNAY_POINTS", "periodic_delaunay", "patch_delaunay", "ambient_delaunay_flips", "planar_delaunay_flips",
            "embedded_orientation", "retriangulate_around", "signed_areas", "flat_torus_areas"]
 
 
@@ -76,7 +80,12 @@ def _delaunay(y):
     return order[tri.simplices]
 
 
-def periodic_delaunay(q, basis, margin=None):
+#: From this many points on, :func:`periodic_delaunay` triangulates two halves of the domain
+#: in two threads (Qhull releases the GIL): Qhull is the single largest step at 10^6 points.
+PARALLEL_DELAUNAY_POINTS = 200_000
+
+
+def periodic_delaunay(q, basis, margin=None, windows=None):
     """Delaunay triangulation of points on the flat torus.
 
     Parameters
@@ -84,6 +93,12 @@ def periodic_delaunay(q, basis, margin=None):
     q : (n, 2) float64 lattice coordinates in [0, 1)^2
     basis : (2, 2) float64 lattice vectors (rows) of the metric plane, reduced
     margin : lattice-coordinate margin copied around the domain (default from the density)
+    windows : the domain is cut into this many strips along the first lattice coordinate, each
+        triangulated (with its margin) on its own thread; default 2 from
+        :data:`PARALLEL_DELAUNAY_POINTS` points on (on a multi-core machine), else 1. A strip
+        keeps the triangles whose lowest-index vertex (original copy) lies in it, and every kept
+        triangle's circumdisk must lie inside the strip's copied region, so the union is the
+        same Delaunay triangulation as one Qhull run on the whole domain.
 
     Returns (F, 3) int64 faces (F = 2n for a valid torus triangulation), counter-clockwise in
     the metric plane.
@@ -93,43 +108,69 @@ def periodic_delaunay(q, basis, margin=None):
     h = np.sqrt(area / n)  # typical spacing
     heights = area / np.linalg.norm(basis, axis=1)[::-1]  # width of the domain across each side
     m = np.full(2, 8 * h) / heights if margin is None else np.full(2, float(margin))
-    shifts = np.array([(i, j) for i in (-1, 0, 1) for j in (-1, 0, 1)])
+    if windows is None:
+        windows = 2 if n >= PARALLEL_DELAUNAY_POINTS and (os.cpu_count() or 1) > 1 else 1
+    cuts = np.linspace(0.0, 1.0, int(windows) + 1)
+    inverse = np.linalg.inv(basis)
     for _ in range(4):
         mm = np.minimum(m, 1.0)
-        copies_q, copies_id, copies_shift = [], [], []
-        for s in shifts:
-            qs = q + s
-            keep = np.all((qs >= -mm) & (qs < 1 + mm), axis=1)
-            copies_q.append(qs[keep])
-            copies_id.append(np.flatnonzero(keep))
-            copies_shift.append(np.repeat((s == 0).all(), keep.sum()))
-        cq = np.concatenate(copies_q)
-        cid = np.concatenate(copies_id)
-        corig = np.concatenate(copies_shift)
-        y = cq @ basis
-        simp = _delaunay(y)
-        ids = cid[simp]
-        # keep a triangle in the translate where its lowest-index vertex is the original copy
-        lowest = np.argmin(ids, axis=1)
-        pick = corig[simp[np.arange(len(simp)), lowest]]
-        simp, ids = simp[pick], ids[pick]
-        if np.any(ids[:, 0] == ids[:, 1]) | np.any(ids[:, 1] == ids[:, 2]) | np.any(ids[:, 0] == ids[:, 2]):
+        strips = [(cuts[i], cuts[i + 1]) for i in range(len(cuts) - 1)]
+        if len(strips) > 1:
+            with ThreadPoolExecutor(len(strips)) as pool:
+                parts = list(pool.map(lambda w: _strip_delaunay(q, basis, inverse, heights, mm,
+                                                                *w), strips))
+        else:
+            parts = [_strip_delaunay(q, basis, inverse, heights, mm, *strips[0])]
+        faces = np.concatenate([p[0] for p in parts])
+        if any(p[2] for p in parts):  # a triangle on two copies of one point
             m = m * 2
             continue
-        # every kept triangle's circumdisk must lie inside the copied region (then no copy
-        # left out could fall inside it); only triangles near the region's rim can fail
-        centre, radius = _circumcircles(y, simp)
-        cc = centre @ np.linalg.inv(basis)  # lattice coordinates of the centres
-        reach = radius[:, None] / heights[None, :]
-        over = np.maximum(np.maximum(-mm - (cc - reach), (cc + reach) - (1 + mm)), 0.0)
-        over = np.nan_to_num(over, nan=1.0, posinf=1.0)  # degenerate (collinear) triangles
+        over = np.max([p[1] for p in parts], axis=0)
         if not over.any() or np.all(mm >= 1.0):
             break
-        m = np.maximum(m, mm + 2 * over.max(axis=0) + 4 * h / heights)
+        m = np.maximum(m, mm + 2 * over + 4 * h / heights)
+    return faces
+
+
+def _strip_delaunay(q, basis, inverse, heights, mm, lo, hi):
+    """One strip lo <= q[:, 0] < hi of :func:`periodic_delaunay` with the margins ``mm`` (2,).
+
+    Returns (faces (f, 3) int64 counter-clockwise, (2,) float64 how far, per lattice direction,
+    the kept triangles' circumdisks reach out of the copied region (0: all inside), whether a
+    kept triangle joins two copies of one point (the margin is too small))."""
+    box_lo, box_hi = np.array([lo - mm[0], -mm[1]]), np.array([hi + mm[0], 1 + mm[1]])
+    copies_q, copies_id, copies_orig = [], [], []
+    for i in (-1, 0, 1):
+        for j in (-1, 0, 1):
+            qs = q + (i, j)
+            keep = np.flatnonzero(np.all((qs >= box_lo) & (qs < box_hi), axis=1))
+            copies_q.append(qs[keep])
+            copies_id.append(keep)
+            # the original copy of a point of this strip owns the triangles it is lowest in
+            copies_orig.append(np.full(len(keep), i == 0 and j == 0) & (q[keep, 0] >= lo)
+                               & (q[keep, 0] < hi))
+    cid = np.concatenate(copies_id)
+    corig = np.concatenate(copies_orig)
+    y = np.concatenate(copies_q) @ basis
+    simp = _delaunay(y)
+    ids = cid[simp]
+    # keep a triangle in the translate where its lowest-index vertex is the original copy
+    lowest = np.argmin(ids, axis=1)
+    pick = corig[simp[np.arange(len(simp)), lowest]]
+    simp, ids = simp[pick], ids[pick]
     faces = ids.astype(np.int64)
     flip = signed_areas(y, simp) < 0
     faces[flip] = faces[flip][:, ::-1]
-    return faces
+    if np.any(ids[:, 0] == ids[:, 1]) | np.any(ids[:, 1] == ids[:, 2]) | np.any(ids[:, 0] == ids[:, 2]):
+        return faces, np.zeros(2), True
+    # every kept triangle's circumdisk must lie inside the copied region (then no copy
+    # left out could fall inside it); only triangles near the region's rim can fail
+    centre, radius = _circumcircles(y, simp)
+    cc = centre @ inverse  # lattice coordinates of the centres
+    reach = radius[:, None] / heights[None, :]
+    over = np.maximum(np.maximum(box_lo - (cc - reach), (cc + reach) - box_hi), 0.0)
+    over = np.nan_to_num(over, nan=1.0, posinf=1.0)  # degenerate (collinear) triangles
+    return faces, over.max(axis=0) if len(over) else np.zeros(2), False
 
 
 def _bfs_patch(nbr, seed, size):
