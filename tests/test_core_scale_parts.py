@@ -192,3 +192,33 @@ def test_periodic_delaunay_in_strips_is_the_same_triangulation():
             strips = periodic_delaunay(q, BASIS, windows=windows)
             assert len(strips) == len(whole) and _face_set(strips) == _face_set(whole)
             assert embedded_orientation(q, BASIS, strips) == 1  # counter-clockwise
+
+
+def test_flip_and_fold_passes_after_mending_only_need_the_mended_faces():
+    from torus_core.refinement import folded_pairs, FlatTorusMesh
+    from torus_core.topology import Adjacency
+    from torus_core.triangulation import ambient_delaunay_flips
+
+    rng, q, faces = _jittered_delaunay(9)
+    n = len(q)
+    pts = np.c_[np.cos(2 * np.pi * q), np.sin(2 * np.pi * q)]  # the flat torus in R^4
+    pts += 0.002 * rng.normal(size=pts.shape)  # some edges now violate the ambient test
+    adj = Adjacency(faces, n)
+    faces, flips = ambient_delaunay_flips(pts, faces, adjacency=adj, fold_points=pts)
+    assert flips > 0
+    mesh = FlatTorusMesh(faces, adj, q, BASIS, np.eye(2), flips)
+    folded_pairs(pts, mesh)  # the fold test's pending list exists now
+    a, b = faces[50, 0], faces[50, 1]
+    q2 = q.copy()
+    q2[[a, b]] = q[[b, a]]
+    mended, kept = retriangulate_around(q2, BASIS, faces, np.array([a, b]), with_kept=True)
+    assert np.array_equal(mended[:len(kept)], faces[kept]) and len(kept) < len(faces)
+    carried = adj.renumbered(mended, n, kept)
+    got = ambient_delaunay_flips(pts, mended, adjacency=carried, fold_points=pts)
+    want = ambient_delaunay_flips(pts, mended, adjacency=Adjacency(mended, n), fold_points=pts)
+    assert np.array_equal(got[0], want[0]) and got[1] == want[1] > 0
+    h_got = folded_pairs(pts, FlatTorusMesh(got[0], carried, q2, BASIS, np.eye(2), 0))[0]
+    fresh = Adjacency(got[0], n)
+    h_want = folded_pairs(pts, FlatTorusMesh(got[0], fresh, q2, BASIS, np.eye(2), 0))[0]
+    assert set((h_got // 3).tolist()) == set((h_want // 3).tolist())
+    assert len(carried.pending("ambient")) < len(fresh.pending("ambient")) / 10

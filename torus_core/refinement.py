@@ -125,8 +125,11 @@ def triangulate(graph: CloudGraph, uv, method="periodic", seed=0, previous=None,
     if method == "periodic" and previous is not None:
         sign = embedded_orientation(q, lattice, faces)
         if not sign and moved is not None:
-            faces, adj = retriangulate_around(q, lattice, faces, moved), None
+            mended = retriangulate_around(q, lattice, faces, moved, with_kept=True)
+            faces, adj = (None, None) if mended is None else (mended[0], adj)
             sign = 0 if faces is None else embedded_orientation(q, lattice, faces)
+            # the flip and fold tests need only look again around the mended faces
+            adj = adj.renumbered(faces, n, mended[1]) if sign else None
     if sign:
         # the points moved a little and the last mesh is still embedded: flipping it to
         # Delaunay gives the same triangulation as Qhull at a fraction of the cost

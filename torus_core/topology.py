@@ -159,6 +159,21 @@ class Adjacency:
         """Test half-edges ``h`` again at criterion ``key``'s next pass."""
         self._pending[key].append(h)
 
+    def renumbered(self, faces, n, kept) -> "Adjacency":
+        """The adjacency of ``faces`` (F, 3) int64, whose first rows are this mesh's faces
+        ``kept`` (k,) int64 (same vertex order) and the rest new: each criterion's pending
+        half-edges carry over to the new numbering, with all of the new faces' half-edges
+        (a criterion's verdict on two kept faces is still the one it found)."""
+        new = Adjacency(faces, n)
+        where = np.full(len(self.twin) // 3, -1, np.int64)
+        where[kept] = np.arange(len(kept))
+        added = np.arange(3 * len(kept), 3 * len(faces), dtype=np.int64)
+        for key, lists in self._pending.items():
+            h = np.concatenate(lists + [np.zeros(0, np.int64)])
+            f = where[h // 3]
+            new._pending[key] = [3 * f[f >= 0] + h[f >= 0] % 3, added]
+        return new
+
     def touched(self, h, by=None):
         """Half-edges ``h`` changed (by a flip of criterion ``by``): every other criterion must
         test them again."""

@@ -388,7 +388,7 @@ def planar_delaunay_flips(q, basis, faces, max_rounds=200, adjacency=None, sign=
     return _lawson(len(q), faces, violation, acceptable, max_rounds, adjacency)
 
 
-def retriangulate_around(q, basis, faces, moved, max_rings=4):
+def retriangulate_around(q, basis, faces, moved, max_rings=4, with_kept=False):
     """Re-embed a flat-torus triangulation after a few vertices moved.
 
     The faces around the moved vertices and around every triangle they inverted are replaced
@@ -403,7 +403,8 @@ def retriangulate_around(q, basis, faces, moved, max_rings=4):
     moved : (k,) int64 vertices whose position changed
 
     Returns (F, 3) int64 embedded faces, or None when no region up to ``max_rings`` rings fits
-    (then a full :func:`periodic_delaunay` is needed).
+    (then a full :func:`periodic_delaunay` is needed). The faces left as they were come first,
+    in their order; ``with_kept``: (faces, kept (k,) int64 their rows in ``faces``) instead.
     """
     import scipy.sparse as sp
     from scipy.sparse.csgraph import connected_components
@@ -464,7 +465,9 @@ def retriangulate_around(q, basis, faces, moved, max_rings=4):
             keep = np.ones(len(f), bool)
             keep[region] = False
             out = np.concatenate([f[keep]] + new_faces)
-            return out if embedded_orientation(q, basis, out) else None
+            if not embedded_orientation(q, basis, out):
+                return None
+            return (out, np.flatnonzero(keep)) if with_kept else out
     return None
 
 
