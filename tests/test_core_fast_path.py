@@ -49,4 +49,5 @@ def test_fast_and_exact_give_the_same_mesh(kind, n):
 
 def test_auto_mode_picks_exact_for_small_clouds():
     p, _, c, kw = cloud("clifford", 600)
-    assert mesh_torus(p).diagnostics["cycles"] == "exact"
+    # "cells" is the exact path's span, proven equal (tests/test_core_cell_span.py)
+    assert mesh_torus(p).diagnostics["cycles"] in ("cells", "exact")

@@ -75,7 +75,9 @@ from scipy.sparse import csgraph
 from ._tree import path_to_root_reduce, pointer_jump
 from .errors import InputError, TorusMeshError
 
-__all__ = ["Cycle", "minimum_cycle_basis", "cycle_incidence"]
+__all__ = ["Cycle", "CycleGraph", "ShortestPathForests", "GF2Echelon", "minimum_cycle_basis",
+           "lightest_independent_classes", "make_cycles", "edge_ids_of_cycles", "vertex_cover",
+           "cycle_incidence"]
 
 #: Phase 1 starts with cycles up to this many median edge weights.
 LOCAL_WEIGHT_FACTOR = 4.0
@@ -119,7 +121,7 @@ class Cycle:
 # graph bookkeeping
 
 
-class _Graph:
+class CycleGraph:
     """Adjacency, edge-id lookup and the fixed spanning forest T0 of an undirected graph."""
 
     def __init__(self, n, edges, weights):
@@ -214,7 +216,7 @@ def _check_input(n, edges, weights):
 # shortest-path forests of a chunk of sources, compacted to the reached (source, vertex) pairs
 
 
-class _Forests:
+class ShortestPathForests:
     """Shortest-path trees of several sources, stored over the reached (row, vertex) pairs.
 
     Attributes (R = number of reached pairs)
@@ -230,7 +232,7 @@ class _Forests:
     index : (S, m) int64, pair index of (row, members[c]), -1 where unreached
     """
 
-    def __init__(self, g: _Graph, sources, limit=np.inf):
+    def __init__(self, g: CycleGraph, sources, limit=np.inf):
         S, n = len(sources), g.n
         if np.isfinite(limit):
             # truncated trees: search only the vertices within ``limit`` of some source (every
@@ -279,7 +281,7 @@ class _Forests:
         acc[has] = edge_values[self.parent_edge[has]]
         return path_to_root_reduce(self.parent, acc, op="xor")
 
-    def candidates(self, g: _Graph, w_lo=-np.inf, w_hi=np.inf):
+    def candidates(self, g: CycleGraph, w_lo=-np.inf, w_hi=np.inf):
         """The Horton candidates of these trees with w_lo < weight <= w_hi.
 
         Returns (i, j, e, weight): pair indices of the endpoints x < y of edge e in the same
@@ -307,7 +309,7 @@ class _Forests:
         ok = (self.parent[j] != i) & (self.parent[i] != j) & (self.branch[i] != self.branch[j])
         return i[ok], j[ok], e[ok], w[ok]
 
-    def labelled_candidates(self, g: _Graph, label):
+    def labelled_candidates(self, g: CycleGraph, label):
         """The candidates of :meth:`candidates` whose class ``phi(C)`` is not zero, in the same
         order, with that class; for full trees (every vertex of a source's component reached).
 
@@ -378,7 +380,7 @@ class _Forests:
 # GF(2) elimination on Python-int bitsets
 
 
-class _Echelon:
+class GF2Echelon:
     """GF(2) rows in echelon form keyed by their pivot (highest set bit).
 
     A row is kept as (value, low) meaning the bitset ``value << low`` with ``value`` odd: the
@@ -517,7 +519,7 @@ def _sum_of_lighter_triangles(g, flat, lengths, weights):
     return out
 
 
-def _edge_ids_of_cycles(g, flat, lengths):
+def edge_ids_of_cycles(g, flat, lengths):
     """Edge ids (sum L,) joining each vertex to the next one of its (closed) cycle."""
     ends = np.cumsum(lengths)
     nxt = np.empty_like(flat)
@@ -548,7 +550,7 @@ def _local_band(g, w_lo, w_hi, hashes, report, sources):
     per = max(1, CHUNK_ENTRIES // max(g.n, 1))
     n_chunks = -(-len(sources) // per)
     for c, src in enumerate(_chunks(sources, per)):
-        f = _Forests(g, src, limit)
+        f = ShortestPathForests(g, src, limit)
         i, j, e, w = f.candidates(g, w_lo, w_hi * (1 + _SLACK))
         a1 = f.path_xor(h1)
         a2 = f.path_xor(h2)
@@ -584,7 +586,7 @@ def _local_band(g, w_lo, w_hi, hashes, report, sources):
     return w[keep], flat, lengths, eids
 
 
-def _vertex_cover(g, edge_ids):
+def vertex_cover(g, edge_ids):
     """A small set of vertices (int64) touching every edge of ``edge_ids``: each edge picks
     its endpoint with more such edges, so hubs cover many at once."""
     ends = g.edges[edge_ids]
@@ -596,20 +598,35 @@ def _vertex_cover(g, edge_ids):
     return np.unique(better)
 
 
-def _global_phase(g, basis: _Echelon, report, info):
+def _global_phase(g, basis: GF2Echelon, report, info):
     """The remaining r = dim - rank basis cycles (phase 2): a list of r vertex sequences."""
     coord_label = basis.coordinate_labels(g.dim)
     r = g.dim - len(basis.rows)
     label = np.zeros(len(g.edges), np.uint64)
     label[g.coord_edge] = coord_label
-    sources = _vertex_cover(g, np.flatnonzero(label != 0))
+    return lightest_independent_classes(g, label, r, report, info)
+
+
+def lightest_independent_classes(g: CycleGraph, label, r, report=None, info=None):
+    """Phase 2 on given cocycles: the r lightest cycles with GF(2)-independent classes.
+
+    label : (E,) uint64, r-bit edge labels: bit t is the t-th GF(2) cocycle, vanishing on a
+        subspace of the cycle space of codimension r and independent modulo it. A cycle's
+        class is the XOR of its edges' labels.
+
+    Returns a list of r vertex sequences (L,) int64, lightest first: the greedy of the cycle
+    matroid on the quotient, i.e. the last r cycles of a minimum basis whose other cycles
+    span that subspace (module docstring, phase 2).
+    """
+    info = {} if info is None else info
+    sources = vertex_cover(g, np.flatnonzero(label != 0))
     sources = sources[np.argsort(g.rank[sources], kind="stable")]
     info["global_sources"] = len(sources)
     per = max(1, CHUNK_ENTRIES // max(len(g.edges), g.n, 1))
     n_chunks = -(-len(sources) // per)
     found = []  # (weight, class, vertex sequence) of the per-chunk greedy survivors
     for c, src in enumerate(_chunks(sources, per)):
-        f = _Forests(g, src)
+        f = ShortestPathForests(g, src)
         i, j, e, w, cls = f.labelled_candidates(g, label)
         # lightest candidate of every class, then a greedy within the chunk: what the chunk
         # itself spans by lighter cycles can never enter the global greedy either
@@ -618,7 +635,7 @@ def _global_phase(g, basis: _Echelon, report, info):
         first[1:] = cls[o][1:] != cls[o][:-1]
         o = o[first]
         o = o[np.argsort(w[o], kind="stable")]
-        local = _Echelon()
+        local = GF2Echelon()
         keep = []
         for t in o:
             if local.insert(int(cls[t])):
@@ -634,7 +651,7 @@ def _global_phase(g, basis: _Echelon, report, info):
         if report:
             report("cycles: global", (c + 1) / n_chunks)
     found.sort(key=lambda item: item[0])
-    classes = _Echelon()
+    classes = GF2Echelon()
     chosen = []
     for w, cls, cyc in found:
         if classes.insert(cls):
@@ -678,7 +695,7 @@ def _coordinate_rows(coords, lengths):
     return rows, low.tolist()
 
 
-def _make_cycles(g, flat, lengths, eids) -> list[Cycle]:
+def make_cycles(g, flat, lengths, eids) -> list[Cycle]:
     """Cycle objects of ragged vertex sequences (flat, lengths) with their edge ids."""
     flat = np.asarray(flat, np.int64)
     eids = np.asarray(eids, np.int64)
@@ -720,7 +737,7 @@ def minimum_cycle_basis(n: int, edges: np.ndarray, weights: np.ndarray, progress
     info = stats if stats is not None else {}
     if len(edges) == 0:
         return []
-    g = _Graph(n, edges, weights)
+    g = CycleGraph(n, edges, weights)
     info.update(n_vertices=n, n_edges=len(edges), n_components=int(g.n_components),
                 dimension=int(g.dim))
     if g.dim == 0:
@@ -734,7 +751,7 @@ def minimum_cycle_basis(n: int, edges: np.ndarray, weights: np.ndarray, progress
         raise InputError(f"local_weight must be > 0, got {local_weight}")
     # at this threshold every Dijkstra ball is a whole component: all candidates are seen
     w_all = 2.0 * float(weights.sum())
-    basis = _Echelon()
+    basis = GF2Echelon()
     cycles = []
     w_lo = -np.inf
     coord = g.coord
@@ -765,7 +782,7 @@ def minimum_cycle_basis(n: int, edges: np.ndarray, weights: np.ndarray, progress
                 if len(cycles) + len(accepted) == g.dim:
                     break
         flat, lengths, eids = _ragged_take(flat, lengths, np.asarray(accepted, np.int64), eids)
-        cycles += _make_cycles(g, flat, lengths, eids)
+        cycles += make_cycles(g, flat, lengths, eids)
         info["local_thresholds"].append(w_hi)
         info["local_sources"].append(len(sources))
         info["local_candidates"] += len(band_weights)
@@ -782,7 +799,7 @@ def minimum_cycle_basis(n: int, edges: np.ndarray, weights: np.ndarray, progress
         t0 = time.perf_counter()
         labelled = np.zeros(len(g.edges), bool)
         labelled[g.coord_edge] = basis.labelled(g.dim)
-        sources = _vertex_cover(g, np.flatnonzero(labelled))
+        sources = vertex_cover(g, np.flatnonzero(labelled))
         sources = sources[np.argsort(g.rank[sources], kind="stable")]
         info["seconds_elimination"] += time.perf_counter() - t0
     info["global_cycles"] = deficit
@@ -791,7 +808,7 @@ def minimum_cycle_basis(n: int, edges: np.ndarray, weights: np.ndarray, progress
         found = _global_phase(g, basis, progress, info)
         flat = np.concatenate(found)
         lengths = np.array([len(c) for c in found], np.int64)
-        cycles += _make_cycles(g, flat, lengths, _edge_ids_of_cycles(g, flat, lengths))
+        cycles += make_cycles(g, flat, lengths, edge_ids_of_cycles(g, flat, lengths))
     info["seconds_global"] = time.perf_counter() - t0
     cycles.sort(key=lambda c: c.weight)
     info["seconds_total"] = time.perf_counter() - t_start

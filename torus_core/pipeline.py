@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .cell_span import cell_span, certified_loops
 from .coarse import extend_parameterization, graph_loop, loop_region, subsample
 from .cycles import cycle_incidence, minimum_cycle_basis
 from .denoise import fold_positions
@@ -58,7 +59,7 @@ __all__ = ["DEFAULT_K", "MAX_K", "TRIANGULATIONS", "CYCLE_MODES", "EXACT_MAX_POI
 #: Default number of nearest neighbours (see README, "Choosing k").
 DEFAULT_K = K_CANDIDATES[0]
 TRIANGULATIONS = ("periodic", "patch")
-CYCLE_MODES = ("auto", "exact", "fast")
+CYCLE_MODES = ("auto", "exact", "fast", "cells")
 #: A refused cloud with fewer than this fraction of the points around its thinner loop that
 #: meshing needs is refused at once (no other neighbourhood size can resolve it).
 HOPELESS_FRACTION = 0.7
@@ -129,10 +130,12 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
     columns : D coordinate names (default ``dim_0 ...``)
     triangulation : "periodic" (global Delaunay of the flat torus) or "patch" (the paper's
         BFS patches, merged)
-    cycles : "exact" (the paper: minimum cycle basis of the whole graph), "fast" (the exact
-        method on a subsample gives the cohomology class, see :mod:`torus_core.coarse`; same
-        result up to a lattice change of basis) or "auto" (exact up to
-        :data:`EXACT_MAX_POINTS` points, else fast)
+    cycles : "exact" (the paper: minimum cycle basis of the whole graph), "cells" (the short
+        cycles' span from the graph's triangles and hole cycles, used when it is proven equal
+        to the exact one, see :mod:`torus_core.cell_span`; else the exact path runs), "fast"
+        (the exact method on a subsample gives the cohomology class, see
+        :mod:`torus_core.coarse`; same result up to a lattice change of basis) or "auto"
+        ("cells" up to :data:`EXACT_MAX_POINTS` points, else fast)
     seed : seed of the random patch centres and of the fast path's subsample
     progress : optional callable(stage: str, fraction: float)
 
@@ -183,7 +186,7 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
     if k is not None and not 3 <= k < n:
         raise InputError(f"k = {k} neighbours is not usable for {n} points; use 3 <= k < N "
                          "(typical: 8 to 14)")
-    mode = cycles if cycles != "auto" else ("exact" if n <= EXACT_MAX_POINTS else "fast")
+    mode = cycles if cycles != "auto" else ("cells" if n <= EXACT_MAX_POINTS else "fast")
     if progress and scale_note.startswith("auto") and np.any(factors != 1.0):
         progress(f"scale {scale_note}", 0.0)  # what the automatic scaling chose, when it scaled
     tried = []
@@ -220,7 +223,7 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
             "merged_duplicates": int(len(raw) - n), "duplicate_radius": radius,
             "k": int(out.k), "scale": scale_note, "scale_factors": factors.tolist(),
             "triangulation": triangulation, "cycles": mode, "attempts": log.as_list(),
-            "noise": noise.as_dict()}
+            "noise": noise.as_dict()}  # "cycles": the attempt's own word where it has one
     diag.update(out.diagnostics)
     diag["stage_seconds"] = stage.times
     return TorusMesh(vertices=unique, faces=out.meshed.faces, uv=out.meshed.uv, columns=cols,
@@ -259,7 +262,9 @@ def _mesh_attempt(x, fold_x, setting, mode, triangulation, seed, stage) -> Attem
         meshed, loops = _mesh_fast(graph, edge_weights, sub, coarse_run.result, triangulation,
                                    seed, stage, diag)
     else:
-        meshed, loops = _mesh_exact(graph, edge_weights, triangulation, seed, stage, diag)
+        done = _mesh_cells(graph, edge_weights, triangulation, seed, stage, diag) \
+            if mode == "cells" else None
+        meshed, loops = done or _mesh_exact(graph, edge_weights, triangulation, seed, stage, diag)
     return AttemptResult(k, meshed, loops, graph.edges, diag)
 
 
@@ -330,6 +335,50 @@ def _mesh_fast(graph, edge_weights, sub, coarse_result, triangulation, seed, sta
     tor, pol = (loop_vertices[i] for i in np.argsort(lens)[::-1])
     diag.update(toroidal_cycle_length=max(lens), poloidal_cycle_length=min(lens))
     return meshed, Loops(tor, pol, max(lens), min(lens))
+
+
+def _mesh_cells(graph, edge_weights, triangulation, seed, stage, diag):
+    """Steps 2-7 with the short cycles' span from triangles and hole cycles
+    (:mod:`torus_core.cell_span`), or None when that span is not proven to be the exact
+    path's, or its mesh is refused (then the exact path decides, with its own messages).
+    ``diag["cycles"]`` says which path gave the mesh."""
+    n, edges = len(graph.points), graph.edges
+    info = {}
+    with stage("cycles"):
+        span = cell_span(n, edges, graph.lengths, stats=info)
+    found = None
+    if span is not None:
+        with stage("one_forms"):
+            omega, residuals = coclosed_representative(n, edges, edge_weights, span.omega0)
+        with stage("cycles"):
+            found = certified_loops(
+                span, omega, graph.tree, stats=info,
+                smooth=lambda uv: local_affine_smoothing(uv, graph.neighbours,
+                                                          graph.tangent_offsets)[0])
+    cells_diag = {k: v for k, v in info.items() if k != "hole_passes"}
+    if found is None:
+        diag.update(cycles="exact", cells=cells_diag)
+        return None
+    pol, tor = found.cycles  # lightest first; the toroidal loop is the longer one
+    # unit periods on (toroidal, poloidal), as on the exact path: a change of lattice basis
+    omega = omega @ np.linalg.inv(found.classes[::-1].astype(np.float64))
+    loops_inc = cycle_incidence([tor, pol], len(edges))
+    residuals.update(closedness_max_abs=float(np.abs(span.cells @ omega).max()),
+                     period_max_abs=float(np.abs(loops_inc @ omega - np.eye(2)).max()))
+    try:
+        meshed = _mesh_from_forms(graph, omega, triangulation, seed, stage)
+    except (ParameterizationFoldError, NotATorusError, NonManifoldError) as e:
+        diag.update(cycles="exact", cells=dict(cells_diag, reason=f"refused: {e}"))
+        return None
+    lengths = np.concatenate([span.cell_lengths, [len(pol), len(tor)]])
+    diag.update(cycles="cells", cells=cells_diag, n_cycles=int(len(edges) - n + 1),
+                cycle_gap_ratio=float(found.shortest_loop_bound / span.heaviest_cell),
+                longest_local_cycle_length=float(span.heaviest_cell),
+                cycle_length_histogram=np.bincount(lengths).tolist(), residuals=residuals)
+    diag.update(meshed.diagnostics)
+    diag.update(loop_pairs_tried=1, toroidal_cycle_length=float(tor.weight),
+                poloidal_cycle_length=float(pol.weight))
+    return meshed, Loops(tor.vertices, pol.vertices, float(tor.weight), float(pol.weight))
 
 
 def _mesh_exact(graph, edge_weights, triangulation, seed, stage, diag):

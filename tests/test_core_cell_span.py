@@ -1,0 +1,116 @@
+"""The short-cycle span from triangles and hole cycles equals the exact MCB path (issue 15)."""
+import itertools
+
+import numpy as np
+import pytest
+
+from torus_core import NotATorusError, mesh_torus, validate
+from torus_core.cell_span import cell_span, certified_loops, graph_triangles
+from torus_core.cycles import CycleGraph, cycle_incidence, minimum_cycle_basis
+from torus_core.graph import knn_graph, neighbour_table, tangent_planes
+from torus_core.one_forms import (coclosed_representative, harmonic_one_forms, mean_value_weights,
+                                  spanning_tree, symmetric_edge_weights)
+from torus_core.parameterization import local_affine_smoothing
+
+from _clouds import cloud, double_torus, sphere
+from test_core_fast_path import _align
+
+
+def _windings(mesh, loop):
+    du = mesh.uv[np.roll(loop, -1)] - mesh.uv[loop]
+    return np.round((du - np.round(du)).sum(axis=0))
+
+
+@pytest.mark.parametrize("kind,n,seed", [("clifford", 800, 1), ("clifford", 2000, 2),
+                                         ("standard", 1500, 3), ("flat6", 1200, 4),
+                                         ("flat6", 2000, 5)])
+def test_cells_and_exact_give_the_same_mesh(kind, n, seed):
+    p, _, c, kw = cloud(kind, n, seed=seed)
+    exact = mesh_torus(p, cycles="exact", **kw)
+    cells = mesh_torus(p, cycles="cells", **kw)
+    assert exact.diagnostics["cycles"] == "exact" and cells.diagnostics["cycles"] == "cells"
+    assert {tuple(sorted(f)) for f in cells.faces.tolist()} == \
+           {tuple(sorted(f)) for f in exact.faces.tolist()}
+    a, err = _align(cells.uv, exact.uv, exact.graph_edges)
+    assert abs(round(np.linalg.det(a))) == 1
+    assert err < 1e-6
+    assert validate(cells.vertices, cells.faces).is_torus
+    d = cells.diagnostics
+    assert d["residuals"]["closedness_max_abs"] < 1e-9
+    assert d["residuals"]["period_max_abs"] < 1e-9
+    # the loops are closed graph walks winding once around, together a lattice basis, and
+    # about as short as the exact path's (the lightest through a few sources, not all; a
+    # basis of the matroid is never lighter, component by component, than the greedy one)
+    edges = {tuple(e) for e in cells.graph_edges.tolist()}
+    for loop in (cells.toroidal_cycle, cells.poloidal_cycle):
+        assert len(set(loop.tolist())) == len(loop)
+        assert all((min(x, y), max(x, y)) in edges for x, y in zip(loop, np.roll(loop, -1)))
+    w = np.array([_windings(cells, cells.toroidal_cycle), _windings(cells, cells.poloidal_cycle)])
+    assert np.array_equal(w, np.eye(2))
+    for key in ("toroidal_cycle_length", "poloidal_cycle_length"):
+        assert exact.diagnostics[key] * (1 - 1e-12) <= d[key] < 1.03 * exact.diagnostics[key]
+
+
+@pytest.mark.parametrize("kind,n,seed,k", [("clifford", 1000, 6, 10), ("flat6", 1000, 7, 10),
+                                           ("clifford", 600, 8, 24)])
+def test_the_cells_span_exactly_the_short_cycles_of_the_mcb(kind, n, seed, k):
+    """Both inclusions, on the graph itself: the MCB's C - 2 short cycles lie in the cells'
+    span (the cells' closed form vanishes on them) and the cells lie in the MCB's short span
+    (the exact path's harmonic forms vanish on them)."""
+    p, _, _, kw = cloud(kind, n, seed=seed)
+    x = (p - p.mean(0)) / p.std(0) if kw.get("scale") == "standardize" else p
+    edges, lengths = knn_graph(x, k)
+    span = cell_span(len(x), edges, lengths)
+    assert span is not None and span.n_generators >= 2
+    basis = minimum_cycle_basis(len(x), edges, lengths)
+    short = cycle_incidence(basis[:-2], len(edges))
+    assert np.abs(short @ span.omega0).max() < 1e-9
+    nbr, eid, _ = neighbour_table(len(x), edges)
+    _, _, off = tangent_planes(x, nbr)
+    ew = symmetric_edge_weights(eid, mean_value_weights(off, nbr), len(edges))
+    tree = spanning_tree(len(x), edges)
+    omega, _ = harmonic_one_forms(len(x), edges, ew, short, cycle_incidence(basis[-2:], len(edges)),
+                                  tree=tree)
+    assert np.abs(span.cells @ omega).max() < 1e-9
+    # the certificate: no cycle of non-zero class is lighter than the bound, the MCB's loops
+    # included, and the bound clears the heaviest cell
+    om, _ = coclosed_representative(len(x), edges, ew, span.omega0)
+    found = certified_loops(span, om, tree,
+                            smooth=lambda uv: local_affine_smoothing(uv, nbr, off)[0])
+    assert found is not None
+    assert basis[-2].weight >= found.shortest_loop_bound > 1.3 * span.heaviest_cell
+    assert basis[-3].weight <= span.heaviest_cell
+
+
+def test_graph_triangles_are_all_three_cliques():
+    rng = np.random.default_rng(3)
+    n = 40
+    pairs = np.array([(a, b) for a, b in itertools.combinations(range(n), 2) if rng.random() < 0.2])
+    g = CycleGraph(n, pairs, np.ones(len(pairs)))
+    tri, tri_e = graph_triangles(g)
+    adj = {tuple(e) for e in pairs.tolist()}
+    want = {t for t in itertools.combinations(range(n), 3)
+            if {(t[0], t[1]), (t[1], t[2]), (t[0], t[2])} <= adj}
+    assert {tuple(t) for t in tri.tolist()} == want and len(tri) == len(want)
+    assert np.array_equal(pairs[tri_e[:, 0]], tri[:, [0, 1]])
+    assert np.array_equal(pairs[tri_e[:, 1]], tri[:, [1, 2]])
+    assert np.array_equal(pairs[tri_e[:, 2]], tri[:, [0, 2]])
+
+
+@pytest.mark.parametrize("make", [lambda: sphere(600, seed=2), lambda: double_torus(1500, seed=1)])
+def test_clouds_that_are_not_tori_get_the_exact_paths_refusal(make):
+    x = make()
+    messages = []
+    for mode in ("exact", "cells"):
+        with pytest.raises(NotATorusError) as info:
+            mesh_torus(x, cycles=mode)
+        # the settings tried after the first depend on the time budget, not on the mode
+        messages.append(str(info.value).split(" [tried")[0])
+    assert messages[0] == messages[1]
+
+
+def test_auto_uses_the_cells_up_to_the_exact_limit():
+    p, _, _, kw = cloud("clifford", 600)
+    d = mesh_torus(p).diagnostics
+    assert d["cycles"] == "cells"
+    assert d["cells"]["triangles"] > 2 * len(p) and d["n_cycles"] == d["n_edges"] - len(p) + 1

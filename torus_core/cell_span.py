@@ -1,0 +1,774 @@
+"""The short-cycle span without the minimum cycle basis: triangles, hole cycles, a certificate.
+
+The closedness equations of the exact path (paper Eq. 11) only use the *span* S of the C - 2
+short cycles of the minimum cycle basis (MCB), and its two loops. This module builds a
+2-complex K on the kNN graph whose 2-cells are
+
+* every triangle of the graph (3-cliques, enumerated vectorised), and
+* a few *hole cycles*: short cycles around the places where the triangles leave a gap
+  (chordless 4- to 8-cycles at k = 10; none at large k),
+
+computes its first homology, and returns the closed form and the two loops when it can prove
+that span(cells) = S. Otherwise it returns None and the caller runs the exact MCB.
+
+Homology by elimination along a spanning tree
+---------------------------------------------
+A cycle is determined by its edges outside the shortest-path tree T0, so H1(K) =
+C1 / (span T0 + span of the cell boundaries). Starting from the tree edges ("known"), a cell
+with exactly one unknown edge makes that edge known (it is a combination of the others
+modulo the cell). When no cell has exactly one unknown edge, one unknown edge per stuck
+component is declared a *generator* (preferring an edge in a single stuck cell, the end of a
+seam, which lies on a hole's boundary). In the end every edge's class is an integer
+combination of the g generators (its *label*), and H1(K) = Z^g / (relations), the relations
+being the label sums of the cells that were not used to define a label. Over GF(2) and over
+the reals the same labels, taken mod 2 or as reals, give the homology; the two are compared.
+
+Hole cycles are the lightest Horton candidates of non-zero class, from sources at the
+generators' endpoints (truncated at the hole search weight), accepted greedily over GF(2).
+
+Certificate (why the result is the exact path's)
+-----------------------------------------------
+Let r = g - rank = 2 over GF(2) and over the reals, and let L1 <= L2 be the two cycles found by
+phase 2 of :mod:`torus_core.cycles` with the two GF(2) cocycles of K as labels: L1 is the
+lightest cycle of non-zero class and L2 the lightest independent of it (the phase-2 argument
+holds for any cocycles of a codimension-2 subspace). If every cell is lighter than L1, then
+
+* every cell lies in the span of the cycles lighter than L1, which is the MCB's short span S
+  (greedy: the MCB prefix of weight < L1 spans every cycle of weight < L1), so span(cells) is
+  contained in S; both have codimension 2 in the cycle space, so they are equal (over GF(2);
+  the real span of the MCB's short cycles then equals the real span of the cells because both
+  are the kernel of the real two-form classes, which have full rank on the loops);
+* the MCB's two heaviest cycles have the weights of L1 and L2, and (up to ties between equal
+  weights) the same classes.
+
+The pipeline's loop check (:func:`torus_core.homology.loop_candidates`) needs the gap between
+the loops and the heaviest short cycle; the heaviest cell bounds that cycle from above, so the
+gap is required against it (``L1 >= GAP_RATIO * heaviest cell``, and the loops' jump the
+largest). Anything else returns None: the exact path decides, with its own messages.
+
+Cost: the triangles (about n k^2 / 6 of them) dominate at large k; the elimination is a few
+vectorised rounds; phase 2 runs full Dijkstra only from a vertex cover of the two cocycles'
+support.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from fractions import Fraction
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse import csgraph
+
+from ._tree import path_to_root_reduce
+from .cycles import (CHUNK_ENTRIES, CycleGraph, GF2Echelon, ShortestPathForests,
+                     cycle_incidence, edge_ids_of_cycles, lightest_independent_classes,
+                     make_cycles, vertex_cover)
+from .homology import GAP_RATIO
+from .parameterization import integrate_one_forms, wrap
+
+__all__ = ["HOLE_WEIGHT_FACTORS", "MAX_GENERATORS", "MAX_FINAL_GENERATORS", "LOOP_SOURCES",
+           "Loops", "certified_loops", "CellSpan",
+           "graph_triangles", "cell_span"]
+
+#: Hole cycles are searched up to these multiples of the heaviest triangle's weight (the
+#: second search only when the first left holes open).
+HOLE_WEIGHT_FACTORS = (1.6, 2.5, 4.0)
+#: Sources of the loop search (full shortest-path trees), spread along the graph.
+LOOP_SOURCES = 16
+#: More generators than this (a very holey or noisy graph): leave it to the exact MCB.
+MAX_GENERATORS = 1500
+#: With the hole cycles as cells, at most this many generators (two, plus stalls).
+MAX_FINAL_GENERATORS = 64
+
+
+@dataclass(frozen=True)
+class CellSpan:
+    """The cells of K and their closed form.
+
+    omega0 : (E, 2) float64, a closed one-form: zero sum around every cell, integer periods
+        around every cycle, those of a lattice basis (not yet those of the loops)
+    cells : (C, E) float64 sparse signed cell-edge incidence (triangles, then holes)
+    heaviest_cell : float, the largest cell weight
+    n_triangles, n_holes, n_generators : int (generators of the elimination with the holes)
+    cell_lengths : (C,) int64 edges per cell
+    graph : the :class:`torus_core.cycles.CycleGraph` they live on
+    """
+
+    omega0: np.ndarray
+    cells: sp.csr_matrix
+    heaviest_cell: float
+    n_triangles: int
+    n_holes: int
+    n_generators: int
+    cell_lengths: np.ndarray
+    graph: CycleGraph
+
+
+@dataclass(frozen=True)
+class Loops:
+    """Two loops whose classes form a basis of the period lattice.
+
+    cycles : [Cycle, Cycle], lightest first (:class:`torus_core.cycles.Cycle`)
+    classes : (2, 2) int64, their periods under the span's closed form
+    shortest_loop_bound : float, no cycle of non-zero class is lighter than this
+    """
+
+    cycles: list
+    classes: np.ndarray
+    shortest_loop_bound: float
+
+
+class _Clock:
+    """Adds the seconds since the previous call to ``info[key]``."""
+
+    def __init__(self, info):
+        self.info, self.t = info, time.perf_counter()
+
+    def __call__(self, key):
+        now = time.perf_counter()
+        self.info[key] = self.info.get(key, 0.0) + now - self.t
+        self.t = now
+
+
+def graph_triangles(g: CycleGraph):
+    """All triangles a < b < c of the graph.
+
+    Returns (vertices (T, 3) int64, edge ids (T, 3) int64 of ab, bc, ac).
+    """
+    e = g.edges
+    n = g.n
+    deg = np.diff(g.adj.indptr)
+    # for every edge (a, b): the neighbours c > b of a, then is (b, c) an edge?
+    a, b = e[:, 0], e[:, 1]
+    starts = g.adj.indptr[a]
+    cnt = deg[a]
+    owner = np.repeat(np.arange(len(e)), cnt)
+    at = np.repeat(starts - (np.cumsum(cnt) - cnt), cnt) + np.arange(int(cnt.sum()))
+    c = g.adj.indices[at].astype(np.int64)
+    up = c > b[owner]
+    owner, c = owner[up], c[up]
+    bc = g.find_edge(b[owner], c)
+    hit = bc >= 0
+    owner, c, bc = owner[hit], c[hit], bc[hit]
+    ac = g.edge_id(a[owner], c)
+    del n
+    return (np.stack([a[owner], b[owner], c], axis=1),
+            np.stack([owner, bc, ac], axis=1).astype(np.int64))
+
+
+def _ragged(ptr, rows):
+    """Flat positions of the segments ``rows`` of a CSR pointer array, and their owners."""
+    lens = ptr[rows + 1] - ptr[rows]
+    owner = np.repeat(rows, lens)
+    at = np.repeat(ptr[rows] - (np.cumsum(lens) - lens), lens) + np.arange(int(lens.sum()))
+    return at, owner
+
+
+@dataclass(frozen=True)
+class Elimination:
+    """The order in which :func:`_eliminate` defined the edges' labels."""
+
+    step: np.ndarray
+    defined_by: np.ndarray
+    generators: np.ndarray
+    first_stall: int
+    seam_ends: np.ndarray
+
+
+def _eliminate(ne, ptr, cell_edge, known):
+    """Elimination order of the edges (see the module docstring).
+
+    Returns (step (E,) int64: the round that defined each edge's label, 0 for T0 edges;
+    defined_by (E,) int64: the cell that defined it, -1 for T0 edges and generators;
+    generators (g,) int64 edge ids, in order; first_stall: the round of the first generators,
+    so every edge of an earlier round has the label 0; seam_ends: the unknown edges in at
+    most one stuck cell at the first stall, on the boundaries of the holes), an
+    :class:`Elimination`.
+    """
+    nc = len(ptr) - 1
+    cell_of = np.repeat(np.arange(nc), np.diff(ptr))
+    # the cells of every edge: a CSR by edge (a counting sort, linear)
+    by_edge = sp.csr_matrix((cell_of + 1, (cell_edge, np.arange(len(cell_edge)))),
+                            shape=(ne, len(cell_edge)))
+    e_ptr = by_edge.indptr.astype(np.int64)
+    cells_of_edge = by_edge.data.astype(np.int64) - 1
+    known = known.copy()
+    unk = np.bincount(cell_of, weights=~known[cell_edge], minlength=nc).astype(np.int64)
+    step = np.zeros(ne, np.int64)
+    defined_by = np.full(ne, -1, np.int64)
+    generators = []
+    t = 0
+    first_stall = None
+    seam_ends = np.zeros(0, np.int64)
+    frontier = np.flatnonzero(unk == 1)
+
+    def settle(new):
+        at, _ = _ragged(e_ptr, new)
+        touched = cells_of_edge[at]
+        unk[:] -= np.bincount(touched, minlength=nc)
+        t_ = np.unique(touched)
+        return t_[unk[t_] == 1]
+
+    while True:
+        while len(frontier):
+            t += 1
+            at, owner = _ragged(ptr, frontier)
+            ed = cell_edge[at]
+            free = ~known[ed]
+            ed, owner = ed[free], owner[free]
+            new, first = np.unique(ed, return_index=True)
+            if not len(new):
+                break
+            known[new] = True
+            step[new] = t
+            defined_by[new] = owner[first]
+            frontier = settle(new)
+        rest = np.flatnonzero(~known)
+        if not len(rest):
+            break
+        # stuck: one generator per connected component of (unknown edges, stuck cells)
+        stuck = np.flatnonzero(unk >= 2)
+        at, owner = _ragged(ptr, stuck)
+        ed = cell_edge[at]
+        free = ~known[ed]
+        ed, owner = ed[free], owner[free]
+        m = sp.csr_matrix((np.ones(len(ed)), (ed, owner)), shape=(ne, nc))
+        in_cells = np.diff(m.indptr)
+        lonely = rest[in_cells[rest] == 0]  # in no cell at all: each is a generator
+        if first_stall is None:  # seams end on the holes' boundaries (or in no cell)
+            seam_ends = rest[in_cells[rest] <= 1]
+        pick = list(lonely)
+        if len(ed):
+            link = (m @ m.T).tocsr()
+            _, comp = csgraph.connected_components(link, directed=False)
+            cand = np.unique(ed)
+            # per component the edge in the fewest stuck cells (a seam's end), lowest id
+            o = np.lexsort((cand, in_cells[cand], comp[cand]))
+            cand = cand[o]
+            firsts = np.ones(len(cand), bool)
+            firsts[1:] = comp[cand][1:] != comp[cand][:-1]
+            pick += list(cand[firsts])
+        pick = np.unique(np.asarray(pick, np.int64))
+        t += 1
+        first_stall = t if first_stall is None else first_stall
+        known[pick] = True
+        step[pick] = t
+        generators += pick.tolist()
+        if len(generators) > MAX_GENERATORS:
+            return None
+        frontier = settle(pick)
+    return Elimination(step, defined_by, np.asarray(generators, np.int64),
+                       t + 1 if first_stall is None else first_stall, seam_ends)
+
+
+def _replay(ptr, cell_edge, cell_sign, step, defined_by, generators, values, gf2=False):
+    """Labels of all edges by replaying the elimination order.
+
+    values : (g, c) the generators' labels: an identity (integer labels: each edge's class
+        in Z^g), or uint64 bit words (``gf2=True``: labels over GF(2), XOR instead of sums).
+    A label defined by cell c makes c's boundary sum vanish:
+    lab[e] = -sign_c(e) * sum_{f in c, f != e} sign_c(f) lab[f] (over GF(2): the XOR).
+    Returns (E, c) labels, 0 on the tree edges.
+    """
+    ne = len(step)
+    lab = np.zeros((ne,) + values.shape[1:], values.dtype)
+    lab[generators] = values
+    order = np.argsort(step, kind="stable")
+    bounds = np.searchsorted(step[order], np.arange(1, int(step.max()) + 2))
+    for s in range(len(bounds) - 1):
+        new = order[bounds[s]:bounds[s + 1]]
+        new = new[defined_by[new] >= 0]
+        if not len(new):
+            continue
+        cells = defined_by[new]
+        at, _ = _ragged(ptr, cells)
+        starts = np.cumsum(ptr[cells + 1] - ptr[cells]) - (ptr[cells + 1] - ptr[cells])
+        terms = lab[cell_edge[at]]  # the new edges' own rows are still 0
+        if gf2:
+            lab[new] = np.bitwise_xor.reduceat(terms, starts, axis=0)
+        else:
+            total = np.add.reduceat(cell_sign[at, None] * terms, starts, axis=0)
+            mine = cell_edge[at] == np.repeat(new, ptr[cells + 1] - ptr[cells])
+            own = np.add.reduceat(np.where(mine, cell_sign[at], 0), starts)
+            lab[new] = -own[:, None] * total
+    return lab
+
+
+def _cell_sums(ptr, cell_edge, cell_sign, lab, cells, gf2=False):
+    """(len(cells), c) boundary sums (GF(2): XORs) of the labels around the given cells."""
+    if not len(cells):
+        return np.zeros((0,) + lab.shape[1:], lab.dtype)
+    if np.all(ptr[cells + 1] - ptr[cells] == 3):  # triangles: three gathers
+        at = ptr[cells]
+        a, b, c = (lab[cell_edge[at + i]] for i in range(3))
+        if gf2:
+            return a ^ b ^ c
+        sa, sb, sc = (cell_sign[at + i, None] for i in range(3))
+        return sa * a + sb * b + sc * c
+    at, _ = _ragged(ptr, cells)
+    lens = ptr[cells + 1] - ptr[cells]
+    starts = np.cumsum(lens) - lens
+    if gf2:
+        return np.bitwise_xor.reduceat(lab[cell_edge[at]], starts, axis=0)
+    return np.add.reduceat(cell_sign[at, None] * lab[cell_edge[at]], starts, axis=0)
+
+
+def _relations(ptr, cell_edge, cell_sign, lab, defined_by, gf2=False):
+    """The non-zero boundary sums (R, c) of the cells that defined no label: the relations
+    between the generators."""
+    used = np.zeros(len(ptr) - 1, bool)
+    used[defined_by[defined_by >= 0]] = True
+    rest = np.flatnonzero(~used)
+    tri = ptr[rest + 1] - ptr[rest] == 3
+    sums = np.concatenate([_cell_sums(ptr, cell_edge, cell_sign, lab, rest[tri], gf2),
+                           _cell_sums(ptr, cell_edge, cell_sign, lab, rest[~tri], gf2)])
+    return sums[np.any(sums != 0, axis=1)]
+
+
+def _words_to_int(words):
+    """A row of uint64 bit words as one Python int (bit j of word t is bit 64 t + j)."""
+    return int.from_bytes(np.ascontiguousarray(words, dtype="<u8").tobytes(), "little")
+
+
+def _gf2_rank_and_null(rows, g):
+    """Rank over GF(2) of the integer rows (R, g) and a basis (g, g - rank) uint8 of the
+    vectors x with rows @ x = 0 mod 2."""
+    a = (np.asarray(rows, np.int64) & 1).astype(np.uint8).reshape(-1, g)
+    piv_cols = []
+    r = 0
+    for c in range(g):
+        if r == len(a):
+            break
+        hit = np.flatnonzero(a[r:, c]) + r
+        if not len(hit):
+            continue
+        p = hit[0]
+        if p != r:
+            a[[r, p]] = a[[p, r]]
+        others = np.flatnonzero(a[:, c])
+        a[others[others != r]] ^= a[r]
+        piv_cols.append(c)
+        r += 1
+    pivots = set(piv_cols)
+    free = [c for c in range(g) if c not in pivots]
+    null = np.zeros((g, len(free)), np.uint8)
+    for t, f in enumerate(free):
+        null[f, t] = 1
+        for i, c in enumerate(piv_cols):
+            null[c, t] = a[i, f]
+    return r, null
+
+
+def _real_null(rows, g):
+    """Rank over the reals of the integer rows (R, g) and an orthonormal basis (g, g - rank)
+    of their null space."""
+    a = np.asarray(rows, np.float64).reshape(-1, g)
+    if len(a) == 0:
+        return 0, np.eye(g)
+    _, s, vt = np.linalg.svd(a, full_matrices=True)
+    tol = max(a.shape) * np.finfo(float).eps * (s[0] if len(s) else 0.0) * 1e3
+    rank = int(np.sum(s > tol))
+    return rank, vt[rank:].T
+
+
+def _lightest_per_class(w, cls):
+    """Indices of the lightest entry of every distinct class row of ``cls`` (K, words)."""
+    if len(w) == 0:
+        return np.zeros(0, np.int64)
+    o = np.lexsort((w,) + tuple(cls[:, t] for t in range(cls.shape[1] - 1, -1, -1)))
+    c = cls[o]
+    first = np.ones(len(o), bool)
+    first[1:] = np.any(c[1:] != c[:-1], axis=1)
+    return o[first]
+
+
+def _open_edges(bits, echelon: GF2Echelon, ng):
+    """(E,) bool: the edges whose label pairs to 1 with some GF(2) cocycle vanishing on the
+    echelon's rows (:meth:`torus_core.cycles.GF2Echelon.coordinate_labels`)."""
+    coord = echelon._labels(ng)  # r-bit int per generator
+    r = ng - len(echelon.rows)
+    words = bits.shape[1]
+    out = np.zeros(len(bits), bool)
+    unpacked = np.unpackbits(bits.view(np.uint8), axis=1, bitorder="little")[:, :ng]
+    for t in range(r):
+        mask = np.array([(c >> t) & 1 for c in coord], np.uint8)
+        out |= (unpacked @ mask.astype(np.int64)) % 2 == 1
+    del words
+    return out
+
+
+def _hole_cycles(g: CycleGraph, sources, limit_weight, bits, echelon: GF2Echelon, need):
+    """Hole cycles: the lightest Horton candidates of non-zero GF(2) class (``bits`` (E, w)
+    uint64 edge labels) from ``sources`` up to ``limit_weight``, accepted greedily into
+    ``echelon`` (which holds the relations) until its rank is ``need``.
+
+    Returns a list of (weight, vertex sequence (L,) int64, edge ids (L,) int64)."""
+    words = bits.shape[1]
+    parts = []
+    per = max(1, CHUNK_ENTRIES // max(g.n, 1))
+    for s0 in range(0, len(sources), per):
+        f = ShortestPathForests(g, sources[s0:s0 + per], 0.5 * limit_weight * (1 + 1e-9))
+        i, j, e, w = f.candidates(g, -np.inf, limit_weight * (1 + 1e-9))
+        cls = np.zeros((len(i), words), np.uint64)
+        for t in range(words):
+            par = f.path_xor(bits[:, t])
+            cls[:, t] = par[i] ^ par[j] ^ bits[e, t]
+        nz = np.any(cls != 0, axis=1)
+        i, j, e, w, cls = i[nz], j[nz], e[nz], w[nz], cls[nz]
+        # only the lightest candidate of each class can enter the greedy
+        keep = _lightest_per_class(w, cls)
+        i, j, e, w, cls = i[keep], j[keep], e[keep], w[keep], cls[keep]
+        flat, lengths, eids = f.cycles(i, j, e)
+        parts.append((w, cls, flat, lengths, eids))
+    if not parts:
+        return []
+    w = np.concatenate([p[0] for p in parts])
+    cls = np.concatenate([p[1] for p in parts])
+    keep = _lightest_per_class(w, cls)
+    keep = keep[np.argsort(w[keep], kind="stable")]
+    lengths = np.concatenate([p[3] for p in parts])
+    starts = np.cumsum(lengths) - lengths
+    flat = np.concatenate([p[2] for p in parts])
+    eids = np.concatenate([p[4] for p in parts])
+    holes = []
+    for t in keep.tolist():
+        if len(echelon.rows) == need:
+            break
+        if echelon.insert(_words_to_int(cls[t])):
+            sl = slice(starts[t], starts[t] + lengths[t])
+            holes.append((float(w[t]), flat[sl], eids[sl]))
+    return holes
+
+
+def _ext_gcd(a, b):
+    """(g, s, t) with g = gcd(a, b) = s a + t b >= 0 (Python ints)."""
+    s0, s1, t0, t1 = 1, 0, 0, 1
+    while b:
+        q, a, b = a // b, b, a % b
+        s0, s1 = s1, s0 - q * s1
+        t0, t1 = t1, t0 - q * t1
+    return (a, s0, t0) if a >= 0 else (-a, -s0, -t0)
+
+
+def _integer_lattice_basis(vectors):
+    """A basis (2, 2) of the lattice spanned by integer 2-vectors (Hermite form, Python ints)."""
+    u0, u1, d = 0, 0, 0
+    for v0, v1 in vectors:
+        g, s, t = _ext_gcd(u0, v0)
+        if g == 0:
+            d = math.gcd(d, v1)
+            continue
+        d = math.gcd(d, (v0 // g) * u1 - (u0 // g) * v1)
+        u0, u1 = g, s * u1 + t * v1
+    return np.array([[u0, u1], [0, d]], dtype=object)
+
+
+def _lattice_basis(rows, tol=1e-7, max_denominator=10_000):
+    """A basis (2, 2) float64 of the lattice generated by the rows (g, 2) (the periods of the
+    generators' fundamental cycles), or None when the rows do not look like a lattice.
+
+    The rows' coordinates in a pair of independent rows are rational; with their common
+    denominator q they become integer vectors, whose Hermite basis divided by q is the answer.
+    """
+    norms = np.linalg.norm(rows, axis=1)
+    big = np.flatnonzero(norms > tol * max(norms.max(), 1e-300))
+    if len(big) < 2:
+        return None
+    r = rows[big]
+    a = 0
+    b = next((j for j in range(1, len(r))
+              if abs(np.linalg.det(r[[a, j]])) > 1e-6 * norms[big[a]] * norms[big[j]]), None)
+    if b is None:
+        return None
+    pair = r[[a, b]]
+    coef = r @ np.linalg.inv(pair)
+    fr = [[Fraction(float(x)).limit_denominator(max_denominator) for x in c] for c in coef]
+    if max(abs(float(f) - x) for fc, c in zip(fr, coef) for f, x in zip(fc, c)) > 1e-6:
+        return None
+    q = 1
+    for fc in fr:
+        for f in fc:
+            q = q * f.denominator // math.gcd(q, f.denominator)
+    h = _integer_lattice_basis([(int(f0 * q), int(f1 * q)) for f0, f1 in fr])
+    basis = (h.astype(np.float64) / q) @ pair
+    if abs(np.linalg.det(basis)) < 1e-12 * norms.max() ** 2:
+        return None
+    check = r @ np.linalg.inv(basis)
+    if np.abs(check - np.round(check)).max() > 1e-6:
+        return None
+    return basis
+
+
+def _short_loops(g: CycleGraph, omega, n_sources):
+    """Two short loops whose classes form a basis of Z^2, from the Horton candidates of a few
+    well spread sources (full Dijkstra each).
+
+    omega : (E, 2) float64 closed form with integer periods. A candidate's class is its
+    period (par_v[x] + omega(x -> y) - par_v[y], par_v the integral along v's tree).
+    Returns ([Cycle, Cycle] lightest first, (2, 2) int64 classes) or (None, None).
+    """
+    order = g.order
+    sources = np.unique(order[np.linspace(0, len(order) - 1, n_sources).astype(np.int64)])
+    f = ShortestPathForests(g, sources)
+    i, j, e, w = f.candidates(g)
+    has = f.parent_edge >= 0
+    pe = f.parent_edge[has]
+    down = np.where(g.edges[pe, 1] == f.vertex[has], 1.0, -1.0)  # parent -> child along e
+    step = np.zeros((len(f.parent), 2))
+    step[has] = omega[pe] * down[:, None]
+    par = path_to_root_reduce(f.parent, step, op="sum")
+    cls = np.round(par[i] + omega[e] - par[j]).astype(np.int64)
+    nz = np.any(cls != 0, axis=1)
+    i, j, e, w, cls = i[nz], j[nz], e[nz], w[nz], cls[nz]
+    if not len(w):
+        return None, None
+    # the greedy of the minimum cycle basis (GF(2)): the lightest loop, then the lightest one
+    # independent of it modulo 2; the two must generate Z^2
+    o = np.argsort(w, kind="stable")
+    first = o[0]
+    odd = cls[o] & 1
+    second = o[np.any(odd != (cls[first] & 1), axis=1)]
+    if not len(second) or abs(cls[first, 0] * cls[second[0], 1]
+                              - cls[first, 1] * cls[second[0], 0]) != 1:
+        return None, None
+    pick = np.array([first, second[0]])
+    flat, lengths, eids = f.cycles(i[pick], j[pick], e[pick])
+    loops = make_cycles(g, flat, lengths, eids)
+    return loops, cls[pick]
+
+
+def _shortest_loop_bound(sigma, lengths, box=6, directions=8):
+    """A lower bound on the weight of every cycle of non-zero class.
+
+    sigma (E, 2) is a closed form with integer periods, so a cycle C of class p != 0 in Z^2
+    has, for any direction l, |l . p| = |sum_C l . sigma| <= sum_C a_e with a_e =
+    |l . sigma(e)|. For any lambda, sum_C a_e <= lambda w(C) + X(lambda), X(lambda) the total
+    excess sum_e max(0, a_e - lambda w_e) over *all* edges (a few outliers), so
+    w(C) >= (|l . p| - X(lambda)) / lambda. The bound is the least over p of the best such
+    value over l and lambda; p outside the box |p|_inf <= box is covered by the axis
+    directions (the value grows with |l . p|), which is checked.
+    """
+    unit = float(np.median(lengths))  # in median edge lengths: no under- or overflow
+    lengths = lengths / unit
+    ang = np.pi * np.arange(directions) / directions
+    dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)  # (m, 2), the axes at 0 and m/2
+    r = np.arange(-box, box + 1)
+    p = np.stack(np.meshgrid(r, r), axis=-1).reshape(-1, 2)
+    p = p[np.any(p != 0, axis=1)]
+    best = np.zeros(len(p))
+    outside = np.inf
+    for t, d in enumerate(dirs):
+        a = np.abs(sigma @ d)
+        ratio = a / lengths
+        o = np.argsort(-ratio, kind="stable")[:max(64, len(a) // 20)]
+        lam = ratio[o]  # candidate lambdas, decreasing; the excess uses the edges above
+        excess = np.concatenate([[0.0], np.cumsum(a[o])[:-1]]) - lam * np.concatenate(
+            [[0.0], np.cumsum(lengths[o])[:-1]])
+        lam_ok = lam > 0
+        lam, excess = lam[lam_ok], excess[lam_ok]
+        if not len(lam):  # sigma vanishes along d: no bound from this direction
+            continue
+
+        def value(target):
+            return np.max((np.asarray(target)[:, None] - excess[None, :]) / lam[None, :], axis=1)
+
+        best = np.maximum(best, value(np.abs(p @ d)))
+        if t in (0, directions // 2):
+            outside = min(outside, float(value(np.array([box + 1.0]))[0]))
+    return unit * float(min(best.min(), outside))
+
+
+def cell_span(n, edges, weights, stats=None) -> CellSpan | None:
+    """The short-cycle span of the kNN graph from triangles and hole cycles, certified.
+
+    Parameters
+    ----------
+    n : number of vertices; edges : (E, 2) int64 with edges[:, 0] < edges[:, 1];
+    weights : (E,) float64 > 0 edge lengths
+    stats : optional dict, filled with counts and seconds (and the reason when None is
+        returned)
+
+    Returns :class:`CellSpan`, or None when the cells' first Betti number is not 2 over GF(2)
+    and the reals (then the exact minimum cycle basis must decide). The loops and the rest of
+    the certificate come from :func:`certified_loops`.
+    """
+    info = stats if stats is not None else {}
+    clock = _Clock(info)
+    e = np.asarray(edges, np.int64)
+    w = np.asarray(weights, np.float64)
+    ne = len(e)
+    g = CycleGraph(n, e, w)
+    if g.n_components != 1 or g.dim < 3:
+        info["reason"] = "the graph is not connected or has too few cycles"
+        return None
+    tri, tri_e = graph_triangles(g)
+    n_tri = len(tri)
+    info["triangles"] = n_tri
+    if n_tri == 0:
+        info["reason"] = "no triangles"
+        return None
+    heaviest = float(w[tri_e].sum(axis=1).max())
+    ptr = np.arange(0, 3 * n_tri + 1, 3, dtype=np.int64)
+    cell_edge = tri_e.reshape(-1)
+    cell_sign = np.tile(np.array([1, 1, -1], np.int64), n_tri)
+    tree_edges = g.coord < 0  # the shortest-path tree T0
+    clock("seconds_triangles")
+    # 1. the triangles' homology over GF(2), then the hole cycles that complete it
+    elim = _eliminate(ne, ptr, cell_edge, tree_edges)
+    step, defined_by, gens = elim.step, elim.defined_by, elim.generators
+    ng = len(gens)
+    info["generators"] = ng
+    if ng > MAX_GENERATORS or ng < 2:
+        info["reason"] = f"{ng} generators"
+        return None
+    words = -(-ng // 64)
+    unit = np.zeros((ng, words), np.uint64)
+    unit[np.arange(ng), np.arange(ng) // 64] = np.left_shift(np.uint64(1),
+                                                             (np.arange(ng) % 64).astype(np.uint64))
+    bits = _replay(ptr, cell_edge, cell_sign, step, defined_by, gens, unit, gf2=True)
+    echelon = GF2Echelon()
+    for row in _relations(ptr, cell_edge, cell_sign, bits, defined_by, gf2=True):
+        echelon.insert(_words_to_int(row))
+    clock("seconds_elimination")
+    holes = []
+    if len(echelon.rows) < ng - 2:
+        # a hole's generator edge ends a seam at the hole's boundary: search from there
+        # a seam of the elimination often ends at a hole, so first search from the
+        # generators' edges (their smaller ends, then both ends of those no accepted hole
+        # uses); the last pass uses a vertex cover of the edges carrying a cocycle of what is
+        # still missing (every cycle of an open class uses such an edge: an exact search)
+        open_gen = np.ones(ne, bool)
+        for t, factor in enumerate(HOLE_WEIGHT_FACTORS):
+            if t == 0:
+                sources = np.unique(e[gens, 0])
+            elif t < len(HOLE_WEIGHT_FACTORS) - 1:
+                sources = np.unique(e[gens[open_gen[gens]]])
+            else:
+                sources = vertex_cover(g, np.flatnonzero(_open_edges(bits, echelon, ng)))
+            sources = sources[np.argsort(g.rank[sources], kind="stable")]
+            found = _hole_cycles(g, sources, factor * heaviest, bits, echelon, ng - 2)
+            for _, _, eids in found:
+                open_gen[eids] = False
+            holes += found
+            info.setdefault("hole_passes", []).append((len(sources), ng - 2 - len(echelon.rows)))
+            if len(echelon.rows) == ng - 2:
+                break
+    info["holes"] = len(holes)
+    clock("seconds_holes")
+    if len(echelon.rows) != ng - 2:
+        info["reason"] = (f"first Betti number of the triangles and hole cycles "
+                          f"{ng - len(echelon.rows)}, not 2")
+        return None
+    hole_cycles = []
+    if holes:
+        flat = np.concatenate([h[1] for h in holes])
+        lens = np.array([len(h[1]) for h in holes], np.int64)
+        hole_cycles = make_cycles(g, flat, lens, np.concatenate([h[2] for h in holes]))
+        heaviest = max(heaviest, max(c.weight for c in hole_cycles))
+    # 2. triangles + holes: integer homology, now with (about) two generators
+    hole_inc = cycle_incidence(hole_cycles, ne)
+    ptr2 = np.concatenate([ptr, 3 * n_tri + hole_inc.indptr[1:]])
+    cell_edge2 = np.concatenate([cell_edge, hole_inc.indices.astype(np.int64)])
+    cell_sign2 = np.concatenate([cell_sign, hole_inc.data.astype(np.int64)])
+    # the edges defined before the first stall have the label 0 with or without the holes
+    elim2 = _eliminate(ne, ptr2, cell_edge2, step < elim.first_stall) if holes else elim
+    step, defined_by, gens = elim2.step, elim2.defined_by, elim2.generators
+    ng = len(gens)
+    info["generators_with_holes"] = ng
+    if not 2 <= ng <= MAX_FINAL_GENERATORS:
+        info["reason"] = f"{ng} generators with the hole cycles"
+        return None
+    lab = _replay(ptr2, cell_edge2, cell_sign2, step, defined_by, gens, np.eye(ng, dtype=np.int64))
+    rel = _relations(ptr2, cell_edge2, cell_sign2, lab, defined_by)
+    r_gf2, _ = _gf2_rank_and_null(rel, ng)
+    r_real, null_r = _real_null(rel, ng)
+    if r_gf2 != ng - 2 or r_real != ng - 2:
+        info["reason"] = f"ranks over GF(2) {r_gf2} and the reals {r_real}, need {ng - 2}"
+        return None
+    # an integral normalisation: the generators' periods (the rows of the null basis) span a
+    # lattice; in a basis of it every cycle has integer periods
+    basis = _lattice_basis(null_r)
+    if basis is None:
+        info["reason"] = "the period lattice has no basis among the generators"
+        return None
+    omega0 = lab.astype(np.float64) @ (null_r @ np.linalg.inv(basis))
+    cells = sp.csr_matrix((cell_sign2.astype(np.float64), cell_edge2, ptr2),
+                          shape=(len(ptr2) - 1, ne))
+    info["heaviest_cell"] = heaviest
+    clock("seconds_ranks")
+    return CellSpan(omega0=omega0, cells=cells, heaviest_cell=heaviest, n_triangles=n_tri,
+                    n_holes=len(hole_cycles), n_generators=ng, cell_lengths=np.diff(ptr2),
+                    graph=g)
+
+
+def _clear_gap(shortest, second, heaviest):
+    """The exact path's loop test holds for the paper's pair: the loops are GAP_RATIO longer
+    than every short cycle and that is the largest jump (``shortest`` a lower bound on the
+    lighter loop, ``second`` an upper bound on the heavier one)."""
+    return shortest >= GAP_RATIO * heaviest and second / shortest < shortest / heaviest
+
+
+def certified_loops(span: CellSpan, omega, tree, smooth=None, stats=None) -> Loops | None:
+    """The two loops, and the certificate that the cells span the MCB's short cycles.
+
+    Parameters
+    ----------
+    span : :class:`CellSpan`; omega : (E, 2) float64 closed form in the class of
+        ``span.omega0`` (e.g. its co-closed representative: same periods, smaller values)
+    tree : a spanning tree (parent, order, tree_edge) of :func:`torus_core.one_forms.spanning_tree`
+    smooth : optional callable uv (n, 2) in [0, 1) -> smoothed uv (same periods), e.g.
+        :func:`torus_core.parameterization.local_affine_smoothing`; it sharpens the lower
+        bound on the loops' weight
+    stats : optional dict (counts, and the reason when None is returned)
+
+    Returns :class:`Loops`, or None when the certificate of the module docstring fails.
+    """
+    info = stats if stats is not None else {}
+    g = span.graph
+    e, w = g.edges, g.weights
+    heaviest = span.heaviest_cell
+    loops, classes = _short_loops(g, omega, LOOP_SOURCES)
+    if loops is None:
+        info["reason"] = "no pair of loops found that generates the period lattice"
+        return None
+    # the bound needs a closed form with small edge values relative to the edge lengths:
+    # omega minus the differential of its high-frequency part (same periods)
+    sigma = omega
+    if smooth is not None:
+        uv = np.mod(integrate_one_forms(tree[0], tree[2], e, omega), 1.0)
+        noise = wrap(uv - smooth(uv))
+        sigma = omega - (noise[e[:, 1]] - noise[e[:, 0]])
+    bound = _shortest_loop_bound(sigma, w)
+    info.update(loop_weights=[loops[0].weight, loops[1].weight], shortest_loop_bound=bound)
+    if not _clear_gap(bound, loops[1].weight, heaviest):
+        # the bound is too weak (uneven sampling): the exact lightest loops instead, phase 2
+        # of the MCB with the integer jumps of omega across its level lines as cocycles
+        # (small support; their classes are omega's periods)
+        uv = np.mod(integrate_one_forms(tree[0], tree[2], e, omega), 1.0)
+        jump = omega - (uv[e[:, 1]] - uv[e[:, 0]])
+        kappa = np.round(jump)
+        if np.abs(jump - kappa).max() > 1e-6:
+            info["reason"] = "omega's periods are not integers"
+            return None
+        bit = kappa.astype(np.int64) & 1
+        found = lightest_independent_classes(g, (bit[:, 0] | (bit[:, 1] << 1)).astype(np.uint64),
+                                             2, None, info)
+        flat = np.concatenate(found)
+        lens = np.array([len(c) for c in found], np.int64)
+        loops = sorted(make_cycles(g, flat, lens, edge_ids_of_cycles(g, flat, lens)),
+                       key=lambda c: c.weight)
+        inc = cycle_incidence(loops, len(e))
+        classes = np.round(inc @ omega).astype(np.int64)
+        if abs(classes[0, 0] * classes[1, 1] - classes[0, 1] * classes[1, 0]) != 1:
+            info["reason"] = "the lightest loops do not generate the period lattice"
+            return None
+        bound = loops[0].weight  # exact: no cycle of non-zero class is lighter
+        info.update(loop_weights=[loops[0].weight, loops[1].weight], shortest_loop_bound=bound,
+                    exact_loops=True)
+        if not _clear_gap(bound, loops[1].weight, heaviest):
+            info["reason"] = (f"loops {loops[0].weight:.4g}, {loops[1].weight:.4g} not clearly "
+                              f"longer than the heaviest cell {heaviest:.4g}")
+            return None
+    return Loops(cycles=loops, classes=classes, shortest_loop_bound=bound)
