@@ -226,7 +226,7 @@ def test_large_k_is_refused_with_the_reason(work):
     # --k 100 on 1,500 points took 103 s; the cycle stage grows like k^2, so above MAX_K the
     # run is refused at once, before the points are read
     _promise(work, ["mesh", work / "in.csv", "-o", work / "x.ply", "--k", "100"],
-             f"k = 100 is above {MAX_K}: the exact cycle basis costs about k\\^2")
+             f"k = 100 is above {MAX_K}: the cycle stage costs about k\\^2")
 
 
 # --------------------------------------------------------------------------- the Python API

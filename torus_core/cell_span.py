@@ -75,7 +75,7 @@ __all__ = ["HOLE_WEIGHT_FACTORS", "MAX_GENERATORS", "MAX_FINAL_GENERATORS", "LOO
 #: Hole cycles are searched up to these multiples of the heaviest triangle's weight (the
 #: second search only when the first left holes open).
 HOLE_WEIGHT_FACTORS = (1.6, 2.5, 4.0)
-#: Sources of the loop search (full shortest-path trees), spread along the graph.
+#: Sources of the loop search (full shortest-path trees) on a k = 10 graph, spread along it.
 LOOP_SOURCES = 16
 #: More generators than this (a very holey or noisy graph): leave it to the exact MCB.
 MAX_GENERATORS = 1500
@@ -138,10 +138,9 @@ def graph_triangles(g: CycleGraph):
     Returns (vertices (T, 3) int64, edge ids (T, 3) int64 of ab, bc, ac).
     """
     e = g.edges
-    n = g.n
     deg = np.diff(g.adj.indptr)
-    # for every edge (a, b): the neighbours c > b of a, then is (b, c) an edge?
     a, b = e[:, 0], e[:, 1]
+    # for every edge (a, b): the neighbours c > b of a, then is (b, c) an edge?
     starts = g.adj.indptr[a]
     cnt = deg[a]
     owner = np.repeat(np.arange(len(e)), cnt)
@@ -153,7 +152,6 @@ def graph_triangles(g: CycleGraph):
     hit = bc >= 0
     owner, c, bc = owner[hit], c[hit], bc[hit]
     ac = g.edge_id(a[owner], c)
-    del n
     return (np.stack([a[owner], b[owner], c], axis=1),
             np.stack([owner, bc, ac], axis=1).astype(np.int64))
 
@@ -729,7 +727,9 @@ def certified_loops(span: CellSpan, omega, tree, smooth=None, stats=None) -> Loo
     g = span.graph
     e, w = g.edges, g.weights
     heaviest = span.heaviest_cell
-    loops, classes = _short_loops(g, omega, LOOP_SOURCES)
+    # about LOOP_SOURCES full searches on a k = 10 graph: fewer on denser graphs
+    sources = int(np.clip(LOOP_SOURCES * 6 * g.n / max(len(e), 1), 4, LOOP_SOURCES))
+    loops, classes = _short_loops(g, omega, sources)
     if loops is None:
         info["reason"] = "no pair of loops found that generates the period lattice"
         return None

@@ -63,8 +63,9 @@ CYCLE_MODES = ("auto", "exact", "fast", "cells")
 #: A refused cloud with fewer than this fraction of the points around its thinner loop that
 #: meshing needs is refused at once (no other neighbourhood size can resolve it).
 HOPELESS_FRACTION = 0.7
-#: Largest k accepted: the cycle stage grows like k^2 (1,500 points: 2 s at k = 10, 17 s at 40).
-MAX_K = 40
+#: Largest k accepted. The cycle stage enumerates the graph's ~n k^2 / 6 triangles: 2,000
+#: points take about 5x the time of k = 10 at k = 50, 10x at k = 80 (docs/speed.md).
+MAX_K = 60
 #: ``cycles="auto"`` uses the exact minimum cycle basis up to this many points.
 EXACT_MAX_POINTS = 5000
 #: The timed stages, in order (keys of ``diagnostics["stage_seconds"]``).
@@ -284,9 +285,10 @@ def _check_options(k, triangulation, cycles, seed):
     elif isinstance(k, bool) or not isinstance(k, (int, np.integer)):
         raise InputError(f"k must be an integer number of neighbours, not {k!r}")
     if k > MAX_K:
-        raise InputError(f"k = {k} is above {MAX_K}: the exact cycle basis costs about k^2 "
-                         f"(k = 40 already takes ~8x the time of k = 10); k = 10 to 20 suits "
-                         f"most clouds, denser sampling helps more than a larger k")
+        raise InputError(f"k = {k} is above {MAX_K}: the cycle stage costs about k^2 (the "
+                         f"graph's triangles; k = 50 already takes ~5x the time of k = 10); "
+                         f"k = 10 to 20 suits most clouds, denser sampling helps more than a "
+                         f"larger k")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InputError(f"seed must be a non-negative integer, not {seed!r}")
     if triangulation not in TRIANGULATIONS:

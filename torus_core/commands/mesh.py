@@ -83,10 +83,12 @@ def add_mesh_options(p):
                         "or D comma-separated weights")
     p.add_argument("--triangulation", choices=["periodic", "patch"], default="periodic",
                    help="periodic Delaunay of the flat torus (default) or the paper's BFS patches")
-    p.add_argument("--cycles", choices=["auto", "exact", "fast"], default="auto",
-                   help="exact: the paper's minimum cycle basis of the whole graph; fast: the "
-                        "exact method on a subsample, same mesh up to a change of (u, v) basis; "
-                        "auto (default): exact up to {exact_max} points, fast above")
+    p.add_argument("--cycles", choices=["auto", "exact", "cells", "fast"], default="auto",
+                   help="exact: the paper's minimum cycle basis of the whole graph; cells: the "
+                        "span of its short cycles from the graph's triangles and hole cycles "
+                        "where that is proven equal (else exact), same mesh; fast: the exact "
+                        "method on a subsample, same mesh up to a change of (u, v) basis; auto "
+                        "(default): cells up to {exact_max} points, fast above")
     p.add_argument("--project", default="0,1,2",
                    help="the three coordinates written as x, y, z and shown by default by "
                         "render, view and export-meshlab: names or indices (e.g. x,vy,z) or "
