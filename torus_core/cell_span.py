@@ -204,10 +204,9 @@ def _eliminate(ne, ptr, cell_edge, known):
 
     def settle(new):
         at, _ = _ragged(e_ptr, new)
-        touched = cells_of_edge[at]
-        unk[:] -= np.bincount(touched, minlength=nc)
-        t_ = np.unique(touched)
-        return t_[unk[t_] == 1]
+        hits = np.bincount(cells_of_edge[at], minlength=nc)
+        unk[:] -= hits
+        return np.flatnonzero((hits > 0) & (unk == 1))
 
     while True:
         while len(frontier):
