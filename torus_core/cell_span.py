@@ -65,7 +65,7 @@ from ._tree import path_to_root_reduce
 from .cycles import (CHUNK_ENTRIES, CycleGraph, GF2Echelon, ShortestPathForests,
                      cycle_incidence, edge_ids_of_cycles, lightest_independent_classes,
                      make_cycles, vertex_cover)
-from .homology import GAP_RATIO
+from .homology import GAP_RATIO, HOLE_LIKE
 from .parameterization import integrate_one_forms, wrap
 
 __all__ = ["HOLE_WEIGHT_FACTORS", "MAX_GENERATORS", "MAX_FINAL_GENERATORS", "LOOP_SOURCES",
@@ -707,7 +707,8 @@ def _clear_gap(shortest, second, heaviest):
     return shortest >= GAP_RATIO * heaviest and second / shortest < shortest / heaviest
 
 
-def certified_loops(span: CellSpan, omega, tree, smooth=None, stats=None) -> Loops | None:
+def certified_loops(span: CellSpan, omega, tree, smooth=None, hole_score=None,
+                    stats=None) -> Loops | None:
     """The two loops, and the certificate that the cells span the MCB's short cycles.
 
     Parameters
@@ -718,6 +719,9 @@ def certified_loops(span: CellSpan, omega, tree, smooth=None, stats=None) -> Loo
     smooth : optional callable uv (n, 2) in [0, 1) -> smoothed uv (same periods), e.g.
         :func:`torus_core.parameterization.local_affine_smoothing`; it sharpens the lower
         bound on the loops' weight
+    hole_score : optional callable vertices (L,) -> :func:`torus_core.homology.hole_likeness`
+        of a cycle; with it, loops whose lengths differ a lot (a thin torus) are accepted when
+        neither is hole-like, as the exact path's loop test does
     stats : optional dict (counts, and the reason when None is returned)
 
     Returns :class:`Loops`, or None when the certificate of the module docstring fails.
@@ -766,7 +770,11 @@ def certified_loops(span: CellSpan, omega, tree, smooth=None, stats=None) -> Loo
         bound = loops[0].weight  # exact: no cycle of non-zero class is lighter
         info.update(loop_weights=[loops[0].weight, loops[1].weight], shortest_loop_bound=bound,
                     exact_loops=True)
-        if not _clear_gap(bound, loops[1].weight, heaviest):
+        # the exact path takes this pair first also when the heavier loop's jump is the
+        # largest (a thin torus), as long as neither loop lies flat like a hole
+        flat_hole = hole_score is None or any(hole_score(c.vertices) >= HOLE_LIKE for c in loops)
+        if not (_clear_gap(bound, loops[1].weight, heaviest)
+                or (bound >= GAP_RATIO * heaviest and not flat_hole)):
             info["reason"] = (f"loops {loops[0].weight:.4g}, {loops[1].weight:.4g} not clearly "
                               f"longer than the heaviest cell {heaviest:.4g}")
             return None

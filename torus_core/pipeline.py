@@ -356,7 +356,8 @@ def _mesh_cells(graph, edge_weights, triangulation, seed, stage, diag):
             found = certified_loops(
                 span, omega, graph.tree, stats=info,
                 smooth=lambda uv: local_affine_smoothing(uv, graph.neighbours,
-                                                          graph.tangent_offsets)[0])
+                                                          graph.tangent_offsets)[0],
+                hole_score=lambda v: hole_likeness(graph.points, graph.neighbours, v))
     cells_diag = {k: v for k, v in info.items() if k != "hole_passes"}
     if found is None:
         diag.update(cycles="exact", cells=cells_diag)
