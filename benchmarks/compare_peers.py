@@ -6,6 +6,8 @@ Peers (issue #7):
   exact up to ``EXACT_MAX_POINTS`` points, else fast): what a user gets
 * ``exact``    this project, ``torus_core.mesh_torus(points, cycles="exact")`` (the whole mesh)
 * ``fast``     this project, ``torus_core.mesh_torus(points, cycles="fast")``
+* ``cells``    this project, ``torus_core.mesh_torus(points, cycles="cells")`` (the span of the
+  short cycles from triangles and hole cycles, exact path where unproven)
 * ``mcb``      this project's minimum cycle basis alone, ``torus_core.cycles.minimum_cycle_basis``
 * ``networkx`` ``networkx.minimum_cycle_basis(G, weight="weight")`` on the same kNN graph
 * ``igraph``   ``igraph.Graph.minimum_cycle_basis`` on the same kNN graph (igraph 1.0 ignores
@@ -60,6 +62,7 @@ METHODS = {
     "default": "torus-mesh defaults (mesh_torus(points))",
     "exact": "torus-mesh exact (mesh_torus cycles=exact)",
     "fast": "torus-mesh fast (mesh_torus cycles=fast)",
+    "cells": "torus-mesh cells (mesh_torus cycles=cells)",
     "mcb": "torus-mesh MCB alone (cycles.minimum_cycle_basis)",
     "networkx": "networkx minimum_cycle_basis (weighted)",
     "igraph": "igraph minimum_cycle_basis (unweighted only)",
@@ -69,7 +72,7 @@ CLOUDS = {"flat6": "flat torus in R^6", "clifford": "Clifford torus in R^4"}
 DEFAULT_SIZES = [100, 150, 500, 1000, 2000, 5000, 10_000, 100_000]
 MILLION = 1_000_000
 #: growth exponent of the running time assumed until two sizes have been measured
-ASSUMED_EXPONENT = {"default": 1.2, "exact": 1.5, "fast": 1.2, "mcb": 1.5, "networkx": 3.0, "igraph": 3.0,
+ASSUMED_EXPONENT = {"default": 1.2, "exact": 1.5, "fast": 1.2, "cells": 1.2, "mcb": 1.5, "networkx": 3.0, "igraph": 3.0,
                     "gudhi": 1.2}
 #: a size is tried unless the trend predicts more than this many timeouts (a wrong guess costs
 #: at most one timeout, a skipped size that would have finished is a lost row)
@@ -146,7 +149,8 @@ def _knn(points):
 
 
 def work_mesh(points, mode):
-    """This project's whole pipeline, cycles=mode ("exact", "fast" or "default": no option)."""
+    """This project's whole pipeline, cycles=mode ("exact", "fast", "cells" or "default": no
+    option)."""
     import inspect
 
     from torus_core import TorusMeshError, mesh_torus, validate
@@ -179,6 +183,8 @@ def work_mesh(points, mode):
     diag = mesh.diagnostics
     if "cycles" in kwargs and diag.get("cycles", mode) != mode:
         notes.append(f"ran cycles={diag['cycles']!r}, not {mode!r}")
+    elif "cycles" not in kwargs and "cycles" in diag:
+        notes.append(f"ran cycles={diag['cycles']!r}")
     if diag.get("subsample_size"):
         notes.append(f"exact path on a {diag['subsample_size']}-point subsample")
     cyc = diag.get("stage_seconds", {}).get("cycles")
@@ -348,7 +354,7 @@ def work_gudhi(points, time_limit):
 def worker(method, cloud, n, seed, gudhi_time_limit):
     sys.path.insert(0, ROOT)
     points = _cloud(cloud, n, seed)
-    if method in ("default", "exact", "fast"):
+    if method in ("default", "exact", "fast", "cells"):
         out = work_mesh(points, method)
     elif method == "mcb":
         out = work_mcb(points)
@@ -454,7 +460,7 @@ def ratio_table(rows) -> str:
     size in this run (< 1: faster than gudhi), or an empty string without gudhi rows."""
     gudhi = {(r["cloud"], r["n"]): r["seconds"] for r in rows
              if r["method"] == "gudhi" and r["seconds"]}
-    ours = [m for m in METHODS if m in ("default", "exact", "fast")
+    ours = [m for m in METHODS if m in ("default", "exact", "fast", "cells")
             and any(r["method"] == m for r in rows)]
     if not gudhi or not ours:
         return ""
