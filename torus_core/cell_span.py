@@ -383,16 +383,13 @@ def _lightest_per_class(w, cls):
 
 def _open_edges(bits, echelon: GF2Echelon, ng):
     """(E,) bool: the edges whose label pairs to 1 with some GF(2) cocycle vanishing on the
-    echelon's rows (:meth:`torus_core.cycles.GF2Echelon.coordinate_labels`)."""
-    coord = echelon._labels(ng)  # r-bit int per generator
-    r = ng - len(echelon.rows)
-    words = bits.shape[1]
-    out = np.zeros(len(bits), bool)
+    echelon's rows (:meth:`torus_core.cycles.GF2Echelon.cocycle_labels`)."""
+    coord = echelon.cocycle_labels(ng)  # an r-bit int per generator
     unpacked = np.unpackbits(bits.view(np.uint8), axis=1, bitorder="little")[:, :ng]
-    for t in range(r):
-        mask = np.array([(c >> t) & 1 for c in coord], np.uint8)
-        out |= (unpacked @ mask.astype(np.int64)) % 2 == 1
-    del words
+    out = np.zeros(len(bits), bool)
+    for t in range(ng - len(echelon.rows)):
+        mask = np.array([(c >> t) & 1 for c in coord], np.int64)
+        out |= (unpacked @ mask) % 2 == 1
     return out
 
 

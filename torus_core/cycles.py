@@ -421,6 +421,11 @@ class GF2Echelon:
             raise ValueError("at most 64 cocycles fit in a uint64 label")
         return np.array(self._labels(dim), dtype=np.uint64)
 
+    def cocycle_labels(self, dim):
+        """The labels of :meth:`coordinate_labels` as Python ints, for any number of cocycles
+        (bit t of coordinate j: the t-th cocycle's value on it)."""
+        return self._labels(dim)
+
     def labelled(self, dim):
         """(dim,) bool: the coordinates whose label (:meth:`coordinate_labels`, any number of
         cocycles) is not zero. A cycle outside the rows' span uses at least one of them."""
