@@ -15,40 +15,52 @@ Homology by elimination along a spanning tree
 ---------------------------------------------
 A cycle is determined by its edges outside the shortest-path tree T0, so H1(K) =
 C1 / (span T0 + span of the cell boundaries). Starting from the tree edges ("known"), a cell
-with exactly one unknown edge makes that edge known (it is a combination of the others
-modulo the cell). When no cell has exactly one unknown edge, one unknown edge per stuck
-component is declared a *generator* (preferring an edge in a single stuck cell, the end of a
-seam, which lies on a hole's boundary). In the end every edge's class is an integer
-combination of the g generators (its *label*), and H1(K) = Z^g / (relations), the relations
-being the label sums of the cells that were not used to define a label. Over GF(2) and over
-the reals the same labels, taken mod 2 or as reals, give the homology; the two are compared.
+with exactly one unknown edge defines that edge's *label* (the class of its fundamental
+cycle), so that the cell's boundary sums to zero. When no cell has exactly one unknown edge,
+one unknown edge per stuck component is declared a *generator* (preferring an edge in the
+fewest stuck cells). Every label is then an integer combination of the g generators, and
+H1(K) = Z^g / (relations), the relations being the boundary sums of the cells that defined no
+label. Over GF(2) and over the reals the same labels, mod 2 or as reals, give the homology;
+both ranks are required.
 
-Hole cycles are the lightest Horton candidates of non-zero class, from sources at the
-generators' endpoints (truncated at the hole search weight), accepted greedily over GF(2).
+1. Triangles only, over GF(2) (labels as bit words). At k = 10 about one generator in 15
+   points stays open: the holes. Hole cycles are the lightest Horton candidates of non-zero
+   class, accepted greedily over GF(2): from the generators' edges (truncated searches, growing
+   weight limits) and, last, from a vertex cover of the edges that carry a cocycle of what is
+   still missing (every cycle of an open class uses one, so this pass misses nothing within
+   its limit).
+2. Triangles and holes, with integer labels: about two generators are left; the null space of
+   the relations (rank g - 2 over GF(2) and the reals) in a basis of its period lattice gives
+   ``omega0``, a closed form with integer periods on every cycle.
 
 Certificate (why the result is the exact path's)
 -----------------------------------------------
-Let r = g - rank = 2 over GF(2) and over the reals, and let L1 <= L2 be the two cycles found by
-phase 2 of :mod:`torus_core.cycles` with the two GF(2) cocycles of K as labels: L1 is the
-lightest cycle of non-zero class and L2 the lightest independent of it (the phase-2 argument
-holds for any cocycles of a codimension-2 subspace). If every cell is lighter than L1, then
+Let omega be the co-closed representative of omega0 (same periods). A cycle C of class
+p != 0 has |l . p| <= sum_C |l . sigma(e)| for every direction l, sigma being omega minus an
+exact form (the differential of its high-frequency part, which does not change periods). That
+gives a lower bound B on the weight of every cycle of non-zero class
+(:func:`_shortest_loop_bound`; outlier edges are paid for by their total excess). If every cell
+is lighter than B:
 
-* every cell lies in the span of the cycles lighter than L1, which is the MCB's short span S
-  (greedy: the MCB prefix of weight < L1 spans every cycle of weight < L1), so span(cells) is
-  contained in S; both have codimension 2 in the cycle space, so they are equal (over GF(2);
-  the real span of the MCB's short cycles then equals the real span of the cells because both
-  are the kernel of the real two-form classes, which have full rank on the loops);
-* the MCB's two heaviest cycles have the weights of L1 and L2, and (up to ties between equal
-  weights) the same classes.
+* every cycle lighter than B has class 0, i.e. lies in span(cells) (over GF(2) and the reals);
+  the MCB's greedy prefix of weight < B spans every cycle of weight < B, the cells included, so
+  it spans exactly span(cells): the MCB's C - 2 short cycles span the cells' span, and its two
+  loops weigh at least B. The closedness equations of both paths are the same.
+* The loops: the lightest pair of GF(2)-independent classes among the Horton candidates of
+  a few spread sources (:data:`LOOP_SOURCES`), required to generate Z^2. When B is too weak
+  for the loop test below (uneven or thin clouds), the exact lightest pair instead: phase 2 of
+  :mod:`torus_core.cycles` with the integer jumps of omega across its level lines as cocycles;
+  then B is the lighter loop's weight.
 
-The pipeline's loop check (:func:`torus_core.homology.loop_candidates`) needs the gap between
-the loops and the heaviest short cycle; the heaviest cell bounds that cycle from above, so the
-gap is required against it (``L1 >= GAP_RATIO * heaviest cell``, and the loops' jump the
-largest). Anything else returns None: the exact path decides, with its own messages.
+The exact path's loop test (:func:`torus_core.homology.loop_candidates`) must take the same
+pair first: B >= ``GAP_RATIO`` times the heaviest cell (which bounds the MCB's heaviest short
+cycle from above) and the jump to the loops the largest (``second / B < B / heaviest``), or,
+with the exact loops, neither loop hole-like (the ambiguous branch then tries this pair
+first). Anything else returns None: the exact path decides, with its own messages.
 
-Cost: the triangles (about n k^2 / 6 of them) dominate at large k; the elimination is a few
-vectorised rounds; phase 2 runs full Dijkstra only from a vertex cover of the two cocycles'
-support.
+Cost: the triangles (about n k^2 / 6) at large k, a few vectorised elimination rounds, the
+hole search (truncated trees from a few hundred sources at 5,000 points), one Laplacian
+solve (the pipeline's), 16 full trees for the loops.
 """
 from __future__ import annotations
 
