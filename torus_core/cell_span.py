@@ -80,13 +80,15 @@ from .cycles import (CHUNK_ENTRIES, CycleGraph, GF2Echelon, ShortestPathForests,
 from .homology import GAP_RATIO, HOLE_LIKE
 from .parameterization import integrate_one_forms, wrap
 
-__all__ = ["HOLE_WEIGHT_FACTORS", "MAX_GENERATORS", "MAX_FINAL_GENERATORS", "LOOP_SOURCES",
+__all__ = ["HOLE_SEARCHES", "MAX_GENERATORS", "MAX_FINAL_GENERATORS", "LOOP_SOURCES",
            "Loops", "certified_loops", "CellSpan",
            "graph_triangles", "cell_span"]
 
-#: Hole cycles are searched up to these multiples of the heaviest triangle's weight (the
-#: second search only when the first left holes open).
-HOLE_WEIGHT_FACTORS = (1.6, 2.5, 4.0)
+#: The hole searches, in order while holes are open: (weight limit in heaviest triangles,
+#: sources): the smaller ends of the generator edges, both ends of those no accepted hole uses,
+#: then a vertex cover of the edges carrying a cocycle of an open class (exact within the limit).
+HOLE_SEARCHES = ((1.6, "generators"), (2.5, "open generators"), (3.0, "open classes"),
+                 (4.0, "open classes"))
 #: Sources of the loop search (full shortest-path trees) on a k = 10 graph, spread along it.
 LOOP_SOURCES = 16
 #: More generators than this (a very holey or noisy graph): leave it to the exact MCB.
@@ -646,12 +648,12 @@ def cell_span(n, edges, weights, stats=None) -> CellSpan | None:
         # uses); the last pass uses a vertex cover of the edges carrying a cocycle of what is
         # still missing (every cycle of an open class uses such an edge: an exact search)
         open_gen = np.ones(ne, bool)
-        for t, factor in enumerate(HOLE_WEIGHT_FACTORS):
-            if t == 0:
+        for factor, where in HOLE_SEARCHES:
+            if where == "generators":
                 sources = np.unique(e[gens, 0])
-            elif t < len(HOLE_WEIGHT_FACTORS) - 1:
+            elif where == "open generators":
                 sources = np.unique(e[gens[open_gen[gens]]])
-            else:
+            else:  # "open classes"
                 sources = vertex_cover(g, np.flatnonzero(_open_edges(bits, echelon, ng)))
             sources = sources[np.argsort(g.rank[sources], kind="stable")]
             found = _hole_cycles(g, sources, factor * heaviest, bits, echelon, ng - 2)
