@@ -31,7 +31,9 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
+from .cell_span import cell_span, certified_loops
 from .coarse import extend_parameterization, graph_loop, loop_region, subsample
 from .cycles import cycle_incidence, minimum_cycle_basis
 from .denoise import fold_positions
@@ -59,7 +61,7 @@ __all__ = ["DEFAULT_K", "MAX_K", "TRIANGULATIONS", "CYCLE_MODES", "EXACT_MAX_POI
 #: Default number of nearest neighbours (see README, "Choosing k").
 DEFAULT_K = K_CANDIDATES[0]
 TRIANGULATIONS = ("periodic", "patch")
-CYCLE_MODES = ("auto", "exact", "fast")
+CYCLE_MODES = ("auto", "exact", "fast", "cells")
 #: A refused cloud with fewer than this fraction of the points around its thinner loop that
 #: meshing needs is refused at once (no other neighbourhood size can resolve it).
 HOPELESS_FRACTION = 0.7
@@ -70,8 +72,9 @@ REFUSED_FRACTION = 1.1
 #: A refused cloud with fewer than this many times the needed points around its thinner loop
 #: tries the smaller neighbourhoods next (:func:`torus_core.attempts.thin_loop_first`).
 REORDER_FRACTION = 1.2
-#: Largest k accepted: the cycle stage grows like k^2 (1,500 points: 2 s at k = 10, 17 s at 40).
-MAX_K = 40
+#: Largest k accepted. The cycle stage enumerates the graph's ~n k^2 / 6 triangles: 2,000
+#: points take about 5x the time of k = 10 at k = 50, 10x at k = 80 (docs/speed.md).
+MAX_K = 60
 #: ``cycles="auto"`` uses the exact minimum cycle basis up to this many points.
 EXACT_MAX_POINTS = 5000
 #: The timed stages, in order (keys of ``diagnostics["stage_seconds"]``).
@@ -137,10 +140,12 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
     columns : D coordinate names (default ``dim_0 ...``)
     triangulation : "periodic" (global Delaunay of the flat torus) or "patch" (the paper's
         BFS patches, merged)
-    cycles : "exact" (the paper: minimum cycle basis of the whole graph), "fast" (the exact
-        method on a subsample gives the cohomology class, see :mod:`torus_core.coarse`; same
-        result up to a lattice change of basis) or "auto" (exact up to
-        :data:`EXACT_MAX_POINTS` points, else fast)
+    cycles : "exact" (the paper: minimum cycle basis of the whole graph), "cells" (the short
+        cycles' span from the graph's triangles and hole cycles, used when it is proven equal
+        to the exact one, see :mod:`torus_core.cell_span`; else the exact path runs), "fast"
+        (the exact method on a subsample gives the cohomology class, see
+        :mod:`torus_core.coarse`; same result up to a lattice change of basis) or "auto"
+        ("cells" up to :data:`EXACT_MAX_POINTS` points, else fast)
     seed : seed of the random patch centres and of the fast path's subsample
     progress : optional callable(stage: str, fraction: float)
 
@@ -176,22 +181,28 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
     else:
         x, factors = scale_points(unique, scale)
         scale_note = scale if isinstance(scale, str) else "weights"
-    near, _, radius = merge_near_duplicates(x)
+    # one search tree of x serves the duplicate merge, the noise test and the kNN graph (each
+    # build is ~1 s at 10^6 points) as long as those look at these very points
+    tree = cKDTree(x)
+    near, _, radius = merge_near_duplicates(x, tree=tree)
     if len(near) < len(x):
         unique, kept, x = unique[near], kept[near], x[near]
         check_points(unique, cols)
+        tree = cKDTree(x)
     fold_x = unique * choice.factors
     # a noisy cloud's spikes are not folds: every step (graph, tangent planes, harmonic map,
     # flips, fold test) then works on locally denoised positions; the vertices stay the input
-    denoised, noise = fold_positions(fold_x, seed=seed)
+    denoised, noise = fold_positions(fold_x, seed=seed,
+                                     tree=tree if np.array_equal(fold_x, x) else None)
     if noise.noisy:
         x = x + (denoised - fold_x) * (factors / choice.factors)
         fold_x = denoised
+        tree = None
     n = len(x)
     if k is not None and not 3 <= k < n:
         raise InputError(f"k = {k} neighbours is not usable for {n} points; use 3 <= k < N "
                          "(typical: 8 to 14)")
-    mode = cycles if cycles != "auto" else ("exact" if n <= EXACT_MAX_POINTS else "fast")
+    mode = cycles if cycles != "auto" else ("cells" if n <= EXACT_MAX_POINTS else "fast")
     if progress and scale_note.startswith("auto") and np.any(factors != 1.0):
         progress(f"scale {scale_note}", 0.0)  # what the automatic scaling chose, when it scaled
     thin_memo = []
@@ -214,7 +225,10 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
         if progress and tried:
             progress(f"retry with {setting.label()}", stage.fraction)
         tried.append(setting)
-        return _mesh_attempt(x, fold_x, setting, triangulation, seed, stage)
+        # a setting without a subsample runs on every point: the default exact path
+        # ("cells") unless the user asked for the paper's "exact"
+        return _mesh_attempt(x, fold_x, setting, "exact" if mode == "exact" else "cells",
+                             triangulation, seed, stage, tree)
 
     def under_sampled(e, margin=1.0):
         """UnderSampledError when the refused cloud is a tube with too few points around
@@ -250,9 +264,8 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
     diag = {"n_input": int(len(raw)), "n_vertices": int(n), "dimension": int(x.shape[1]),
             "merged_duplicates": int(len(raw) - n), "duplicate_radius": radius,
             "k": int(out.k), "scale": scale_note, "scale_factors": factors.tolist(),
-            "triangulation": triangulation, "cycles": "fast" if out.fast else "exact",
-            "attempts": log.as_list(),
-            "noise": noise.as_dict()}
+            "triangulation": triangulation, "cycles": mode, "attempts": log.as_list(),
+            "noise": noise.as_dict()}  # "cycles": the attempt's own word where it has one
     diag.update(out.diagnostics)
     diag["stage_seconds"] = stage.times
     return TorusMesh(vertices=unique, faces=out.meshed.faces, uv=out.meshed.uv, columns=cols,
@@ -269,13 +282,14 @@ class AttemptResult:
     loops: Loops
     graph_edges: np.ndarray
     diagnostics: dict
-    fast: bool = False
 
 
-def _mesh_attempt(x, fold_x, setting, triangulation, seed, stage) -> AttemptResult:
+def _mesh_attempt(x, fold_x, setting, exact_mode, triangulation, seed, stage,
+                  tree=None) -> AttemptResult:
     """Steps 1-7 on the scaled, distinct points x (n, D) with the neighbourhood size and graph
     of ``setting`` (:class:`torus_core.attempts.Attempt`): the fast path when it has a
-    subsample size, else the exact path; folds judged on ``fold_x`` (n, D)."""
+    subsample size, else ``exact_mode`` ("cells" or "exact") on every point; folds judged on
+    ``fold_x`` (n, D); ``tree`` an optional cKDTree of x."""
     k = setting.k
     diag = {}
     fast = bool(setting.subsample)
@@ -287,21 +301,23 @@ def _mesh_attempt(x, fold_x, setting, triangulation, seed, stage) -> AttemptResu
                                  seed)
         pool.shutdown(wait=False)
     # 1. the neighbour graph and the co-closedness weights
-    graph, edge_weights = _neighbour_graph(x, k, stage, diag, fold_x, setting.graph)
+    graph, edge_weights = _neighbour_graph(x, k, stage, diag, fold_x, setting.graph, tree)
     # 2. - 7. cycles, one-forms, (u, v), mesh, sidedness, validation
     if fast:
         meshed, loops = _mesh_fast(graph, edge_weights, sub, coarse_run.result, triangulation,
                                    seed, stage, diag)
     else:
-        meshed, loops = _mesh_exact(graph, edge_weights, triangulation, seed, stage, diag)
-    return AttemptResult(k, meshed, loops, graph.edges, diag, fast)
+        done = _mesh_cells(graph, edge_weights, triangulation, seed, stage, diag) \
+            if exact_mode == "cells" else None
+        meshed, loops = done or _mesh_exact(graph, edge_weights, triangulation, seed, stage, diag)
+    return AttemptResult(k, meshed, loops, graph.edges, diag)
 
 
 def _subsample_attempt(x, fold_x, k, triangulation, seed) -> AttemptResult:
     """The fast path's exact run on the subsample x (s, D): one attempt at exactly k (the
     caller's attempts vary k and the subsample), its stage times in its diagnostics."""
     stage = StageTimer()
-    out = _mesh_attempt(x, fold_x, Attempt(k), triangulation, seed, stage)
+    out = _mesh_attempt(x, fold_x, Attempt(k), "exact", triangulation, seed, stage)
     out.diagnostics["stage_seconds"] = stage.times
     return out
 
@@ -313,9 +329,10 @@ def _check_options(k, triangulation, cycles, seed):
     elif isinstance(k, bool) or not isinstance(k, (int, np.integer)):
         raise InputError(f"k must be an integer number of neighbours, not {k!r}")
     if k > MAX_K:
-        raise InputError(f"k = {k} is above {MAX_K}: the exact cycle basis costs about k^2 "
-                         f"(k = 40 already takes ~8x the time of k = 10); k = 10 to 20 suits "
-                         f"most clouds, denser sampling helps more than a larger k")
+        raise InputError(f"k = {k} is above {MAX_K}: the cycle stage costs about k^2 (the "
+                         f"graph's triangles; k = 50 already takes ~5x the time of k = 10); "
+                         f"k = 10 to 20 suits most clouds, denser sampling helps more than a "
+                         f"larger k")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InputError(f"seed must be a non-negative integer, not {seed!r}")
     if triangulation not in TRIANGULATIONS:
@@ -325,11 +342,11 @@ def _check_options(k, triangulation, cycles, seed):
         raise InputError(f"cycles must be one of {', '.join(CYCLE_MODES)}, not {cycles!r}")
 
 
-def _neighbour_graph(x, k, stage, diag, fold_x=None, kind="knn"):
-    """Step 1: kNN graph, spanning tree, tangent planes and symmetric mean value weights.
-    Returns (CloudGraph, edge weights (E,) float64)."""
+def _neighbour_graph(x, k, stage, diag, fold_x=None, kind="knn", search_tree=None):
+    """Step 1: kNN graph, spanning tree, tangent planes and symmetric mean value weights
+    (``search_tree`` an optional cKDTree of x). Returns (CloudGraph, edge weights (E,) float64)."""
     with stage("graph"):
-        edges, lengths = knn_graph(x, k, kind)
+        edges, lengths = knn_graph(x, k, kind, tree=search_tree)
         nbr, eid, sgn = neighbour_table(len(x), edges)
         tree = spanning_tree(len(x), edges)
     with stage("tangent_planes"):
@@ -352,7 +369,7 @@ def _mesh_fast(graph, edge_weights, sub, coarse_result, triangulation, seed, sta
         uv0, nearest = extend_parameterization(x, sub, coarse.meshed.faces, coarse.meshed.uv)
         omega0 = wrapped_differences(uv0, edges)
         loop_vertices = [graph_loop(x, edges, graph.lengths, sub[c],
-                                    loop_region(coarse.meshed.faces, c, nearest))
+                                    loop_region(coarse.meshed.faces, c, nearest), graph.edge_id)
                          for c in (coarse.loops.toroidal, coarse.loops.poloidal)]
     diag.update(subsample_size=int(len(sub)),
                 subsample_stage_seconds=coarse.diagnostics["stage_seconds"])
@@ -364,6 +381,51 @@ def _mesh_fast(graph, edge_weights, sub, coarse_result, triangulation, seed, sta
     tor, pol = (loop_vertices[i] for i in np.argsort(lens)[::-1])
     diag.update(toroidal_cycle_length=max(lens), poloidal_cycle_length=min(lens))
     return meshed, Loops(tor, pol, max(lens), min(lens))
+
+
+def _mesh_cells(graph, edge_weights, triangulation, seed, stage, diag):
+    """Steps 2-7 with the short cycles' span from triangles and hole cycles
+    (:mod:`torus_core.cell_span`), or None when that span is not proven to be the exact
+    path's, or its mesh is refused (then the exact path decides, with its own messages).
+    ``diag["cycles"]`` says which path gave the mesh."""
+    n, edges = len(graph.points), graph.edges
+    info = {}
+    with stage("cycles"):
+        span = cell_span(n, edges, graph.lengths, stats=info)
+    found = None
+    if span is not None:
+        with stage("one_forms"):
+            omega, residuals = coclosed_representative(n, edges, edge_weights, span.omega0)
+        with stage("cycles"):
+            found = certified_loops(
+                span, omega, graph.tree, stats=info,
+                smooth=lambda uv: local_affine_smoothing(uv, graph.neighbours,
+                                                          graph.tangent_offsets)[0],
+                hole_score=lambda v: hole_likeness(graph.points, graph.neighbours, v))
+    cells_diag = {k: v for k, v in info.items() if k != "hole_passes"}
+    if found is None:
+        diag.update(cycles="exact", cells=cells_diag)
+        return None
+    pol, tor = found.cycles  # lightest first; the toroidal loop is the longer one
+    # unit periods on (toroidal, poloidal), as on the exact path: a change of lattice basis
+    omega = omega @ np.linalg.inv(found.classes[::-1].astype(np.float64))
+    loops_inc = cycle_incidence([tor, pol], len(edges))
+    residuals.update(closedness_max_abs=float(np.abs(span.cells @ omega).max()),
+                     period_max_abs=float(np.abs(loops_inc @ omega - np.eye(2)).max()))
+    try:
+        meshed = _mesh_from_forms(graph, omega, triangulation, seed, stage)
+    except (ParameterizationFoldError, NotATorusError, NonManifoldError) as e:
+        diag.update(cycles="exact", cells=dict(cells_diag, reason=f"refused: {e}"))
+        return None
+    lengths = np.concatenate([span.cell_lengths, [len(pol), len(tor)]])
+    diag.update(cycles="cells", cells=cells_diag, n_cycles=int(len(edges) - n + 1),
+                cycle_gap_ratio=float(found.shortest_loop_bound / span.heaviest_cell),
+                longest_local_cycle_length=float(span.heaviest_cell),
+                cycle_length_histogram=np.bincount(lengths).tolist(), residuals=residuals)
+    diag.update(meshed.diagnostics)
+    diag.update(loop_pairs_tried=1, toroidal_cycle_length=float(tor.weight),
+                poloidal_cycle_length=float(pol.weight))
+    return meshed, Loops(tor.vertices, pol.vertices, float(tor.weight), float(pol.weight))
 
 
 def _mesh_exact(graph, edge_weights, triangulation, seed, stage, diag):
