@@ -28,9 +28,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import InputError
-from .surface_model import (CHUNK_ROWS, FourierSurface, fourier_design, gram_factor,
+from .surface_model import (FourierSurface, fourier_design, gram_factor,
                             least_squares_coefficients, model_arrays, model_from_arrays,
-                            select_degrees, solve_with_gram)
+                            select_degrees, solve_with_gram, surface_values)
 
 __all__ = ["FrequencyFit", "PhaseModel", "unwrap_along_time", "fit_frequencies",
            "frequency_basis", "fit_phase_model", "phase_model_arrays",
@@ -295,10 +295,10 @@ def fit_phase_model(points, uv, t, columns=None, toroidal_cycle=None, *, degrees
         th = phases(kappa)
         history.append(rms)
     c_sub = least_squares_coefficients(th, xs, *deg, ridge)
-    rs = ((fourier_design(th, *deg) @ c_sub - xs) * metric).ravel()
+    rs = ((surface_values(c_sub, deg, th) - xs) * metric).ravel()
     th = phases(kappa, t_all)
     coef = least_squares_coefficients(th, x, *deg, ridge)
-    res = fourier_design(th, *deg) @ coef - x
+    res = surface_values(coef, deg, th) - x
     dof = max(rs.size - coef.size - 2, 1)
     cov = np.linalg.pinv(jp.T @ jp) * (rs @ rs) / dof
     k_sigma = np.sqrt(np.diag(cov))
@@ -324,7 +324,7 @@ def fit_phase_model(points, uv, t, columns=None, toroidal_cycle=None, *, degrees
     h -= np.round(np.mean(h, axis=0))  # any integer offset: h is a function on the torus
     kh = int(max(1, min(10, (np.sqrt(len(x) / 20.0) - 1) / 2)))
     hc = least_squares_coefficients(uv[order], h, kh, kh, ridge)
-    hres = fourier_design(uv[order], kh, kh) @ hc - h
+    hres = surface_values(hc, (kh, kh), uv[order]) - h
     conj = FourierSurface((kh, kh), hc, ["h_u", "h_v"], np.ones(2),
                           {"residual_rms_turns": float(np.sqrt(np.mean(np.sum(hres ** 2, 1))))})
     return PhaseModel(freq, surface, conj)
@@ -362,19 +362,12 @@ def _omega_step(th, tc, x, metric, deg, ridge):
 
     factor = gram_factor(th, deg, ridge)
     coef = solve_with_gram(factor, th, deg, x)
-    parts = [], [], []
-    for a in range(0, len(th), CHUNK_ROWS):
-        q, w = th[a:a + CHUNK_ROWS], tc[a:a + CHUNK_ROWS, None]
-        for i, der in enumerate((None, 0, 1)):
-            v = fourier_design(q, *deg, derivative=der) @ coef
-            parts[i].append((v - x[a:a + CHUNK_ROWS]) * metric if der is None else v * metric * w)
-    r, j0, j1 = (np.vstack(p) for p in parts)
-    both = np.hstack([j0, j1])
+    val, du, dv = surface_values(coef, deg, th, tangents=True)
+    r = (val - x) * metric
+    w = metric * tc[:, None]
+    both = np.hstack([du * w, dv * w])
     cj = solve_with_gram(factor, th, deg, both)
-    jp = np.empty((len(th), both.shape[1]))
-    for a in range(0, len(th), CHUNK_ROWS):
-        rows = slice(a, a + CHUNK_ROWS)
-        jp[rows] = both[rows] - fourier_design(th[rows], *deg) @ cj
+    jp = both - surface_values(cj, deg, th)
     d = x.shape[1]
     jp = np.column_stack([jp[:, :d].ravel(), jp[:, d:].ravel()])
     step = sla.lstsq(jp, -r.ravel())[0]

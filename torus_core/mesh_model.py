@@ -105,13 +105,14 @@ def attach_data(mesh, split: ColumnSplit):
     return mesh
 
 
-def fit_models(mesh, *, refine: int = 4):
+def fit_models(mesh):
     """Fit and attach the smooth model(s) of ``mesh``; returns ``mesh``.
 
     With a time column (``mesh.time_column``): the frequencies and the phase model X(theta)
     (:func:`torus_core.frequencies.fit_phase_model`); the smooth model in (u, v) is then
-    X(theta(u, v)) through the fitted conjugacy. Without one: a Fourier surface in (u, v) with
-    refined parameters (:func:`torus_core.surface_model.fit_fourier_surface`).
+    X(theta(u, v)) through the fitted conjugacy. Without one: a Fourier surface in (u, v) fitted
+    by orthogonal distance, the points' parameters refined with it
+    (:func:`torus_core.surface_model.fit_fourier_surface`).
     Fit residuals go to ``mesh.diagnostics["surface_model"]``.
     """
     from .frequencies import fit_phase_model
@@ -126,7 +127,7 @@ def fit_models(mesh, *, refine: int = 4):
             "kind": "phase", "phase_surface": pm.surface.diagnostics,
             "conjugacy": pm.conjugacy.diagnostics, "frequencies": pm.frequencies.as_dict()}
     else:
-        surface, _ = fit_fourier_surface(mesh.vertices, mesh.uv, mesh.columns, refine=refine)
+        surface, _ = fit_fourier_surface(mesh.vertices, mesh.uv, mesh.columns)
         models["smooth"] = surface
         mesh.diagnostics["surface_model"] = {"kind": "fourier-uv", **surface.diagnostics}
     mesh.models = models

@@ -36,7 +36,7 @@ MODEL_ARRAY_PREFIX = "model__"
 _TWO_PI = 2.0 * np.pi
 CHUNK_ROWS = 8192  # rows of the design matrix built at a time (memory ~ rows * basis * 8 bytes)
 MAX_BASIS = 2000  # largest number of Fourier functions per column a fit may use
-_KEEP_DESIGN = 12_000_000  # design entries (~100 MB) kept between the solves of one fit
+_KEEP_DESIGN = 12_000_000  # design entries (~100 MB) kept between the products of one fit
 
 
 # --------------------------------------------------------------------------- Fourier basis
@@ -77,6 +77,102 @@ def fourier_design(uv, ku: int, kv: int, derivative: int | None = None) -> np.nd
     return out
 
 
+def _exponentials(uv, ku: int, kv: int):
+    """e^{2 pi i j u} for j = 0..ku, (M, ku + 1), and e^{2 pi i k v} for k = -kv..kv,
+    (M, 2 kv + 1), complex128."""
+    return (np.exp(2j * np.pi * uv[:, :1] * np.arange(ku + 1)),
+            np.exp(2j * np.pi * uv[:, 1:] * np.arange(-kv, kv + 1)))
+
+
+def _complex_coefficients(coef, ku: int, kv: int) -> np.ndarray:
+    """(2 kv + 1, ku + 1, C) complex A with X(u, v) = Re sum_jk A[k, j] e^{2 pi i (j u + k v)}
+    for real coefficients ``coef`` (1 + 2P, C) in the order of :func:`fourier_design`
+    (c cos + s sin = Re[(c - i s) e^{i .}])."""
+    modes = _modes(ku, kv)
+    p = len(modes)
+    a = np.zeros((2 * kv + 1, ku + 1, coef.shape[1]), dtype=np.complex128)
+    a[kv, 0] = coef[0]
+    a[modes[:, 1] + kv, modes[:, 0]] = coef[1:p + 1] - 1j * coef[p + 1:]
+    return a
+
+
+def surface_values(coef, degrees, uv, tangents: bool = False):
+    """X(u, v) of the Fourier coefficients ``coef`` (1 + 2P, C) at ``uv`` (M, 2): (M, C) float64,
+    with ``tangents`` also dX/du and dX/dv (per turn). Separable evaluation (two complex
+    matrix products per chunk, no design matrix): the same numbers as
+    ``fourier_design(uv, *degrees) @ coef`` up to rounding."""
+    ku, kv = int(degrees[0]), int(degrees[1])
+    uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    a = _complex_coefficients(np.asarray(coef, dtype=np.float64), ku, kv)
+    c = a.shape[2]
+    flat = a.reshape(2 * kv + 1, (ku + 1) * c)
+    out = [np.empty((len(uv), c)) for _ in range(3 if tangents else 1)]
+    ju = _TWO_PI * 1j * np.arange(ku + 1)[None, :, None]
+    kvec = _TWO_PI * 1j * np.arange(-kv, kv + 1)
+    for s in range(0, len(uv), CHUNK_ROWS):
+        eu, ev = _exponentials(uv[s:s + CHUNK_ROWS], ku, kv)
+        b = (ev @ flat).reshape(len(eu), ku + 1, c)
+        out[0][s:s + CHUNK_ROWS] = np.einsum("mj,mjc->mc", eu, b).real
+        if tangents:
+            out[1][s:s + CHUNK_ROWS] = np.einsum("mj,mjc->mc", eu, b * ju).real
+            bv = ((ev * kvec) @ flat).reshape(len(eu), ku + 1, c)
+            out[2][s:s + CHUNK_ROWS] = np.einsum("mj,mjc->mc", eu, bv).real
+    return tuple(out) if tangents else out[0]
+
+
+def fourier_adjoint(uv, degrees, values) -> np.ndarray:
+    """``fourier_design(uv, *degrees).T @ values`` (1 + 2P, C) without the design matrix:
+    the sums of ``values`` (M, C) times each basis function, separably."""
+    ku, kv = int(degrees[0]), int(degrees[1])
+    uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    z = np.asarray(values, dtype=np.float64).reshape(len(uv), -1)
+    c = z.shape[1]
+    f = np.zeros(((ku + 1) * c, 2 * kv + 1), dtype=np.complex128)
+    for s in range(0, len(uv), CHUNK_ROWS):
+        eu, ev = _exponentials(uv[s:s + CHUNK_ROWS], ku, kv)
+        zz = z[s:s + CHUNK_ROWS]
+        f += (eu[:, :, None] * zz[:, None, :]).reshape(len(eu), -1).T @ ev
+    f = f.reshape(ku + 1, c, 2 * kv + 1)
+    modes = _modes(ku, kv)
+    g = f[modes[:, 0], :, modes[:, 1] + kv]  # (P, C)
+    return np.vstack([f[0, :, kv].real[None, :], g.real, g.imag])
+
+
+def fourier_gram(uv, degrees) -> np.ndarray:
+    """``D.T @ D`` for D = ``fourier_design(uv, *degrees)``, (1 + 2P, 1 + 2P) float64.
+
+    Products of Fourier modes are Fourier modes (cos a cos b = (cos(a - b) + cos(a + b)) / 2,
+    ...), so the Gram matrix only needs the sums S(m, n) = sum_i e^{2 pi i (m u_i + n v_i)} for
+    |m| <= 2 Ku, |n| <= 2 Kv: O(M Ku Kv) work instead of O(M P^2)."""
+    ku, kv = int(degrees[0]), int(degrees[1])
+    uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    s = np.zeros((4 * ku + 1, 4 * kv + 1), dtype=np.complex128)
+    for a in range(0, len(uv), CHUNK_ROWS):
+        q = uv[a:a + CHUNK_ROWS]
+        s += (np.exp(2j * np.pi * q[:, :1] * np.arange(-2 * ku, 2 * ku + 1)).T
+              @ np.exp(2j * np.pi * q[:, 1:] * np.arange(-2 * kv, 2 * kv + 1)))
+    modes = np.vstack([[0, 0], _modes(ku, kv)])  # the constant is the mode (0, 0)
+
+    def sums(m):  # S at integer frequency pairs m (..., 2)
+        return s[m[..., 0] + 2 * ku, m[..., 1] + 2 * kv]
+
+    diff = sums(modes[:, None, :] - modes[None, :, :])
+    plus = sums(modes[:, None, :] + modes[None, :, :])
+    p = len(modes) - 1
+    gram = np.empty((1 + 2 * p, 1 + 2 * p))
+    cc = 0.5 * (diff.real + plus.real)
+    ss = 0.5 * (diff.real - plus.real)
+    cs = 0.5 * (plus.imag - diff.imag)  # sum cos(a) sin(b)
+    gram[0, 0] = float(len(uv))
+    gram[0, 1:p + 1] = gram[1:p + 1, 0] = plus.real[0, 1:]
+    gram[0, p + 1:] = gram[p + 1:, 0] = plus.imag[0, 1:]
+    gram[1:p + 1, 1:p + 1] = cc[1:, 1:]
+    gram[p + 1:, p + 1:] = ss[1:, 1:]
+    gram[1:p + 1, p + 1:] = cs[1:, 1:]
+    gram[p + 1:, 1:p + 1] = cs[1:, 1:].T
+    return gram
+
+
 @dataclass
 class FourierSurface:
     """A doubly periodic Fourier series X(u, v) in R^D.
@@ -110,18 +206,11 @@ class FourierSurface:
 
     def evaluate(self, uv) -> np.ndarray:
         """(M, D) float64 states at (M, 2) parameters ``uv`` (turns, any lift)."""
-        uv = check_uv(uv)
-        out = np.empty((len(uv), self.dimension))
-        for a in range(0, len(uv), CHUNK_ROWS):
-            rows = slice(a, a + CHUNK_ROWS)
-            out[rows] = fourier_design(uv[rows], *self.degrees) @ self.coefficients
-        return out
+        return surface_values(self.coefficients, self.degrees, check_uv(uv))
 
     def tangents(self, uv) -> tuple[np.ndarray, np.ndarray]:
         """dX/du and dX/dv, each (M, D) float64 (per turn)."""
-        uv = check_uv(uv)
-        return (fourier_design(uv, *self.degrees, derivative=0) @ self.coefficients,
-                fourier_design(uv, *self.degrees, derivative=1) @ self.coefficients)
+        return surface_values(self.coefficients, self.degrees, check_uv(uv), tangents=True)[1:]
 
 
 def check_uv(uv) -> np.ndarray:
@@ -142,52 +231,48 @@ def _ridge_diagonal(ku, kv, n, ridge):
     return ridge * n * (1.0 + np.concatenate([[0.0], f2, f2]))
 
 
-def gram_factor(uv, degrees, ridge):
-    """Regularised Gram matrix of the Fourier design at ``uv`` (chunked: memory O(basis^2) at
-    10^5 points): returns (Cholesky factor, regularisation diagonal)."""
+@dataclass
+class GramFactor:
+    """Cholesky factor of the regularised Gram matrix of a Fourier design (:func:`gram_factor`).
+
+    cholesky : scipy cho_factor result; regularisation : (1 + 2P,) float64 ridge diagonal;
+    degrees : (Ku, Kv)
+    """
+
+    cholesky: tuple
+    regularisation: np.ndarray
+    degrees: tuple
+
+
+def gram_factor(uv, degrees, ridge) -> GramFactor:
+    """Factor the regularised Gram matrix of the Fourier design at ``uv`` (N, 2)
+    (:func:`fourier_gram`: O(N Ku Kv) to build, memory O(basis^2))."""
     import scipy.linalg as sla
 
-    ku, kv = degrees
-    nb = 1 + 2 * len(_modes(ku, kv))
-    gram = np.zeros((nb, nb))
-    # small problems keep the design chunks for the solves that follow
-    keep = [] if len(uv) * nb <= _KEEP_DESIGN else None
-    for a in range(0, len(uv), CHUNK_ROWS):
-        m = fourier_design(uv[a:a + CHUNK_ROWS], ku, kv)
-        gram += m.T @ m
-        if keep is not None:
-            keep.append(m)
+    ku, kv = int(degrees[0]), int(degrees[1])
+    gram = fourier_gram(uv, (ku, kv))
     reg = _ridge_diagonal(ku, kv, len(uv), ridge)
-    gram[np.diag_indices(nb)] += reg
+    gram[np.diag_indices(len(reg))] += reg
     try:
-        return sla.cho_factor(gram, check_finite=False), reg, keep
+        return GramFactor(sla.cho_factor(gram, check_finite=False), reg, (ku, kv))
     except np.linalg.LinAlgError:
         raise InputError(f"the Fourier fit of degrees ({ku}, {kv}) is singular: too few points "
                          "for that many coefficients") from None
 
 
-def solve_with_gram(factor, uv, degrees, values):
+def solve_with_gram(factor: GramFactor, uv, degrees, values):
     """Regularised least-squares coefficients (nb, C) of ``values`` (N, C) from the factored
     Gram matrix, with one step of iterative refinement (normal equations square the condition
     number; the refinement restores the accuracy of a QR solve for this well-conditioned
     basis)."""
     import scipy.linalg as sla
 
-    chol, reg, kept = factor
-
-    def design(i, a):
-        return kept[i] if kept is not None else fourier_design(uv[a:a + CHUNK_ROWS], *degrees)
-
-    starts = range(0, len(uv), CHUNK_ROWS)
-    rhs = np.zeros((len(reg), values.shape[1]))
-    for i, a in enumerate(starts):
-        rhs += design(i, a).T @ values[a:a + CHUNK_ROWS]
-    coef = sla.cho_solve(chol, rhs, check_finite=False)
-    corr = -reg[:, None] * coef
-    for i, a in enumerate(starts):
-        m = design(i, a)
-        corr += m.T @ (values[a:a + CHUNK_ROWS] - m @ coef)
-    return coef + sla.cho_solve(chol, corr, check_finite=False)
+    values = np.asarray(values, dtype=np.float64)
+    coef = sla.cho_solve(factor.cholesky, fourier_adjoint(uv, degrees, values),
+                         check_finite=False)
+    corr = (fourier_adjoint(uv, degrees, values - surface_values(coef, degrees, uv))
+            - factor.regularisation[:, None] * coef)
+    return coef + sla.cho_solve(factor.cholesky, corr, check_finite=False)
 
 
 def least_squares_coefficients(uv, values, ku, kv, ridge):
@@ -219,7 +304,7 @@ def select_degrees(uv, x, metric, start, max_fraction, ridge, seed):
     def err(deg):
         if deg not in tried:
             c = least_squares_coefficients(uv[train], x[train], *deg, ridge)
-            res = (fourier_design(uv[test], *deg) @ c - x[test]) * metric
+            res = (surface_values(c, deg, uv[test]) - x[test]) * metric
             tried[deg] = _rms(res)
         return tried[deg]
 
@@ -241,48 +326,142 @@ def select_degrees(uv, x, metric, start, max_fraction, ridge, seed):
     return best, e_best, {f"{k[0]}x{k[1]}": v for k, v in tried.items()}
 
 
+def _foot_points(coef, degrees, x, uv, iterations: int = 4, max_step: float = 0.02):
+    """Gauss-Newton foot points in (u, v) of ``x`` (M, D) on the surface ``coef`` (both in the
+    same, scaled, units), from ``uv`` (M, 2); steps capped at ``max_step`` turns."""
+    q = np.array(uv, dtype=np.float64)
+    for _ in range(iterations):
+        val, tu, tv = surface_values(coef, degrees, q, tangents=True)
+        r = val - x
+        g11, g12, g22 = np.sum(tu * tu, 1), np.sum(tu * tv, 1), np.sum(tv * tv, 1)
+        b1, b2 = -np.sum(tu * r, 1), -np.sum(tv * r, 1)
+        det = g11 * g22 - g12 * g12
+        ok = det > 1e-300
+        det = np.where(ok, det, 1.0)
+        step = np.column_stack([(g22 * b1 - g12 * b2) / det, (g11 * b2 - g12 * b1) / det])
+        step[~ok] = 0.0
+        size = np.max(np.abs(step), axis=1, keepdims=True)
+        q += step * np.minimum(1.0, max_step / np.maximum(size, 1e-300))
+        if len(size) and float(size.max()) < 1e-13:  # converged to rounding: stop early
+            break
+    return q
+
+
 def project_to_surface(surface: FourierSurface, points, uv, iterations: int = 4,
                        max_step: float = 0.02) -> np.ndarray:
     """Foot points on ``surface`` of ``points`` (M, D), by Gauss-Newton in (u, v) from ``uv``
     (M, 2), minimising |metric * (X(u, v) - x)|; steps are capped at ``max_step`` turns.
     Returns the (M, 2) refined parameters (same lift as ``uv``)."""
-    uv = np.array(uv, dtype=np.float64)
-    pts = np.asarray(points, dtype=np.float64)
     w = surface.metric
-    for a in range(0, len(uv), CHUNK_ROWS):
-        q, x = uv[a:a + CHUNK_ROWS], pts[a:a + CHUNK_ROWS]
-        for _ in range(iterations):
-            r = (surface.evaluate(q) - x) * w
-            tu, tv = surface.tangents(q)
-            tu, tv = tu * w, tv * w
-            g11, g12, g22 = np.sum(tu * tu, 1), np.sum(tu * tv, 1), np.sum(tv * tv, 1)
-            b1, b2 = -np.sum(tu * r, 1), -np.sum(tv * r, 1)
-            det = g11 * g22 - g12 * g12
-            ok = det > 1e-300
-            det = np.where(ok, det, 1.0)
-            step = np.column_stack([(g22 * b1 - g12 * b2) / det, (g11 * b2 - g12 * b1) / det])
-            step[~ok] = 0.0
-            size = np.max(np.abs(step), axis=1, keepdims=True)
-            step *= np.minimum(1.0, max_step / np.maximum(size, 1e-300))
-            q = q + step
-        uv[a:a + CHUNK_ROWS] = q
-    return uv
+    return _foot_points(surface.coefficients * w, surface.degrees,
+                        np.asarray(points, dtype=np.float64) * w, check_uv(uv), iterations,
+                        max_step)
 
 
-def fit_fourier_surface(points, uv, columns=None, *, degrees=None, refine: int = 4,
-                        max_fraction: float = 0.25, ridge: float = 1e-14, seed: int = 0,
-                        start_degrees=(4, 4)) -> tuple[FourierSurface, np.ndarray]:
-    """Fit a doubly periodic Fourier surface to points with parameters, refining the parameters.
+def _orthogonal_step(coef, degrees, x, q, factor: GramFactor, cg_iterations: int):
+    """One variable-projection (Gauss-Newton) step of the orthogonal-distance fit.
+
+    With every point at its foot point q_i, the residual r_i = X(q_i) - x_i is normal to the
+    surface, and eliminating the parameter corrections leaves a least-squares problem for the
+    coefficient change dC alone in which each point only weighs the normal part of
+    D_i dC (D_i: its design row): min sum_i |N_i (r_i + D_i dC)|^2 + ridge, N_i the projector on
+    the normal space at q_i. Solved by conjugate gradients preconditioned with the plain Gram
+    matrix; the tangential (reparameterisation) directions are singular in it, and the
+    truncated iteration leaves them nearly alone: the parameterisation stays the smooth one
+    the fit started from. Arrays in scaled units; returns the new coefficients."""
+    import scipy.linalg as sla
+
+    val, tu, tv = surface_values(coef, degrees, q, tangents=True)
+    g11, g12, g22 = np.sum(tu * tu, 1), np.sum(tu * tv, 1), np.sum(tv * tv, 1)
+    det = np.maximum(g11 * g22 - g12 * g12, 1e-300)
+
+    def normal(y):  # (N, D) -> its part normal to the tangent plane at each point
+        a, b = np.sum(tu * y, 1), np.sum(tv * y, 1)
+        return (y - ((g22 * a - g12 * b) / det)[:, None] * tu
+                - ((g11 * b - g12 * a) / det)[:, None] * tv)
+
+    reg = factor.regularisation[:, None]
+    if len(q) * len(reg) <= _KEEP_DESIGN:
+        design = fourier_design(q, *degrees)
+        forward, adjoint = (lambda c: design @ c), (lambda y: design.T @ y)
+    else:
+        forward = lambda c: surface_values(c, degrees, q)  # noqa: E731
+        adjoint = lambda y: fourier_adjoint(q, degrees, y)  # noqa: E731
+    rhs = -(adjoint(normal(val - x)) + reg * coef)
+    d = np.zeros_like(coef)
+    res = rhs
+    z = sla.cho_solve(factor.cholesky, res, check_finite=False)
+    p, rz = z, float(np.sum(res * z))
+    rz0 = rz
+    for _ in range(int(cg_iterations)):
+        if rz <= 1e-24 * rz0 or rz <= 0.0:
+            break
+        ap = adjoint(normal(forward(p))) + reg * p
+        alpha = rz / float(np.sum(p * ap))
+        d = d + alpha * p
+        res = res - alpha * ap
+        z = sla.cho_solve(factor.cholesky, res, check_finite=False)
+        rz, rz_old = float(np.sum(res * z)), rz
+        p = z + (rz / rz_old) * p
+    return coef + d
+
+
+def _fit_at_degrees(x, q, degrees, rounds, ridge, cg_iterations, coef=None):
+    """Coefficients at ``degrees`` and refined parameters (scaled units): least squares at the
+    current parameters, then ``rounds`` of (foot points, orthogonal step), then foot points."""
+    factor = gram_factor(q, degrees, ridge)
+    if coef is None:
+        coef = solve_with_gram(factor, q, degrees, x)
+    for _ in range(int(rounds)):
+        q = _foot_points(coef, degrees, x, q)
+        coef = _orthogonal_step(coef, degrees, x, q, factor, cg_iterations)
+    if rounds:
+        q = _foot_points(coef, degrees, x, q)
+    return coef, q
+
+
+def _distance_rms(coef, degrees, x, q):
+    """RMS distance (scaled units) of points ``x`` at foot points ``q`` from the surface."""
+    return _rms(surface_values(coef, degrees, q) - x)
+
+
+_GROWTH = 3
+
+
+def _degree_steps(deg, fits):
+    ku, kv = deg
+    steps = [(ku + max(1, ku // _GROWTH), kv), (ku, kv + max(1, kv // _GROWTH))]
+    return [d for d in steps if fits(*d)]
+
+
+def fit_fourier_surface(points, uv, columns=None, *, degrees=None, refine: int = 1,
+                        max_fraction: float = 0.6, ridge: float = 1e-14, seed: int = 0,
+                        start_degrees=(4, 3), cg_iterations: int = 15,
+                        max_search_points: int = 5000,
+                        max_fit_points: int = 20000) -> tuple[FourierSurface, np.ndarray]:
+    """Fit a doubly periodic Fourier surface to points whose parameters are only approximate.
+
+    The mesh's harmonic (u, v) carry discretisation noise (~1e-3 turn). The fit minimises the
+    distance of the points to the surface over the coefficients and every point's (u, v)
+    (orthogonal distance regression, :func:`_orthogonal_step`), and it climbs in degree from
+    ``start_degrees``: a low-degree fit averages the noise away into a smooth
+    parameterisation, and each higher degree starts from the previous one's foot points, so
+    the parameterisation stays smooth and the series converges fast (starting at high degree,
+    the noise would be frozen into the parameterisation at every frequency). Each step raises
+    Ku or Kv by ~25 %, whichever lowers the distance of 20 % held-out points (projected onto the
+    fit of the others) more, while that gains 5 % or more.
 
     Parameters
     ----------
     points : (N, D) float64, samples of the torus
     uv : (N, 2) float64 in turns (e.g. :attr:`TorusMesh.uv`)
-    degrees : (Ku, Kv) to fix the degrees; default: chosen by held-out error, before and after
-        the first refinement
-    refine : rounds of "project every point onto the fit, refit" (0: plain least squares)
+    degrees : (Ku, Kv) to fix the final degrees (no held-out search; the climb is then a fixed
+        schedule up to them)
+    refine : orthogonal-distance rounds per degree (0: plain least squares at ``uv``)
     max_fraction : largest basis size as a fraction of the (training) point count
     ridge : Tikhonov weight per point (relative; grows with |frequency|^2)
+    max_search_points, max_fit_points : above these counts the degree search, and the final
+        fit, use a random subset (the other points are only projected onto the result)
 
     Returns
     -------
@@ -290,7 +469,7 @@ def fit_fourier_surface(points, uv, columns=None, *, degrees=None, refine: int =
     uv_refined : (N, 2) float64 in [0, 1), the points' parameters on the fitted surface
     """
     x = np.asarray(points, dtype=np.float64)
-    q = check_uv(uv)
+    q = check_uv(uv).copy()
     if x.ndim != 2 or len(x) != len(q):
         raise InputError(f"points {x.shape} and uv {q.shape} must have the same number of rows")
     if len(x) < 50:
@@ -298,26 +477,75 @@ def fit_fourier_surface(points, uv, columns=None, *, degrees=None, refine: int =
     cols = list(columns) if columns is not None else [f"dim_{i}" for i in range(x.shape[1])]
     spread = np.std(x, axis=0)
     metric = 1.0 / np.where(spread > 0, spread, 1.0)
-    q = q.copy()
-    diag = {"n_points": int(len(x)), "refinement_rounds": int(refine), "uv_shift_rms": []}
-    if degrees is None:
-        deg, held, tried = select_degrees(q, x, metric, start_degrees, max_fraction, ridge, seed)
-        diag["degrees_tried_first"] = tried
+    xs = x * metric
+    n = len(x)
+    rng = np.random.default_rng(seed)
+    diag = {"n_points": int(n), "refinement_rounds": int(refine)}
+    held = None
+    if not refine:
+        deg = tuple(int(d) for d in degrees) if degrees is not None else None
+        if deg is None:
+            deg, held, tried = select_degrees(q, x, metric, start_degrees, max_fraction, ridge,
+                                              seed)
+            diag["degrees_tried"] = tried
+        coef = least_squares_coefficients(q, xs, *deg, ridge)
     else:
-        deg, held = (int(degrees[0]), int(degrees[1])), None
-    coef = least_squares_coefficients(q, x, *deg, ridge)
-    surface = FourierSurface(deg, coef, cols, metric)
-    for rnd in range(int(refine)):
-        new = project_to_surface(surface, x, q)
-        diag["uv_shift_rms"].append(float(np.sqrt(np.mean(np.sum((new - q) ** 2, 1)))))
-        q = new
-        if rnd == 0 and degrees is None:
-            # the refined parameters are much less noisy: higher degrees may now pay
-            deg, held, tried = select_degrees(q, x, metric, deg, max_fraction, ridge, seed)
-            diag["degrees_tried_refined"] = tried
-        surface = FourierSurface(deg, least_squares_coefficients(q, x, *deg, ridge), cols, metric)
-    if refine:
-        q = project_to_surface(surface, x, q)  # residuals are then distances to the surface
+        search = (np.sort(rng.choice(n, max_search_points, replace=False))
+                  if n > max_search_points else np.arange(n))
+        hold = np.zeros(n, bool)
+        if degrees is None:
+            hold[search[rng.random(len(search)) < 0.2]] = True
+        train = np.setdiff1d(search, np.flatnonzero(hold))
+        fits = _candidate_degrees(len(train), max_fraction)
+        deg = tuple(int(d) for d in start_degrees)
+        if degrees is not None:
+            deg = (min(deg[0], int(degrees[0])), min(deg[1], int(degrees[1])))
+        while not fits(*deg) and max(deg) > 1:
+            deg = (max(1, deg[0] - 1), max(1, deg[1] - 1))
+        coef, q[train] = _fit_at_degrees(xs[train], q[train], deg, refine, ridge,
+                                         cg_iterations)
+        path = [list(deg)]
+        if degrees is None:
+            q[hold] = _foot_points(coef, deg, xs[hold], q[hold])
+            held = _distance_rms(coef, deg, xs[hold], q[hold])
+            tried = {f"{deg[0]}x{deg[1]}": held}
+            while True:
+                options = []
+                for d in _degree_steps(deg, fits):
+                    c, qt = _fit_at_degrees(xs[train], q[train], d, refine, ridge,
+                                            cg_iterations)
+                    qh = _foot_points(c, d, xs[hold], q[hold])
+                    e = _distance_rms(c, d, xs[hold], qh)
+                    tried[f"{d[0]}x{d[1]}"] = e
+                    options.append((e, d, c, qt, qh))
+                if not options:
+                    break
+                e, d, c, qt, qh = min(options, key=lambda o: o[0])
+                if not e < 0.95 * held:
+                    break
+                deg, held, coef, q[train], q[hold] = d, e, c, qt, qh
+                path.append(list(deg))
+            diag["degrees_tried"] = tried
+        else:
+            target = (int(degrees[0]), int(degrees[1]))
+            while deg != target:
+                deg = (min(target[0], deg[0] + max(1, deg[0] // 4)),
+                       min(target[1], deg[1] + max(1, deg[1] // 4)))
+                coef, q[train] = _fit_at_degrees(xs[train], q[train], deg, refine, ridge,
+                                                 cg_iterations)
+                path.append(list(deg))
+        diag["degree_path"] = path
+        # every point onto the last fit, then the final coefficients from (up to
+        # max_fit_points of) all points
+        rest = np.setdiff1d(np.arange(n), train)
+        q[rest] = _foot_points(coef, deg, xs[rest], q[rest])
+        final = (np.sort(rng.choice(n, max_fit_points, replace=False))
+                 if n > max_fit_points else np.arange(n))
+        coef, q[final] = _fit_at_degrees(xs[final], q[final], deg, refine, ridge,
+                                         cg_iterations, coef=None)
+        others = np.setdiff1d(np.arange(n), final)
+        q[others] = _foot_points(coef, deg, xs[others], q[others])
+    surface = FourierSurface(deg, coef / metric, cols, metric)
     res = surface.evaluate(q) - x
     norms = np.linalg.norm(res, axis=1)
     diag.update({"degrees": list(deg), "n_coefficients": int(surface.coefficients.size),
