@@ -7,6 +7,7 @@ stroboscopic period), the CR3BP Jacobi constant and propagation, and the true to
 flowed, torus_core.datasets.torus_truth). The 10k-point and timing cases live in
 benchmarks/bench_surface_model.py.
 """
+import dataclasses
 import json
 
 import numpy as np
@@ -21,7 +22,9 @@ from torus_core.datasets.torus_truth import true_torus
 from torus_core.errors import InputError
 from torus_core.frequencies import fit_frequencies, frequency_basis
 from torus_core.mesh_model import fit_models, split_columns
-from torus_core.surface_model import evaluate_linear, fit_fourier_surface, locate_triangles
+from torus_core.surface_model import (evaluate_linear, fit_fourier_surface, fourier_adjoint,
+                                      fourier_design, fourier_gram, locate_triangles,
+                                      surface_values)
 
 
 def _meshed(circle, n):
@@ -47,7 +50,25 @@ def se():
     """The demo's Saturn-Enceladus torus (shipped circle), 3000 trajectory points, modelled."""
     circle = default.default_circle()
     s, mesh = _meshed(circle, 3000)
-    return circle, s, mesh
+    return circle, s, mesh, true_torus(circle)
+
+
+def _without_time_column(mesh):
+    """The same mesh as a user's plain x..vz CSV gives it (no time column), modelled."""
+    return fit_models(dataclasses.replace(mesh, data={}, time_column=None, models={},
+                                          diagnostics=dict(mesh.diagnostics)))
+
+
+@pytest.fixture(scope="module")
+def em_uv(em):
+    circle, s, mesh, truth = em
+    return circle, s, _without_time_column(mesh), truth
+
+
+@pytest.fixture(scope="module")
+def se_uv(se):
+    circle, s, mesh, truth = se
+    return circle, s, _without_time_column(mesh), truth
 
 
 def _median_jacobi_deviation(states, circle):
@@ -65,6 +86,37 @@ def test_smooth_samples_keep_the_jacobi_constant_far_better_than_linear(system, 
     linear = _median_jacobi_deviation(mesh.evaluate(q, model="linear"), circle)
     assert smooth <= 1e-9
     assert linear >= 100 * smooth
+
+
+@pytest.mark.parametrize("system", ["em_uv", "se_uv"])
+def test_without_a_time_column_the_smooth_model_meets_the_same_bounds(system, request):
+    """Only the harmonic (u, v) of the mesh (discretisation noise ~1e-3 turn): the
+    orthogonal-distance fit still puts the surface on the true torus to ~1e-10 of its size."""
+    circle, _, mesh, truth = request.getfixturevalue(system)
+    assert mesh.diagnostics["surface_model"]["kind"] == "fourier-uv"
+    q = np.random.default_rng(7).random((1000, 2))
+    x = mesh.evaluate(q)
+    smooth = _median_jacobi_deviation(x, circle)
+    linear = _median_jacobi_deviation(mesh.evaluate(q, model="linear"), circle)
+    assert smooth <= 1e-9 and linear >= 100 * smooth
+    d = truth.distance(x, truth.nearest_grid_angles(x)) / truth.size
+    assert np.median(d) <= 1e-8 and np.max(d) <= 1e-6
+    # the refined parameters of the input points sit on the fitted surface
+    assert mesh.diagnostics["surface_model"]["residual_rms_relative"] <= 1e-8
+
+
+@pytest.mark.parametrize("system, theta0, n", [("earth-moon", 1.0, 2500),
+                                               ("saturn-enceladus", 2.0, 2000)])
+def test_smooth_model_without_time_column_on_other_clouds(system, theta0, n, em, se):
+    """Other trajectories (start angle, point count) on the same tori."""
+    circle, _, _, truth = em if system == "earth-moon" else se
+    s = qp_torus.sample_torus(circle, n, sampling="trajectory", theta0=theta0)
+    mesh = fit_models(tc.mesh_torus(s.points, columns=s.columns))
+    q = np.random.default_rng(8).random((500, 2))
+    x = mesh.evaluate(q)
+    assert _median_jacobi_deviation(x, circle) <= 1e-9
+    d = truth.distance(x, truth.nearest_grid_angles(x)) / truth.size
+    assert np.median(d) <= 1e-8 and np.max(d) <= 1e-6
 
 
 def test_smooth_samples_lie_on_the_true_torus(em):
@@ -126,19 +178,23 @@ def test_phases_of_the_input_points_follow_their_times(em):
 # --------------------------------------------------------------------------- storage, CLI
 
 @pytest.mark.parametrize("suffix", [".npz", ".ply"])
-def test_models_survive_a_write_read_round_trip(em, tmp_path, suffix):
-    _, _, mesh, _ = em
+@pytest.mark.parametrize("fixture", ["em", "em_uv"])
+def test_models_survive_a_write_read_round_trip(fixture, suffix, tmp_path, request):
+    _, _, mesh, _ = request.getfixturevalue(fixture)
     path = tmp_path / f"torus{suffix}"
     tc.write_mesh(path, mesh)
     back = tc.read_mesh(path)
+    assert sorted(back.models) == sorted(mesh.models)
     q = np.random.default_rng(6).random((200, 2))
     for kw in ({}, {"model": "linear"}):
         assert np.array_equal(back.evaluate(q, **kw), mesh.evaluate(q, **kw))
-    assert np.array_equal(back.evaluate(6 * q, phases=True), mesh.evaluate(6 * q, phases=True))
-    assert back.time_column == "t" and np.array_equal(back.data["t"], mesh.data["t"])
-    if suffix == ".ply":
-        props = tc.io.read_ply(path)["properties"]
-        assert np.array_equal(props["t"], mesh.data["t"])  # data as a vertex property
+    if mesh.time_column is not None:
+        assert np.array_equal(back.evaluate(6 * q, phases=True),
+                              mesh.evaluate(6 * q, phases=True))
+        assert back.time_column == "t" and np.array_equal(back.data["t"], mesh.data["t"])
+        if suffix == ".ply":
+            props = tc.io.read_ply(path)["properties"]
+            assert np.array_equal(props["t"], mesh.data["t"])  # data as a vertex property
 
 
 def test_sample_and_frequencies_commands(em, tmp_path, capsys):
@@ -194,23 +250,56 @@ def test_errors_are_one_line(tmp_path, capsys):
 
 # --------------------------------------------------------------------------- building blocks
 
-def test_fourier_fit_with_refinement_removes_parameter_noise():
-    """A torus of revolution is a degree-(1, 1) trigonometric map of its angles. With (u, v)
-    jittered by 2e-4 turns (the size of a mesh's harmonic-map noise), plain least squares only
-    averages the jitter; projecting the points onto the fit and refitting removes most of it."""
-    pts, ang, _ = standard_torus(1500, seed=3)
+def test_fourier_products_match_the_design_matrix():
+    """The fast paths (Gram matrix from mode sums, separable evaluation and adjoint) against
+    the explicit design matrix."""
     rng = np.random.default_rng(0)
-    uv = np.mod(ang / (2 * np.pi) + rng.normal(0, 2e-4, ang.shape), 1.0)
+    uv = rng.random((700, 2)) * 3 - 1  # any lift
+    for deg in [(3, 2), (0, 4), (6, 5)]:
+        m = fourier_design(uv, *deg)
+        c = rng.normal(size=(m.shape[1], 4))
+        val, du, dv = surface_values(c, deg, uv, tangents=True)
+        assert np.allclose(val, m @ c, rtol=0, atol=1e-12)
+        assert np.allclose(du, fourier_design(uv, *deg, derivative=0) @ c, rtol=0, atol=1e-10)
+        assert np.allclose(dv, fourier_design(uv, *deg, derivative=1) @ c, rtol=0, atol=1e-10)
+        assert np.allclose(fourier_adjoint(uv, deg, val), m.T @ val, rtol=1e-12, atol=1e-9)
+        assert np.allclose(fourier_gram(uv, deg), m.T @ m, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", [3, 4, 5])
+def test_orthogonal_fit_removes_parameter_noise_and_distortion(seed):
+    """A torus of revolution with (u, v) = its angles, smoothly distorted by 0.04 turn and
+    jittered by 5e-4 turn (the size of a mesh's harmonic-map noise). Plain least squares only
+    averages the jitter (error ~1e-3); the orthogonal-distance fit climbing in degree puts the
+    surface on the torus to ~1e-10, and every point's refined (u, v) on the surface."""
+    pts, ang, _ = standard_torus(1500, seed=seed)
+    rng = np.random.default_rng(seed)
+    a = ang / (2 * np.pi)
+    uv = np.mod(a + 0.04 * np.sin(2 * np.pi * a[:, ::-1]) + rng.normal(0, 5e-4, a.shape), 1.0)
     q = rng.random((500, 2))
     errors = []
-    for rounds in (0, 8):
-        fit, uv2 = fit_fourier_surface(pts, uv, refine=rounds, degrees=(3, 3))
+    for rounds in (0, 1):
+        fit, uv2 = fit_fourier_surface(pts, uv, refine=rounds)
         x = fit.evaluate(q)
         # distance of model states to the true torus: | tube radius - 1 |
         errors.append(np.max(np.abs(np.hypot(np.hypot(x[:, 0], x[:, 1]) - 2.0, x[:, 2]) - 1)))
     assert errors[0] > 1e-4
-    assert errors[1] < errors[0] / 5
-    assert fit.diagnostics["uv_shift_rms"][0] > 1e-4 > fit.diagnostics["uv_shift_rms"][-1]
+    assert errors[1] < 1e-8
+    assert np.max(np.linalg.norm(fit.evaluate(uv2) - pts, axis=1)) < 1e-8
+    path = fit.diagnostics["degree_path"]
+    assert path[0] == [4, 3] and path[-1] == list(fit.degrees) and len(path) > 2
+
+
+def test_fixed_degrees_are_reached_by_a_climb():
+    pts, ang, _ = standard_torus(1200, seed=6)
+    uv = np.mod(ang / (2 * np.pi) + np.random.default_rng(1).normal(0, 5e-4, ang.shape), 1.0)
+    plain, _ = fit_fourier_surface(pts, uv, degrees=(7, 6), refine=0)
+    fit, _ = fit_fourier_surface(pts, uv, degrees=(7, 6))
+    assert fit.degrees == (7, 6) and fit.diagnostics["degree_path"][-1] == [7, 6]
+    # the jitter, averaged by plain least squares, is gone from the refined parameters (what
+    # remains is the noise's low-frequency part frozen into the parameterisation, which these
+    # fixed degrees cannot follow; the held-out climb goes higher and reaches ~1e-10)
+    assert plain.diagnostics["residual_max"] > 1e-3 > 1e-6 > fit.diagnostics["residual_max"]
 
 
 def test_degrees_are_chosen_by_held_out_error():

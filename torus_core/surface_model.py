@@ -7,13 +7,15 @@ Two models of the embedding X: R^2 / Z^2 -> R^D fitted to the N input points (x_
     at the vertices, second-order accurate between them.
 ``smooth``
     a doubly periodic Fourier series X(u, v) = sum c_jk e^{2 pi i (j u + k v)}, |j| <= Ku,
-    |k| <= Kv,
-    fitted by least squares (:func:`fit_fourier_surface`). The degrees (Ku, Kv) are chosen by the
-    error on held-out points. The harmonic (u, v) of the mesh carry discretisation noise (a few
-    1e-3 of a turn), which a fit alone only averages; so each point's (u, v) is refined by a
-    Gauss-Newton projection onto the fitted surface and the series refitted, a few rounds: the
-    points then sit on a smooth map and the residual falls to the data's own accuracy when the
-    torus is smooth enough for the degrees the point count supports.
+    |k| <= Kv (:func:`fit_fourier_surface`). The harmonic (u, v) of the mesh carry
+    discretisation noise (~1e-3 turn), which a least-squares fit at fixed (u, v) only averages;
+    so the fit minimises the distances of the points to the surface over the coefficients and
+    every point's (u, v) (orthogonal distance regression by variable projection), climbing in
+    degree from a low-degree fit so that the parameterisation stays smooth; the degrees are
+    chosen by the distance of held-out points.
+
+Fast paths: the Gram matrix from sums of Fourier modes over the points (:func:`fourier_gram`),
+separable evaluation and adjoint (:func:`surface_values`, :func:`fourier_adjoint`).
 
 The coefficient arrays are plain float64 arrays, so a model survives a write/read round trip
 bit for bit (:func:`model_arrays`, :func:`model_from_arrays`).
@@ -26,7 +28,8 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["FourierSurface", "fit_fourier_surface", "fourier_design", "project_to_surface",
+__all__ = ["FourierSurface", "GramFactor", "fit_fourier_surface", "fourier_design",
+           "fourier_gram", "fourier_adjoint", "surface_values", "project_to_surface",
            "evaluate_linear", "locate_triangles", "model_arrays", "model_from_arrays",
            "least_squares_coefficients", "gram_factor", "solve_with_gram", "select_degrees",
            "check_uv", "MODEL_ARRAY_PREFIX", "CHUNK_ROWS", "MAX_BASIS"]
@@ -184,8 +187,9 @@ class FourierSurface:
     columns : list of D str
     metric : (D,) float64, per-column weights of the distance used by the projection
         (1 / spread of each column, so units do not matter)
-    diagnostics : dict: fit residuals (RMS and max, 2-norm in the original units), held-out
-        error of the chosen degrees, degrees tried, refinement rounds, (u, v) shift per round
+    diagnostics : dict: fit residuals (RMS and max, 2-norm in the original units; relative to
+        the cloud size), held-out distance of the chosen degrees, degrees tried and the path
+        climbed
     """
 
     degrees: tuple
