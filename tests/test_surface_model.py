@@ -23,8 +23,8 @@ from torus_core.errors import InputError
 from torus_core.frequencies import fit_frequencies, frequency_basis
 from torus_core.mesh_model import fit_models, split_columns
 from torus_core.surface_model import (evaluate_linear, fit_fourier_surface, fourier_adjoint,
-                                      fourier_design, fourier_gram, locate_triangles,
-                                      surface_values)
+                                      fourier_design, fourier_gram, gap_warning,
+                                      locate_triangles, parameter_gap_ratio, surface_values)
 
 
 def _meshed(circle, n):
@@ -300,6 +300,18 @@ def test_fixed_degrees_are_reached_by_a_climb():
     # remains is the noise's low-frequency part frozen into the parameterisation, which these
     # fixed degrees cannot follow; the held-out climb goes higher and reaches ~1e-10)
     assert plain.diagnostics["residual_max"] > 1e-3 > 1e-6 > fit.diagnostics["residual_max"]
+
+
+def test_gaps_between_trajectory_strands_are_flagged():
+    """Few far-apart strands (a thin torus sampled by 10 one-period arcs) leave gaps no model
+    can bridge; an even cover does not."""
+    rng = np.random.default_rng(2)
+    even = rng.random((2000, 2))
+    t = rng.random(2000)
+    strands = np.column_stack([t, np.mod(rng.integers(0, 10, 2000) / 10 + 0.05 * t, 1.0)])
+    assert parameter_gap_ratio(even) < 1.5 and gap_warning(parameter_gap_ratio(even)) is None
+    assert parameter_gap_ratio(strands) > 1.9
+    assert "gaps" in gap_warning(parameter_gap_ratio(strands))
 
 
 def test_degrees_are_chosen_by_held_out_error():

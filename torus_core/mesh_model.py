@@ -113,10 +113,12 @@ def fit_models(mesh):
     X(theta(u, v)) through the fitted conjugacy. Without one: a Fourier surface in (u, v) fitted
     by orthogonal distance, the points' parameters refined with it
     (:func:`torus_core.surface_model.fit_fourier_surface`).
-    Fit residuals go to ``mesh.diagnostics["surface_model"]``.
+    Fit residuals go to ``mesh.diagnostics["surface_model"]``, with the
+    :func:`~torus_core.surface_model.parameter_gap_ratio` of the points and, when the points
+    leave gaps in which the model is unreliable, a ``warning``.
     """
     from .frequencies import fit_phase_model
-    from .surface_model import fit_fourier_surface
+    from .surface_model import fit_fourier_surface, gap_warning, parameter_gap_ratio
 
     models = dict(mesh.models)
     if mesh.time_column is not None:
@@ -130,6 +132,10 @@ def fit_models(mesh):
         surface, _ = fit_fourier_surface(mesh.vertices, mesh.uv, mesh.columns)
         models["smooth"] = surface
         mesh.diagnostics["surface_model"] = {"kind": "fourier-uv", **surface.diagnostics}
+    gaps = parameter_gap_ratio(mesh.uv)
+    mesh.diagnostics["surface_model"]["parameter_gap_ratio"] = gaps
+    if gap_warning(gaps):
+        mesh.diagnostics["surface_model"]["warning"] = gap_warning(gaps)
     mesh.models = models
     return mesh
 

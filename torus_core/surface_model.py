@@ -32,7 +32,8 @@ __all__ = ["FourierSurface", "GramFactor", "fit_fourier_surface", "fourier_desig
            "fourier_gram", "fourier_adjoint", "surface_values", "project_to_surface",
            "evaluate_linear", "locate_triangles", "model_arrays", "model_from_arrays",
            "least_squares_coefficients", "gram_factor", "solve_with_gram", "select_degrees",
-           "check_uv", "MODEL_ARRAY_PREFIX", "CHUNK_ROWS", "MAX_BASIS"]
+           "check_uv", "parameter_gap_ratio", "gap_warning", "MODEL_ARRAY_PREFIX",
+           "CHUNK_ROWS", "MAX_BASIS", "GAP_RATIO_WARNING"]
 
 #: keys of a model in an NPZ file start with this (then the model's name and a field)
 MODEL_ARRAY_PREFIX = "model__"
@@ -558,6 +559,36 @@ def fit_fourier_surface(points, uv, columns=None, *, degrees=None, refine: int =
                  "heldout_rms_scaled": held})
     surface.diagnostics = diag
     return surface, np.mod(q, 1.0)
+
+
+#: parameter_gap_ratio above which the smooth model is unreliable between the points (measured:
+#: <= 1.15 on well-sampled CR3BP tori, where it is accurate to ~1e-10; >= 1.9 on clouds of few,
+#: far-apart trajectory strands, where no model resolves the harmonics across them)
+GAP_RATIO_WARNING = 1.5
+
+
+def parameter_gap_ratio(uv, grid: int = 128) -> float:
+    """How unevenly the points cover the parameter torus: the 99th percentile, over a
+    ``grid`` x ``grid`` lattice of (u, v), of the distance to the nearest point's (u, v), divided
+    by the mean spacing 1 / sqrt(N). ~1 for an even cover; large when the points leave gaps
+    (e.g. trajectory strands far apart), where a smooth model can only extrapolate."""
+    from scipy.spatial import cKDTree
+
+    q = np.mod(check_uv(uv), 1.0)
+    tree = cKDTree(np.minimum(q, np.nextafter(1.0, 0.0)), boxsize=1.0)
+    g = (np.arange(grid) + 0.5) / grid
+    lattice = np.column_stack([np.repeat(g, grid), np.tile(g, grid)])
+    dist, _ = tree.query(lattice)
+    return float(np.percentile(dist, 99) * np.sqrt(len(q)))
+
+
+def gap_warning(ratio: float) -> str | None:
+    """The message for a :func:`parameter_gap_ratio` above :data:`GAP_RATIO_WARNING`."""
+    if ratio <= GAP_RATIO_WARNING:
+        return None
+    return (f"the points leave gaps in (u, v) ({ratio:.1f} times the mean spacing): between "
+            "them the smooth model is unreliable (sample more points, or more and shorter "
+            "trajectory arcs)")
 
 
 # --------------------------------------------------------------------------- linear model

@@ -52,6 +52,9 @@ def cmd_sample(args):
     extra = {"metadata": np.array(json.dumps(meta, default=str))} \
         if out.suffix.lower() == ".npz" else None
     write_points(out, table, names, extra=extra, protect=[args.mesh])
+    warning = (meta["surface_model"] or {}).get("warning")
+    if warning:
+        print(f"torus-mesh: warning: {warning}", file=sys.stderr)
     print(f"wrote {out} ({len(table)} states, {args.model} model; columns {', '.join(names)})",
           file=sys.stderr)
     return 0
