@@ -290,6 +290,18 @@ def test_orthogonal_fit_removes_parameter_noise_and_distortion(seed):
     assert path[0] == [4, 3] and path[-1] == list(fit.degrees) and len(path) > 2
 
 
+def test_misplaced_parameters_are_restarted():
+    """Ten points whose (u, v) are half a turn off (a fold of the harmonic map) are found far
+    from the first fit and restarted from a grid on it: they do not spoil the surface."""
+    pts, ang, _ = standard_torus(1500, seed=7)
+    uv = np.mod(ang / (2 * np.pi) + np.random.default_rng(3).normal(0, 5e-4, ang.shape), 1.0)
+    uv[::150] = np.mod(uv[::150] + [0.5, 0.3], 1.0)
+    fit, uv2 = fit_fourier_surface(pts, uv)
+    assert fit.diagnostics["parameters_reseeded"] >= 10
+    assert fit.diagnostics["residual_max"] < 1e-8
+    assert np.max(np.abs(np.angle(np.exp(2j * np.pi * (uv2[::150] - uv[::150]))))) > 1.0
+
+
 def test_fixed_degrees_are_reached_by_a_climb():
     pts, ang, _ = standard_torus(1200, seed=6)
     uv = np.mod(ang / (2 * np.pi) + np.random.default_rng(1).normal(0, 5e-4, ang.shape), 1.0)

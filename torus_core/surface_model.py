@@ -425,6 +425,29 @@ def _fit_at_degrees(x, q, degrees, rounds, ridge, cg_iterations, coef=None):
     return coef, q
 
 
+def _reseed_far_points(coef, degrees, x, q, factor: float = 10.0) -> int:
+    """Restart misplaced parameters: a point whose distance from the surface at its foot point
+    exceeds ``factor`` times the median (its harmonic (u, v) is in the wrong place: a fold or a
+    bad vertex of the mesh) restarts from the nearest node of a fine grid on the surface, and
+    keeps that foot point when it is four times closer. Modifies ``q`` (N, 2) in place; returns the number
+    of points moved and the (K,) indices of the points still far."""
+    from scipy.spatial import cKDTree
+
+    foot = _foot_points(coef, degrees, x, q)
+    dist = np.linalg.norm(surface_values(coef, degrees, foot) - x, axis=1)
+    far = np.flatnonzero(dist > factor * np.median(dist))
+    if not len(far):
+        return 0, far
+    nu, nv = (max(64, 8 * (int(k) + 1)) for k in degrees)
+    g = np.column_stack([np.repeat(np.arange(nu) / nu, nv), np.tile(np.arange(nv) / nv, nu)])
+    _, node = cKDTree(surface_values(coef, degrees, g)).query(x[far])
+    start = _foot_points(coef, degrees, x[far], g[node], iterations=8)
+    new = np.linalg.norm(surface_values(coef, degrees, start) - x[far], axis=1)
+    better = new < 0.25 * dist[far]  # much closer: not just another spot of a rough fit
+    q[far[better]] = start[better]
+    return int(better.sum()), far[new > factor * np.median(dist)]
+
+
 def _distance_rms(coef, degrees, x, q):
     """RMS distance (scaled units) of points ``x`` at foot points ``q`` from the surface."""
     return _rms(surface_values(coef, degrees, q) - x)
@@ -507,6 +530,20 @@ def fit_fourier_surface(points, uv, columns=None, *, degrees=None, refine: int =
             deg = (min(deg[0], int(degrees[0])), min(deg[1], int(degrees[1])))
         while not fits(*deg) and max(deg) > 1:
             deg = (max(1, deg[0] - 1), max(1, deg[1] - 1))
+        # misplaced parameters first, against plain least squares at the lowest degrees (an
+        # orthogonal fit would bend the surface and its parameterisation towards them)
+        moved, far = 0, np.zeros(0, np.int64)
+        for _ in range(3):
+            use = np.setdiff1d(train, far)
+            coef = least_squares_coefficients(q[use], xs[use], *deg, ridge)
+            m, far = _reseed_far_points(coef, deg, xs, q)
+            moved += m
+            if not m:
+                break
+        # points still far from the surface stay out of the fit (projected at the end)
+        hold[far] = False
+        train = np.setdiff1d(train, far)
+        diag["parameters_reseeded"], diag["points_left_out"] = moved, int(len(far))
         coef, q[train] = _fit_at_degrees(xs[train], q[train], deg, refine, ridge,
                                          cg_iterations)
         path = [list(deg)]
