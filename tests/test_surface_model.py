@@ -94,6 +94,7 @@ def test_without_a_time_column_the_smooth_model_meets_the_same_bounds(system, re
     orthogonal-distance fit still puts the surface on the true torus to ~1e-10 of its size."""
     circle, _, mesh, truth = request.getfixturevalue(system)
     assert mesh.diagnostics["surface_model"]["kind"] == "fourier-uv"
+    assert "warning" not in mesh.diagnostics["surface_model"]  # the points cover (u, v)
     q = np.random.default_rng(7).random((1000, 2))
     x = mesh.evaluate(q)
     smooth = _median_jacobi_deviation(x, circle)
