@@ -65,8 +65,7 @@ def fourier_design(uv, ku: int, kv: int, derivative: int | None = None) -> np.nd
     modes = _modes(ku, kv)
     # e^{2 pi i (j u + k v)} as a product of the 1D exponentials: M (Ku + 2 Kv + 2) complex
     # exponentials instead of M P sines and cosines
-    eu = np.exp(2j * np.pi * uv[:, :1] * np.arange(ku + 1))
-    ev = np.exp(2j * np.pi * uv[:, 1:] * np.arange(-kv, kv + 1))
+    eu, ev = _exponentials(uv, ku, kv)
     flat = modes[:, 0] * (2 * kv + 1) + (modes[:, 1] + kv)
     e = (eu[:, :, None] * ev[:, None, :]).reshape(len(uv), -1)[:, flat]
     out = np.empty((len(uv), 1 + 2 * len(modes)))
@@ -84,8 +83,21 @@ def fourier_design(uv, ku: int, kv: int, derivative: int | None = None) -> np.nd
 def _exponentials(uv, ku: int, kv: int):
     """e^{2 pi i j u} for j = 0..ku, (M, ku + 1), and e^{2 pi i k v} for k = -kv..kv,
     (M, 2 kv + 1), complex128."""
-    return (np.exp(2j * np.pi * uv[:, :1] * np.arange(ku + 1)),
-            np.exp(2j * np.pi * uv[:, 1:] * np.arange(-kv, kv + 1)))
+    return _powers(uv[:, 0], 0, ku), _powers(uv[:, 1], -kv, kv)
+
+
+def _powers(t, lo: int, hi: int) -> np.ndarray:
+    """(M, hi - lo + 1) complex128 e^{2 pi i k t} for k = lo..hi, as powers of e^{2 pi i t}
+    (one complex exponential per point instead of one per point and frequency; the products
+    lose ~k ulp, far below the models' accuracy)."""
+    base = np.exp(2j * np.pi * np.asarray(t, dtype=np.float64))
+    out = np.empty((len(base), hi - lo + 1), dtype=np.complex128)
+    out[:, -lo if lo < 0 else 0] = 1.0 if lo <= 0 else base ** lo
+    for k in range(max(lo, 0) + 1, hi + 1):
+        out[:, k - lo] = out[:, k - lo - 1] * base
+    for k in range(-1, lo - 1, -1):
+        out[:, k - lo] = out[:, k - lo + 1] * base.conj()
+    return out
 
 
 def _complex_coefficients(coef, ku: int, kv: int) -> np.ndarray:
@@ -111,14 +123,14 @@ def surface_values(coef, degrees, uv, tangents: bool = False):
     c = a.shape[2]
     flat = a.reshape(2 * kv + 1, (ku + 1) * c)
     out = [np.empty((len(uv), c)) for _ in range(3 if tangents else 1)]
-    ju = _TWO_PI * 1j * np.arange(ku + 1)[None, :, None]
+    ju = _TWO_PI * 1j * np.arange(ku + 1)
     kvec = _TWO_PI * 1j * np.arange(-kv, kv + 1)
     for s in range(0, len(uv), CHUNK_ROWS):
         eu, ev = _exponentials(uv[s:s + CHUNK_ROWS], ku, kv)
         b = (ev @ flat).reshape(len(eu), ku + 1, c)
         out[0][s:s + CHUNK_ROWS] = np.einsum("mj,mjc->mc", eu, b).real
         if tangents:
-            out[1][s:s + CHUNK_ROWS] = np.einsum("mj,mjc->mc", eu, b * ju).real
+            out[1][s:s + CHUNK_ROWS] = np.einsum("mj,mjc->mc", eu * ju, b).real
             bv = ((ev * kvec) @ flat).reshape(len(eu), ku + 1, c)
             out[2][s:s + CHUNK_ROWS] = np.einsum("mj,mjc->mc", eu, bv).real
     return tuple(out) if tangents else out[0]
@@ -153,8 +165,7 @@ def fourier_gram(uv, degrees) -> np.ndarray:
     s = np.zeros((4 * ku + 1, 4 * kv + 1), dtype=np.complex128)
     for a in range(0, len(uv), CHUNK_ROWS):
         q = uv[a:a + CHUNK_ROWS]
-        s += (np.exp(2j * np.pi * q[:, :1] * np.arange(-2 * ku, 2 * ku + 1)).T
-              @ np.exp(2j * np.pi * q[:, 1:] * np.arange(-2 * kv, 2 * kv + 1)))
+        s += _powers(q[:, 0], -2 * ku, 2 * ku).T @ _powers(q[:, 1], -2 * kv, 2 * kv)
     modes = np.vstack([[0, 0], _modes(ku, kv)])  # the constant is the mode (0, 0)
 
     def sums(m):  # S at integer frequency pairs m (..., 2)
@@ -453,12 +464,15 @@ def _distance_rms(coef, degrees, x, q):
     return _rms(surface_values(coef, degrees, q) - x)
 
 
-_GROWTH = 3
+#: each step of the degree climb raises Ku or Kv by about 1 / _DEGREE_GROWTH (smaller steps keep
+#: the parameterisation smoother, larger ones are faster; 3 measured as a good trade)
+_DEGREE_GROWTH = 3
 
 
 def _degree_steps(deg, fits):
+    """The next candidate degrees after ``deg`` that ``fits`` the size limit."""
     ku, kv = deg
-    steps = [(ku + max(1, ku // _GROWTH), kv), (ku, kv + max(1, kv // _GROWTH))]
+    steps = [(ku + max(1, ku // _DEGREE_GROWTH), kv), (ku, kv + max(1, kv // _DEGREE_GROWTH))]
     return [d for d in steps if fits(*d)]
 
 
@@ -476,7 +490,7 @@ def fit_fourier_surface(points, uv, columns=None, *, degrees=None, refine: int =
     parameterisation, and each higher degree starts from the previous one's foot points, so
     the parameterisation stays smooth and the series converges fast (starting at high degree,
     the noise would be frozen into the parameterisation at every frequency). Each step raises
-    Ku or Kv by ~25 %, whichever lowers the distance of 20 % held-out points (projected onto the
+    Ku or Kv by ~33 %, whichever lowers the distance of 20 % held-out points (projected onto the
     fit of the others) more, while that gains 5 % or more.
 
     Parameters
@@ -571,18 +585,19 @@ def fit_fourier_surface(points, uv, columns=None, *, degrees=None, refine: int =
         else:
             target = (int(degrees[0]), int(degrees[1]))
             while deg != target:
-                deg = (min(target[0], deg[0] + max(1, deg[0] // 4)),
-                       min(target[1], deg[1] + max(1, deg[1] // 4)))
+                deg = (min(target[0], deg[0] + max(1, deg[0] // _DEGREE_GROWTH)),
+                       min(target[1], deg[1] + max(1, deg[1] // _DEGREE_GROWTH)))
                 coef, q[train] = _fit_at_degrees(xs[train], q[train], deg, refine, ridge,
                                                  cg_iterations)
                 path.append(list(deg))
         diag["degree_path"] = path
         # every point onto the last fit, then the final coefficients from (up to
-        # max_fit_points of) all points
+        # max_fit_points of) all points but the misplaced ones
         rest = np.setdiff1d(np.arange(n), train)
         q[rest] = _foot_points(coef, deg, xs[rest], q[rest])
-        final = (np.sort(rng.choice(n, max_fit_points, replace=False))
-                 if n > max_fit_points else np.arange(n))
+        final = np.setdiff1d(np.arange(n), far)
+        if len(final) > max_fit_points:
+            final = np.sort(rng.choice(final, max_fit_points, replace=False))
         coef, q[final] = _fit_at_degrees(xs[final], q[final], deg, refine, ridge,
                                          cg_iterations, coef=None)
         others = np.setdiff1d(np.arange(n), final)
