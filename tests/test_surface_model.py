@@ -106,13 +106,16 @@ def test_without_a_time_column_the_smooth_model_meets_the_same_bounds(system, re
     assert mesh.diagnostics["surface_model"]["residual_rms_relative"] <= 1e-8
 
 
-@pytest.mark.parametrize("system, theta0, n", [("earth-moon", 1.0, 2500),
+@pytest.mark.parametrize("system, theta0, n", [("earth-moon", 1.0, 3000),
                                                ("saturn-enceladus", 2.0, 2000)])
 def test_smooth_model_without_time_column_on_other_clouds(system, theta0, n, em, se):
-    """Other trajectories (start angle, point count) on the same tori."""
+    """Other trajectories (start angle, point count) on the same tori. (With 2500 points the
+    Earth-Moon trajectory has too few strands across the torus: the gaps between them are
+    flagged, parameter_gap_ratio 2.1, and no model is accurate there.)"""
     circle, _, _, truth = em if system == "earth-moon" else se
     s = qp_torus.sample_torus(circle, n, sampling="trajectory", theta0=theta0)
     mesh = fit_models(tc.mesh_torus(s.points, columns=s.columns))
+    assert "warning" not in mesh.diagnostics["surface_model"]
     q = np.random.default_rng(8).random((500, 2))
     x = mesh.evaluate(q)
     assert _median_jacobi_deviation(x, circle) <= 1e-9
