@@ -83,21 +83,11 @@ def fourier_design(uv, ku: int, kv: int, derivative: int | None = None) -> np.nd
 def _exponentials(uv, ku: int, kv: int):
     """e^{2 pi i j u} for j = 0..ku, (M, ku + 1), and e^{2 pi i k v} for k = -kv..kv,
     (M, 2 kv + 1), complex128."""
-    return _powers(uv[:, 0], 0, ku), _powers(uv[:, 1], -kv, kv)
-
-
-def _powers(t, lo: int, hi: int) -> np.ndarray:
-    """(M, hi - lo + 1) complex128 e^{2 pi i k t} for k = lo..hi, as powers of e^{2 pi i t}
-    (one complex exponential per point instead of one per point and frequency; the products
-    lose ~k ulp, far below the models' accuracy)."""
-    base = np.exp(2j * np.pi * np.asarray(t, dtype=np.float64))
-    out = np.empty((len(base), hi - lo + 1), dtype=np.complex128)
-    out[:, -lo if lo < 0 else 0] = 1.0 if lo <= 0 else base ** lo
-    for k in range(max(lo, 0) + 1, hi + 1):
-        out[:, k - lo] = out[:, k - lo - 1] * base
-    for k in range(-1, lo - 1, -1):
-        out[:, k - lo] = out[:, k - lo + 1] * base.conj()
-    return out
+    # one complex exponential per entry (no powers by repeated products: complex products may
+    # round differently from call to call, with or without fused multiply-adds, and model
+    # evaluation must give the same bits every time)
+    return (np.exp(2j * np.pi * uv[:, :1] * np.arange(ku + 1)),
+            np.exp(2j * np.pi * uv[:, 1:] * np.arange(-kv, kv + 1)))
 
 
 def _complex_coefficients(coef, ku: int, kv: int) -> np.ndarray:
@@ -112,11 +102,16 @@ def _complex_coefficients(coef, ku: int, kv: int) -> np.ndarray:
     return a
 
 
-def surface_values(coef, degrees, uv, tangents: bool = False):
+def surface_values(coef, degrees, uv, tangents: bool = False, reproducible: bool = False):
     """X(u, v) of the Fourier coefficients ``coef`` (1 + 2P, C) at ``uv`` (M, 2): (M, C) float64,
     with ``tangents`` also dX/du and dX/dv (per turn). Separable evaluation (two complex
     matrix products per chunk, no design matrix): the same numbers as
-    ``fourier_design(uv, *degrees) @ coef`` up to rounding."""
+    ``fourier_design(uv, *degrees) @ coef`` up to rounding.
+
+    ``reproducible`` (values only): the same bits on every call, whatever the BLAS threads (a
+    threaded BLAS product may round differently from one call to the next): one fixed-order
+    sum instead of a matrix product, ~2x slower. Model evaluation uses it, so states survive a
+    write/read round trip bit for bit; fits do not need it."""
     ku, kv = int(degrees[0]), int(degrees[1])
     uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
     a = _complex_coefficients(np.asarray(coef, dtype=np.float64), ku, kv)
@@ -127,6 +122,9 @@ def surface_values(coef, degrees, uv, tangents: bool = False):
     kvec = _TWO_PI * 1j * np.arange(-kv, kv + 1)
     for s in range(0, len(uv), CHUNK_ROWS):
         eu, ev = _exponentials(uv[s:s + CHUNK_ROWS], ku, kv)
+        if reproducible and not tangents:
+            out[0][s:s + CHUNK_ROWS] = np.einsum("mk,mj,kjc->mc", ev, eu, a).real
+            continue
         b = (ev @ flat).reshape(len(eu), ku + 1, c)
         out[0][s:s + CHUNK_ROWS] = np.einsum("mj,mjc->mc", eu, b).real
         if tangents:
@@ -165,7 +163,8 @@ def fourier_gram(uv, degrees) -> np.ndarray:
     s = np.zeros((4 * ku + 1, 4 * kv + 1), dtype=np.complex128)
     for a in range(0, len(uv), CHUNK_ROWS):
         q = uv[a:a + CHUNK_ROWS]
-        s += _powers(q[:, 0], -2 * ku, 2 * ku).T @ _powers(q[:, 1], -2 * kv, 2 * kv)
+        s += (np.exp(2j * np.pi * q[:, :1] * np.arange(-2 * ku, 2 * ku + 1)).T
+              @ np.exp(2j * np.pi * q[:, 1:] * np.arange(-2 * kv, 2 * kv + 1)))
     modes = np.vstack([[0, 0], _modes(ku, kv)])  # the constant is the mode (0, 0)
 
     def sums(m):  # S at integer frequency pairs m (..., 2)
@@ -221,8 +220,9 @@ class FourierSurface:
         return self.coefficients.shape[1]
 
     def evaluate(self, uv) -> np.ndarray:
-        """(M, D) float64 states at (M, 2) parameters ``uv`` (turns, any lift)."""
-        return surface_values(self.coefficients, self.degrees, check_uv(uv))
+        """(M, D) float64 states at (M, 2) parameters ``uv`` (turns, any lift); the same bits
+        on every call (:func:`surface_values` ``reproducible``)."""
+        return surface_values(self.coefficients, self.degrees, check_uv(uv), reproducible=True)
 
     def tangents(self, uv) -> tuple[np.ndarray, np.ndarray]:
         """dX/du and dX/dv, each (M, D) float64 (per turn)."""
