@@ -108,3 +108,117 @@ def test_mending_after_swapping_two_points_gives_an_embedded_torus():
     assert report.is_torus and report.n_faces == 2 * len(q)
     flipped, _ = planar_delaunay_flips(q2, BASIS, mended)
     assert _face_set(flipped) == _face_set(periodic_delaunay(q2, BASIS))
+
+
+# -- building blocks made faster for 10^6 points (issue 15) -----------------------------------
+
+def test_multigrid_cg_matches_a_direct_solve_on_a_knn_laplacian():
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import spsolve
+    from torus_core.multigrid import COARSE_SIZE, multigrid_solve
+    from torus_core.one_forms import graph_laplacian
+
+    rng = np.random.default_rng(3)
+    t = rng.random((12000, 2)) * 2 * np.pi  # a flat torus in R^4: a surface-like graph
+    p = np.c_[np.cos(t), np.sin(t)]
+    edges, lengths = knn_graph(p, 10)
+    lap = graph_laplacian(len(p), edges, 1.0 / lengths)
+    a = lap[1:, 1:].tocsc()
+    b = rng.normal(size=(len(p) - 1, 2))
+    want = np.column_stack([spsolve(a, b[:, c]) for c in range(2)])
+    got = multigrid_solve(a, b)
+    assert got.converged and 3 <= got.iterations < 60  # a V-cycle, not plain CG (~300)
+    assert len(p) > 3 * COARSE_SIZE  # at least two levels were used
+    assert np.abs(got.values - want).max() < 1e-8 * np.abs(want).max()
+    # a singular system (two separate pieces, one not pinned) is reported, not returned
+    two = sp.block_diag([a, lap]).tocsr()
+    assert not multigrid_solve(two, np.r_[b, rng.normal(size=(len(p), 2))], maxiter=40).converged
+
+
+def test_laplacians_without_pardiso_use_multigrid_from_its_threshold(monkeypatch):
+    from torus_core import one_forms
+    from torus_core.one_forms import graph_laplacian, solve_laplacian
+
+    rng = np.random.default_rng(4)
+    t = rng.random((6000, 2)) * 2 * np.pi
+    p = np.c_[np.cos(t), np.sin(t)]
+    edges, lengths = knn_graph(p, 8)
+    lap = graph_laplacian(len(p), edges, 1.0 / lengths)
+    rhs = rng.normal(size=(len(p), 2))
+    rhs -= rhs.mean(axis=0)
+    monkeypatch.setattr(one_forms, "pardiso_solver", lambda: None)
+    direct = solve_laplacian(lap, rhs)
+    monkeypatch.setattr(one_forms, "MULTIGRID_MIN_UNKNOWNS", 5000)
+    cg = solve_laplacian(lap, rhs)
+    assert (direct.solver, cg.solver) == ("superlu", "multigrid-cg")
+    assert np.all(cg.values[0] == 0)
+    assert np.abs(cg.values - direct.values).max() < 1e-8 * np.abs(direct.values).max()
+
+
+def test_near_duplicate_pairs_are_exactly_the_pairs_within_the_radius():
+    from torus_core.graph import _pairs_within
+
+    rng = np.random.default_rng(5)
+    p = rng.random((3000, 4))
+    dup = rng.choice(3000, 300)
+    p = np.r_[p, p[dup] + 1e-9 * rng.normal(size=(300, 4)), p[dup[:7]] + 3e-9]
+    tree = cKDTree(p)
+    for r in (1e-9, 4e-9, 1e-7, 0.02):
+        want = tree.query_pairs(r, output_type="ndarray")
+        got = _pairs_within(tree, p, r)
+        assert len(got) == len(want) and len(want) > 0
+        assert set(map(tuple, got.tolist())) == set(map(tuple, want.tolist()))
+
+
+def test_half_edge_sort_is_numpys_stable_argsort():
+    from torus_core.topology import _stable_argsort
+
+    rng = np.random.default_rng(6)
+    for n, k in ((7, 50), (2000, 60000)):
+        key = rng.integers(0, n, k) * n + rng.integers(0, n, k)
+        key[: k // 3] = key[k // 3: 2 * (k // 3)]  # many ties
+        assert np.array_equal(_stable_argsort(key, n * n), np.argsort(key, kind="stable"))
+    big = np.array([3, 1, 3, 2], dtype=np.int64) * 2 ** 61  # no room for the position: fallback
+    assert np.array_equal(_stable_argsort(big, 2 ** 63 - 1), [1, 3, 0, 2])
+
+
+def test_periodic_delaunay_in_strips_is_the_same_triangulation():
+    for seed in (7, 8):
+        rng = np.random.default_rng(seed)
+        q = rng.random((4000, 2))
+        whole = periodic_delaunay(q, BASIS, windows=1)
+        assert len(whole) == 2 * len(q)
+        for windows in (2, 3):
+            strips = periodic_delaunay(q, BASIS, windows=windows)
+            assert len(strips) == len(whole) and _face_set(strips) == _face_set(whole)
+            assert embedded_orientation(q, BASIS, strips) == 1  # counter-clockwise
+
+
+def test_flip_and_fold_passes_after_mending_only_need_the_mended_faces():
+    from torus_core.refinement import folded_pairs, FlatTorusMesh
+    from torus_core.topology import Adjacency
+    from torus_core.triangulation import ambient_delaunay_flips
+
+    rng, q, faces = _jittered_delaunay(9)
+    n = len(q)
+    pts = np.c_[np.cos(2 * np.pi * q), np.sin(2 * np.pi * q)]  # the flat torus in R^4
+    pts += 0.002 * rng.normal(size=pts.shape)  # some edges now violate the ambient test
+    adj = Adjacency(faces, n)
+    faces, flips = ambient_delaunay_flips(pts, faces, adjacency=adj, fold_points=pts)
+    assert flips > 0
+    mesh = FlatTorusMesh(faces, adj, q, BASIS, np.eye(2), flips)
+    folded_pairs(pts, mesh)  # the fold test's pending list exists now
+    a, b = faces[50, 0], faces[50, 1]
+    q2 = q.copy()
+    q2[[a, b]] = q[[b, a]]
+    mended, kept = retriangulate_around(q2, BASIS, faces, np.array([a, b]), with_kept=True)
+    assert np.array_equal(mended[:len(kept)], faces[kept]) and len(kept) < len(faces)
+    carried = adj.renumbered(mended, n, kept)
+    got = ambient_delaunay_flips(pts, mended, adjacency=carried, fold_points=pts)
+    want = ambient_delaunay_flips(pts, mended, adjacency=Adjacency(mended, n), fold_points=pts)
+    assert np.array_equal(got[0], want[0]) and got[1] == want[1] > 0
+    h_got = folded_pairs(pts, FlatTorusMesh(got[0], carried, q2, BASIS, np.eye(2), 0))[0]
+    fresh = Adjacency(got[0], n)
+    h_want = folded_pairs(pts, FlatTorusMesh(got[0], fresh, q2, BASIS, np.eye(2), 0))[0]
+    assert set((h_got // 3).tolist()) == set((h_want // 3).tolist())
+    assert len(carried.pending("ambient")) < len(fresh.pending("ambient")) / 10
