@@ -105,17 +105,20 @@ def attach_data(mesh, split: ColumnSplit):
     return mesh
 
 
-def fit_models(mesh, *, refine: int = 4):
+def fit_models(mesh):
     """Fit and attach the smooth model(s) of ``mesh``; returns ``mesh``.
 
     With a time column (``mesh.time_column``): the frequencies and the phase model X(theta)
     (:func:`torus_core.frequencies.fit_phase_model`); the smooth model in (u, v) is then
-    X(theta(u, v)) through the fitted conjugacy. Without one: a Fourier surface in (u, v) with
-    refined parameters (:func:`torus_core.surface_model.fit_fourier_surface`).
-    Fit residuals go to ``mesh.diagnostics["surface_model"]``.
+    X(theta(u, v)) through the fitted conjugacy. Without one: a Fourier surface in (u, v) fitted
+    by orthogonal distance, the points' parameters refined with it
+    (:func:`torus_core.surface_model.fit_fourier_surface`).
+    Fit residuals go to ``mesh.diagnostics["surface_model"]``, with the
+    :func:`~torus_core.surface_model.parameter_gap_ratio` of the points and, when the points
+    leave gaps in which the model is unreliable, a ``warning``.
     """
     from .frequencies import fit_phase_model
-    from .surface_model import fit_fourier_surface
+    from .surface_model import fit_fourier_surface, gap_warning, parameter_gap_ratio
 
     models = dict(mesh.models)
     if mesh.time_column is not None:
@@ -126,9 +129,13 @@ def fit_models(mesh, *, refine: int = 4):
             "kind": "phase", "phase_surface": pm.surface.diagnostics,
             "conjugacy": pm.conjugacy.diagnostics, "frequencies": pm.frequencies.as_dict()}
     else:
-        surface, _ = fit_fourier_surface(mesh.vertices, mesh.uv, mesh.columns, refine=refine)
+        surface, _ = fit_fourier_surface(mesh.vertices, mesh.uv, mesh.columns)
         models["smooth"] = surface
         mesh.diagnostics["surface_model"] = {"kind": "fourier-uv", **surface.diagnostics}
+    gaps = parameter_gap_ratio(mesh.uv)
+    mesh.diagnostics["surface_model"]["parameter_gap_ratio"] = gaps
+    if gap_warning(gaps):
+        mesh.diagnostics["surface_model"]["warning"] = gap_warning(gaps)
     mesh.models = models
     return mesh
 
