@@ -399,11 +399,20 @@ def _open_edges(bits, echelon: GF2Echelon, ng):
     """(E,) bool: the edges whose label pairs to 1 with some GF(2) cocycle vanishing on the
     echelon's rows (:meth:`torus_core.cycles.GF2Echelon.cocycle_labels`)."""
     coord = echelon.cocycle_labels(ng)  # an r-bit int per generator
-    unpacked = np.unpackbits(bits.view(np.uint8), axis=1, bitorder="little")[:, :ng]
+    n_open = ng - len(echelon.rows)
     out = np.zeros(len(bits), bool)
-    for t in range(ng - len(echelon.rows)):
-        mask = np.array([(c >> t) & 1 for c in coord], np.int64)
-        out |= (unpacked @ mask) % 2 == 1
+    if n_open == 0:
+        return out
+    # the cocycles' values on the generators as a (ng, n_open) 0/1 matrix; an edge's value is
+    # the parity of its label's dot product with it: one float matmul (exact: sums <= ng)
+    mask = np.array([[(c >> t) & 1 for t in range(n_open)] for c in coord], np.float32)
+    rows = np.flatnonzero(np.any(bits != 0, axis=1))  # label 0: no cocycle sees the edge
+    per = max(1, CHUNK_ENTRIES // max(ng, 1))
+    for s0 in range(0, len(rows), per):
+        r = rows[s0:s0 + per]
+        unpacked = np.unpackbits(bits[r].view(np.uint8), axis=1, bitorder="little")[:, :ng]
+        dots = unpacked.astype(np.float32) @ mask
+        out[r] = np.any(np.fmod(dots, 2.0) != 0, axis=1)
     return out
 
 
