@@ -217,10 +217,11 @@ def _eliminate(ne, ptr, cell_edge, known):
     frontier = np.flatnonzero(unk == 1)
 
     def settle(new):
+        # only the cells of the new edges change: O(their size) per round, not O(cells)
         at, _ = _ragged(e_ptr, new)
-        hits = np.bincount(cells_of_edge[at], minlength=nc)
-        unk[:] -= hits
-        return np.flatnonzero((hits > 0) & (unk == 1))
+        hit, times = np.unique(cells_of_edge[at], return_counts=True)
+        unk[hit] -= times
+        return hit[unk[hit] == 1]
 
     while True:
         while len(frontier):
