@@ -142,6 +142,8 @@ class CycleGraph:
         # edges grouped by their smaller endpoint (used to enumerate candidate edges)
         up = np.argsort(a, kind="stable")
         self.up_eid = up
+        self.up_hi = b[up]  # larger endpoint and weight of those edges, in that order
+        self.up_weight = weights[up]
         self.up_ptr = np.concatenate([[0], np.cumsum(np.bincount(a, minlength=n))])
         self.n_components, self.labels = csgraph.connected_components(self.adj, directed=False)
         # vertex order that keeps neighbourhoods contiguous (chunks of sources, coordinates)
@@ -286,28 +288,28 @@ class ShortestPathForests:
 
         Returns (i, j, e, weight): pair indices of the endpoints x < y of edge e in the same
         row, and the candidate weight d(v, x) + w(e) + d(v, y); only non-tree edges whose
-        endpoints lie in different branches. The weight filter runs first (d(v, x) + w(e)
-        already bounds it from below), so the other tests touch the band only.
+        endpoints lie in different branches. The weight filter runs before the branch tests,
+        so those touch the band only.
         """
         x = self.vertex
         cnt = g.up_ptr[x + 1] - g.up_ptr[x]
         total = int(cnt.sum())
         owner = np.repeat(np.arange(len(x)), cnt)
         start = np.cumsum(cnt) - cnt
-        pos = np.arange(total) - np.repeat(start - g.up_ptr[x], cnt)
-        e = g.up_eid[pos]
-        if np.isfinite(w_hi):
-            near = self.dist[owner] + g.weights[e] <= w_hi
-            owner, e = owner[near], e[near]
-        ly = self.local[g.edges[e, 1]]
-        j = np.where(ly >= 0, self.index[self.row[owner], ly], -1)
+        pos = np.arange(total) - np.repeat(start - g.up_ptr[x], cnt)  # into g.up_*
+        # the pair of the other end in the same row (flat index into the dense (S, m) table);
+        # no separate d(v, x) + w(e) <= w_hi filter: the weight test below implies it, and on
+        # trees truncated at w_hi / 2 it hardly removes anything
+        ly = self.local[g.up_hi[pos]]
+        width = self.index.shape[1]
+        j = np.where(ly >= 0, self.index.reshape(-1)[self.row[owner] * width + ly], -1)
         ok = j >= 0
-        i, j, e = owner[ok], j[ok], e[ok]
-        w = self.dist[i] + g.weights[e] + self.dist[j]
+        i, j, pos = owner[ok], j[ok], pos[ok]
+        w = self.dist[i] + g.up_weight[pos] + self.dist[j]
         ok = (w > w_lo) & (w <= w_hi)
-        i, j, e, w = i[ok], j[ok], e[ok], w[ok]
+        i, j, pos, w = i[ok], j[ok], pos[ok], w[ok]
         ok = (self.parent[j] != i) & (self.parent[i] != j) & (self.branch[i] != self.branch[j])
-        return i[ok], j[ok], e[ok], w[ok]
+        return i[ok], j[ok], g.up_eid[pos[ok]], w[ok]
 
     def labelled_candidates(self, g: CycleGraph, label):
         """The candidates of :meth:`candidates` whose class ``phi(C)`` is not zero, in the same
