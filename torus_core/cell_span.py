@@ -423,16 +423,13 @@ def _hole_cycles(g: CycleGraph, sources, limit_weight, bits, echelon: GF2Echelon
     ``echelon`` (which holds the relations) until its rank is ``need``.
 
     Returns a list of (weight, vertex sequence (L,) int64, edge ids (L,) int64)."""
-    words = bits.shape[1]
     parts = []
     per = max(1, CHUNK_ENTRIES // max(g.n, 1))
     for s0 in range(0, len(sources), per):
         f = ShortestPathForests(g, sources[s0:s0 + per], 0.5 * limit_weight * (1 + 1e-9))
         i, j, e, w = f.candidates(g, -np.inf, limit_weight * (1 + 1e-9))
-        cls = np.zeros((len(i), words), np.uint64)
-        for t in range(words):
-            par = f.path_xor(bits[:, t])
-            cls[:, t] = par[i] ^ par[j] ^ bits[e, t]
+        par = f.path_xor(bits)  # all words in one pass over the trees
+        cls = par[i] ^ par[j] ^ bits[e]
         nz = np.any(cls != 0, axis=1)
         i, j, e, w, cls = i[nz], j[nz], e[nz], w[nz], cls[nz]
         # only the lightest candidate of each class can enter the greedy

@@ -277,8 +277,9 @@ class ShortestPathForests:
         return np.where(lv >= 0, self.index[:, lv], -1)
 
     def path_xor(self, edge_values):
-        """XOR of ``edge_values`` (uint64 per edge id) along every tree path to the root, (R,)."""
-        acc = np.zeros(len(self.parent), np.uint64)
+        """XOR of ``edge_values`` (uint64 per edge id, (E,) or (E, c)) along every tree path
+        to the root, (R,) or (R, c)."""
+        acc = np.zeros((len(self.parent),) + np.shape(edge_values)[1:], np.uint64)
         has = self.parent_edge >= 0
         acc[has] = edge_values[self.parent_edge[has]]
         return path_to_root_reduce(self.parent, acc, op="xor")
