@@ -527,16 +527,7 @@ def _short_loops(g: CycleGraph, omega, n_sources):
     order = g.order
     sources = np.unique(order[np.linspace(0, len(order) - 1, n_sources).astype(np.int64)])
     f = ShortestPathForests(g, sources)
-    i, j, e, w = f.candidates(g)
-    has = f.parent_edge >= 0
-    pe = f.parent_edge[has]
-    down = np.where(g.edges[pe, 1] == f.vertex[has], 1.0, -1.0)  # parent -> child along e
-    step = np.zeros((len(f.parent), 2))
-    step[has] = omega[pe] * down[:, None]
-    par = path_to_root_reduce(f.parent, step, op="sum")
-    cls = np.round(par[i] + omega[e] - par[j]).astype(np.int64)
-    nz = np.any(cls != 0, axis=1)
-    i, j, e, w, cls = i[nz], j[nz], e[nz], w[nz], cls[nz]
+    i, j, e, w, cls = _winding_candidates(f, g, omega)
     if not len(w):
         return None, None
     # the greedy of the minimum cycle basis (GF(2)): the lightest loop, then the lightest one
@@ -552,6 +543,47 @@ def _short_loops(g: CycleGraph, omega, n_sources):
     flat, lengths, eids = f.cycles(i[pick], j[pick], e[pick])
     loops = make_cycles(g, flat, lengths, eids)
     return loops, cls[pick]
+
+
+def _winding_candidates(f: ShortestPathForests, g: CycleGraph, omega):
+    """The Horton candidates of the full trees ``f`` (:meth:`ShortestPathForests.candidates`,
+    same order) whose period under ``omega`` (E, 2) is not zero, and those periods.
+
+    The periods come first, on the dense (sources, edges) grid: a few whole-array operations
+    (the same sums as on the pairs), after which the candidate tests touch the winding
+    (source, edge) pairs only, about a third of the candidates.
+    Returns (i, j, e, weight, periods (K, 2) int64).
+    """
+    has = f.parent_edge >= 0
+    pe = f.parent_edge[has]
+    down = np.where(g.edges[pe, 1] == f.vertex[has], 1.0, -1.0)  # parent -> child along e
+    step = np.zeros((len(f.parent), 2))
+    step[has] = omega[pe] * down[:, None]
+    par = path_to_root_reduce(f.parent, step, op="sum")
+    n_rows = f.index.shape[0]
+    dense = np.zeros((n_rows, g.n, 2))
+    dense[f.row, f.vertex] = par  # full trees: every vertex of the source's component
+    up = g.up_eid  # the order of candidates(): by the smaller endpoint x, then edge
+    x, y, om = g.edges[up, 0], g.up_hi, omega[up]
+    rows, cols = [], []
+    per = max(1, CHUNK_ENTRIES // max(n_rows, 1))
+    for c0 in range(0, len(up), per):
+        sl = slice(c0, c0 + per)
+        period = np.round(dense[:, x[sl]] + om[sl] - dense[:, y[sl]])  # the same sums as below
+        r, c = np.nonzero(np.any(period != 0, axis=2))
+        rows.append(r)
+        cols.append(c + c0)
+    rows, cols = np.concatenate(rows), np.concatenate(cols)
+    o = np.lexsort((cols, rows))  # row-major, as the pairs of candidates()
+    rows, cols = rows[o], cols[o]
+    i, j = f.index[rows, x[cols]], f.index[rows, y[cols]]
+    e = up[cols]
+    ok = (i >= 0) & (j >= 0)
+    i, j, e = i[ok], j[ok], e[ok]
+    ok = (f.parent[j] != i) & (f.parent[i] != j) & (f.branch[i] != f.branch[j])
+    i, j, e = i[ok], j[ok], e[ok]
+    cls = np.round(par[i] + omega[e] - par[j]).astype(np.int64)
+    return i, j, e, f.dist[i] + g.weights[e] + f.dist[j], cls
 
 
 def _shortest_loop_bound(sigma, lengths, box=6, directions=8):
