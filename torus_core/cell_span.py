@@ -87,8 +87,11 @@ __all__ = ["HOLE_SEARCHES", "MAX_GENERATORS", "MAX_FINAL_GENERATORS", "LOOP_SOUR
 #: The hole searches, in order while holes are open: (weight limit in heaviest triangles,
 #: sources): the smaller ends of the generator edges, both ends of those no accepted hole uses,
 #: then a vertex cover of the edges carrying a cocycle of an open class (exact within the limit).
-HOLE_SEARCHES = ((1.6, "generators"), (2.5, "open generators"), (3.0, "open classes"),
-                 (4.0, "open classes"))
+#: The exact searches grow their limit: the last open class is often a light quadrilateral far
+#: from its generator (about 1.1 heaviest triangles), found at 1.6 in trees of a third of the
+#: volume; an exact search finds the same cycles as one with a larger limit up to its own.
+HOLE_SEARCHES = ((1.6, "generators"), (2.5, "open generators"), (1.6, "open classes"),
+                 (3.0, "open classes"), (4.0, "open classes"))
 #: Sources of the loop search (full shortest-path trees) on a k = 10 graph, spread along it.
 LOOP_SOURCES = 16
 #: More generators than this (a very holey or noisy graph): leave it to the exact MCB.
@@ -687,13 +690,17 @@ def cell_span(n, edges, weights, stats=None) -> CellSpan | None:
         # uses); the last pass uses a vertex cover of the edges carrying a cocycle of what is
         # still missing (every cycle of an open class uses such an edge: an exact search)
         open_gen = np.ones(ne, bool)
+        cover, cover_rank = None, -1
         for factor, where in HOLE_SEARCHES:
             if where == "generators":
                 sources = np.unique(e[gens, 0])
             elif where == "open generators":
                 sources = np.unique(e[gens[open_gen[gens]]])
-            else:  # "open classes"
-                sources = vertex_cover(g, np.flatnonzero(_open_edges(bits, echelon, ng)))
+            else:  # "open classes": the cover changes only when holes were accepted
+                if cover_rank != len(echelon.rows):
+                    cover = vertex_cover(g, np.flatnonzero(_open_edges(bits, echelon, ng)))
+                    cover_rank = len(echelon.rows)
+                sources = cover
             sources = sources[np.argsort(g.rank[sources], kind="stable")]
             found = _hole_cycles(g, sources, factor * heaviest, bits, echelon, ng - 2)
             for _, _, eids in found:
