@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._chunks import for_row_chunks
 from .errors import InputError
 
 __all__ = ["check_faces", "MeshEdges", "mesh_edges", "half_edge_vertices", "Adjacency",
@@ -80,7 +81,7 @@ def mesh_edges(faces) -> MeshEdges:
     lo, hi = np.minimum(src, dst), np.maximum(src, dst)
     n = max(int(f.max()) + 1 if f.size else 0, 1)
     key = lo * n + hi
-    order = np.argsort(key, kind="stable")
+    order = _stable_argsort(key, n * n)
     sk = key[order]
     new = np.r_[True, sk[1:] != sk[:-1]] if len(sk) else np.zeros(0, bool)
     start = np.flatnonzero(new)
@@ -93,6 +94,16 @@ def mesh_edges(faces) -> MeshEdges:
     h1, h2 = order[first], order[first + 1]  # stable sort: h1 < h2
     return MeshEdges(edges=edges, edge_of_halfedge=e_of_h, counts=counts, h1=h1, h2=h2,
                      same_direction=src[h1] == src[h2])
+
+
+def _stable_argsort(key, bound):
+    """``np.argsort(key, kind="stable")`` for (k,) int64 keys in [0, bound). When the key and the
+    position fit in 63 bits together, one unstable sort of ``key * k + position`` gives the same
+    order 2-3x faster (at 10^6 points a mesh has 6e6 half-edges)."""
+    k = len(key)
+    if k < 2 or (bound - 1) > (np.iinfo(np.int64).max - k) // k:
+        return np.argsort(key, kind="stable")
+    return np.argsort(key * k + np.arange(k, dtype=np.int64)) % k
 
 
 def half_edge_vertices(faces, h):
@@ -148,6 +159,21 @@ class Adjacency:
         """Test half-edges ``h`` again at criterion ``key``'s next pass."""
         self._pending[key].append(h)
 
+    def renumbered(self, faces, n, kept) -> "Adjacency":
+        """The adjacency of ``faces`` (F, 3) int64, whose first rows are this mesh's faces
+        ``kept`` (k,) int64 (same vertex order) and the rest new: each criterion's pending
+        half-edges carry over to the new numbering, with all of the new faces' half-edges
+        (a criterion's verdict on two kept faces is still the one it found)."""
+        new = Adjacency(faces, n)
+        where = np.full(len(self.twin) // 3, -1, np.int64)
+        where[kept] = np.arange(len(kept))
+        added = np.arange(3 * len(kept), 3 * len(faces), dtype=np.int64)
+        for key, lists in self._pending.items():
+            h = np.concatenate(lists + [np.zeros(0, np.int64)])
+            f = where[h // 3]
+            new._pending[key] = [3 * f[f >= 0] + h[f >= 0] % 3, added]
+        return new
+
     def touched(self, h, by=None):
         """Half-edges ``h`` changed (by a flip of criterion ``by``): every other criterion must
         test them again."""
@@ -164,13 +190,18 @@ def fold_test(points, a, b, c, d):
     (dihedral angle below 90 degrees) the surface is folded over itself. ``points`` (N, D)
     float64; a, b, c, d (k,) int vertex indices.
     """
-    e = points[b] - points[a]
-    e /= np.maximum(np.sqrt(np.einsum("ij,ij->i", e, e)), 1e-300)[:, None]
-    pc = points[c] - points[a]
-    pd = points[d] - points[a]
-    pc -= np.einsum("ij,ij->i", pc, e)[:, None] * e
-    pd -= np.einsum("ij,ij->i", pd, e)[:, None] * e
-    return np.einsum("ij,ij->i", pc, pd) > 0
+    out = np.empty(len(a), bool)
+
+    def rows(r):
+        # (pc - (pc.e) e / |e|^2) . (pd - (pd.e) e / |e|^2) > 0, times |e|^2: only dot products
+        # (no normalised copies), in row chunks that stay in cache
+        pa = points[a[r]]
+        e, pc, pd = points[b[r]] - pa, points[c[r]] - pa, points[d[r]] - pa
+        dot = lambda u, v: np.einsum("ij,ij->i", u, v)  # noqa: E731
+        out[r] = dot(pc, pd) * dot(e, e) - dot(pc, e) * dot(pd, e) > 0
+
+    for_row_chunks(rows, len(a), rows=1 << 16)
+    return out
 
 
 def fold_metric(points, fold_scale="auto"):
