@@ -87,8 +87,11 @@ __all__ = ["HOLE_SEARCHES", "MAX_GENERATORS", "MAX_FINAL_GENERATORS", "LOOP_SOUR
 #: The hole searches, in order while holes are open: (weight limit in heaviest triangles,
 #: sources): the smaller ends of the generator edges, both ends of those no accepted hole uses,
 #: then a vertex cover of the edges carrying a cocycle of an open class (exact within the limit).
-HOLE_SEARCHES = ((1.6, "generators"), (2.5, "open generators"), (3.0, "open classes"),
-                 (4.0, "open classes"))
+#: The exact searches grow their limit: the last open class is often a light quadrilateral far
+#: from its generator (about 1.1 heaviest triangles), found at 1.6 in trees of a third of the
+#: volume; an exact search finds the same cycles as one with a larger limit up to its own.
+HOLE_SEARCHES = ((1.6, "generators"), (2.5, "open generators"), (1.6, "open classes"),
+                 (3.0, "open classes"), (4.0, "open classes"))
 #: Sources of the loop search (full shortest-path trees) on a k = 10 graph, spread along it.
 LOOP_SOURCES = 16
 #: More generators than this (a very holey or noisy graph): leave it to the exact MCB.
@@ -217,10 +220,11 @@ def _eliminate(ne, ptr, cell_edge, known):
     frontier = np.flatnonzero(unk == 1)
 
     def settle(new):
+        # only the cells of the new edges change: O(their size) per round, not O(cells)
         at, _ = _ragged(e_ptr, new)
-        hits = np.bincount(cells_of_edge[at], minlength=nc)
-        unk[:] -= hits
-        return np.flatnonzero((hits > 0) & (unk == 1))
+        hit, times = np.unique(cells_of_edge[at], return_counts=True)
+        unk[hit] -= times
+        return hit[unk[hit] == 1]
 
     while True:
         while len(frontier):
@@ -399,11 +403,20 @@ def _open_edges(bits, echelon: GF2Echelon, ng):
     """(E,) bool: the edges whose label pairs to 1 with some GF(2) cocycle vanishing on the
     echelon's rows (:meth:`torus_core.cycles.GF2Echelon.cocycle_labels`)."""
     coord = echelon.cocycle_labels(ng)  # an r-bit int per generator
-    unpacked = np.unpackbits(bits.view(np.uint8), axis=1, bitorder="little")[:, :ng]
+    n_open = ng - len(echelon.rows)
     out = np.zeros(len(bits), bool)
-    for t in range(ng - len(echelon.rows)):
-        mask = np.array([(c >> t) & 1 for c in coord], np.int64)
-        out |= (unpacked @ mask) % 2 == 1
+    if n_open == 0:
+        return out
+    # the cocycles' values on the generators as a (ng, n_open) 0/1 matrix; an edge's value is
+    # the parity of its label's dot product with it: one float matmul (exact: sums <= ng)
+    mask = np.array([[(c >> t) & 1 for t in range(n_open)] for c in coord], np.float32)
+    rows = np.flatnonzero(np.any(bits != 0, axis=1))  # label 0: no cocycle sees the edge
+    per = max(1, CHUNK_ENTRIES // max(ng, 1))
+    for s0 in range(0, len(rows), per):
+        r = rows[s0:s0 + per]
+        unpacked = np.unpackbits(bits[r].view(np.uint8), axis=1, bitorder="little")[:, :ng]
+        dots = unpacked.astype(np.float32) @ mask
+        out[r] = np.any(np.fmod(dots, 2.0) != 0, axis=1)
     return out
 
 
@@ -413,16 +426,13 @@ def _hole_cycles(g: CycleGraph, sources, limit_weight, bits, echelon: GF2Echelon
     ``echelon`` (which holds the relations) until its rank is ``need``.
 
     Returns a list of (weight, vertex sequence (L,) int64, edge ids (L,) int64)."""
-    words = bits.shape[1]
     parts = []
     per = max(1, CHUNK_ENTRIES // max(g.n, 1))
     for s0 in range(0, len(sources), per):
         f = ShortestPathForests(g, sources[s0:s0 + per], 0.5 * limit_weight * (1 + 1e-9))
         i, j, e, w = f.candidates(g, -np.inf, limit_weight * (1 + 1e-9))
-        cls = np.zeros((len(i), words), np.uint64)
-        for t in range(words):
-            par = f.path_xor(bits[:, t])
-            cls[:, t] = par[i] ^ par[j] ^ bits[e, t]
+        par = f.path_xor(bits)  # all words in one pass over the trees
+        cls = par[i] ^ par[j] ^ bits[e]
         nz = np.any(cls != 0, axis=1)
         i, j, e, w, cls = i[nz], j[nz], e[nz], w[nz], cls[nz]
         # only the lightest candidate of each class can enter the greedy
@@ -520,16 +530,7 @@ def _short_loops(g: CycleGraph, omega, n_sources):
     order = g.order
     sources = np.unique(order[np.linspace(0, len(order) - 1, n_sources).astype(np.int64)])
     f = ShortestPathForests(g, sources)
-    i, j, e, w = f.candidates(g)
-    has = f.parent_edge >= 0
-    pe = f.parent_edge[has]
-    down = np.where(g.edges[pe, 1] == f.vertex[has], 1.0, -1.0)  # parent -> child along e
-    step = np.zeros((len(f.parent), 2))
-    step[has] = omega[pe] * down[:, None]
-    par = path_to_root_reduce(f.parent, step, op="sum")
-    cls = np.round(par[i] + omega[e] - par[j]).astype(np.int64)
-    nz = np.any(cls != 0, axis=1)
-    i, j, e, w, cls = i[nz], j[nz], e[nz], w[nz], cls[nz]
+    i, j, e, w, cls = _winding_candidates(f, g, omega)
     if not len(w):
         return None, None
     # the greedy of the minimum cycle basis (GF(2)): the lightest loop, then the lightest one
@@ -545,6 +546,47 @@ def _short_loops(g: CycleGraph, omega, n_sources):
     flat, lengths, eids = f.cycles(i[pick], j[pick], e[pick])
     loops = make_cycles(g, flat, lengths, eids)
     return loops, cls[pick]
+
+
+def _winding_candidates(f: ShortestPathForests, g: CycleGraph, omega):
+    """The Horton candidates of the full trees ``f`` (:meth:`ShortestPathForests.candidates`,
+    same order) whose period under ``omega`` (E, 2) is not zero, and those periods.
+
+    The periods come first, on the dense (sources, edges) grid: a few whole-array operations
+    (the same sums as on the pairs), after which the candidate tests touch the winding
+    (source, edge) pairs only, about a third of the candidates.
+    Returns (i, j, e, weight, periods (K, 2) int64).
+    """
+    has = f.parent_edge >= 0
+    pe = f.parent_edge[has]
+    down = np.where(g.edges[pe, 1] == f.vertex[has], 1.0, -1.0)  # parent -> child along e
+    step = np.zeros((len(f.parent), 2))
+    step[has] = omega[pe] * down[:, None]
+    par = path_to_root_reduce(f.parent, step, op="sum")
+    n_rows = f.index.shape[0]
+    dense = np.zeros((n_rows, g.n, 2))
+    dense[f.row, f.vertex] = par  # full trees: every vertex of the source's component
+    up = g.up_eid  # the order of candidates(): by the smaller endpoint x, then edge
+    x, y, om = g.edges[up, 0], g.up_hi, omega[up]
+    rows, cols = [], []
+    per = max(1, CHUNK_ENTRIES // max(n_rows, 1))
+    for c0 in range(0, len(up), per):
+        sl = slice(c0, c0 + per)
+        period = np.round(dense[:, x[sl]] + om[sl] - dense[:, y[sl]])  # the same sums as below
+        r, c = np.nonzero(np.any(period != 0, axis=2))
+        rows.append(r)
+        cols.append(c + c0)
+    rows, cols = np.concatenate(rows), np.concatenate(cols)
+    o = np.lexsort((cols, rows))  # row-major, as the pairs of candidates()
+    rows, cols = rows[o], cols[o]
+    i, j = f.index[rows, x[cols]], f.index[rows, y[cols]]
+    e = up[cols]
+    ok = (i >= 0) & (j >= 0)
+    i, j, e = i[ok], j[ok], e[ok]
+    ok = (f.parent[j] != i) & (f.parent[i] != j) & (f.branch[i] != f.branch[j])
+    i, j, e = i[ok], j[ok], e[ok]
+    cls = np.round(par[i] + omega[e] - par[j]).astype(np.int64)
+    return i, j, e, f.dist[i] + g.weights[e] + f.dist[j], cls
 
 
 def _shortest_loop_bound(sigma, lengths, box=6, directions=8):
@@ -648,13 +690,17 @@ def cell_span(n, edges, weights, stats=None) -> CellSpan | None:
         # uses); the last pass uses a vertex cover of the edges carrying a cocycle of what is
         # still missing (every cycle of an open class uses such an edge: an exact search)
         open_gen = np.ones(ne, bool)
+        cover, cover_rank = None, -1
         for factor, where in HOLE_SEARCHES:
             if where == "generators":
                 sources = np.unique(e[gens, 0])
             elif where == "open generators":
                 sources = np.unique(e[gens[open_gen[gens]]])
-            else:  # "open classes"
-                sources = vertex_cover(g, np.flatnonzero(_open_edges(bits, echelon, ng)))
+            else:  # "open classes": the cover changes only when holes were accepted
+                if cover_rank != len(echelon.rows):
+                    cover = vertex_cover(g, np.flatnonzero(_open_edges(bits, echelon, ng)))
+                    cover_rank = len(echelon.rows)
+                sources = cover
             sources = sources[np.argsort(g.rank[sources], kind="stable")]
             found = _hole_cycles(g, sources, factor * heaviest, bits, echelon, ng - 2)
             for _, _, eids in found:
