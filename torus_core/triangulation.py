@@ -166,9 +166,10 @@ def _strip_delaunay(q, basis, inverse, heights, mm, lo, hi):
     # every kept triangle's circumdisk must lie inside the copied region (then no copy
     # left out could fall inside it); only triangles near the region's rim can fail
     centre, radius = _circumcircles(y, simp)
-    cc = centre @ inverse  # lattice coordinates of the centres
-    reach = radius[:, None] / heights[None, :]
-    over = np.maximum(np.maximum(box_lo - (cc - reach), (cc + reach) - box_hi), 0.0)
+    with np.errstate(invalid="ignore"):
+        cc = centre @ inverse  # lattice coordinates of the centres
+        reach = radius[:, None] / heights[None, :]
+        over = np.maximum(np.maximum(box_lo - (cc - reach), (cc + reach) - box_hi), 0.0)
     over = np.nan_to_num(over, nan=1.0, posinf=1.0)  # degenerate (collinear) triangles
     return faces, over.max(axis=0) if len(over) else np.zeros(2), False
 
@@ -201,8 +202,11 @@ def _circumcircles(y, simp):
     a, b, c = p[:, 0], p[:, 1], p[:, 2]
     d = 2 * (a[:, 0] * (b[:, 1] - c[:, 1]) + b[:, 0] * (c[:, 1] - a[:, 1]) + c[:, 0] * (a[:, 1] - b[:, 1]))
     sa, sb, sc = (a ** 2).sum(1), (b ** 2).sum(1), (c ** 2).sum(1)
-    ux = (sa * (b[:, 1] - c[:, 1]) + sb * (c[:, 1] - a[:, 1]) + sc * (a[:, 1] - b[:, 1])) / d
-    uy = (sa * (c[:, 0] - b[:, 0]) + sb * (a[:, 0] - c[:, 0]) + sc * (b[:, 0] - a[:, 0])) / d
+    # a collinear triangle (d = 0) has no circumcircle: its centre comes out inf / nan, which
+    # the caller reads as "not inside the copied region"
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ux = (sa * (b[:, 1] - c[:, 1]) + sb * (c[:, 1] - a[:, 1]) + sc * (a[:, 1] - b[:, 1])) / d
+        uy = (sa * (c[:, 0] - b[:, 0]) + sb * (a[:, 0] - c[:, 0]) + sc * (b[:, 0] - a[:, 0])) / d
     centre = np.column_stack([ux, uy])
     return centre, np.linalg.norm(a - centre, axis=1)
 
