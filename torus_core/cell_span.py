@@ -203,13 +203,21 @@ def _eliminate(ne, ptr, cell_edge, known):
     :class:`Elimination`.
     """
     nc = len(ptr) - 1
-    cell_of = np.repeat(np.arange(nc), np.diff(ptr))
+    lens = np.diff(ptr)
+    cell_of = np.repeat(np.arange(nc), lens)
+    # the cells as rows of a padded (C, L) table: pad entries name the extra edge ne, which is
+    # always known, so a round's gathers are plain 2-D takes (rounds are small and many: the
+    # per-call overhead is what they cost)
+    width = int(lens.max())
+    table = np.full((nc, width), ne, np.int64)
+    table[cell_of, np.arange(len(cell_edge)) - np.repeat(ptr[:-1], lens)] = cell_edge
     # the cells of every edge: a CSR by edge (a counting sort, linear)
     by_edge = sp.csr_matrix((cell_of + 1, (cell_edge, np.arange(len(cell_edge)))),
                             shape=(ne, len(cell_edge)))
     e_ptr = by_edge.indptr.astype(np.int64)
+    e_len = np.diff(e_ptr)
     cells_of_edge = by_edge.data.astype(np.int64) - 1
-    known = known.copy()
+    known = np.append(known, True)
     unk = np.bincount(cell_of, weights=~known[cell_edge], minlength=nc).astype(np.int64)
     step = np.zeros(ne, np.int64)
     defined_by = np.full(ne, -1, np.int64)
@@ -221,34 +229,32 @@ def _eliminate(ne, ptr, cell_edge, known):
 
     def settle(new):
         # only the cells of the new edges change: O(their size) per round, not O(cells)
-        at, _ = _ragged(e_ptr, new)
-        hit, times = np.unique(cells_of_edge[at], return_counts=True)
-        unk[hit] -= times
-        return hit[unk[hit] == 1]
+        cnt = e_len[new]
+        at = np.repeat(e_ptr[new] - (np.cumsum(cnt) - cnt), cnt) + np.arange(int(cnt.sum()))
+        touched = cells_of_edge[at]
+        np.subtract.at(unk, touched, 1)
+        return np.unique(touched[unk[touched] == 1])
 
     while True:
         while len(frontier):
             t += 1
-            at, owner = _ragged(ptr, frontier)
-            ed = cell_edge[at]
-            free = ~known[ed]
-            ed, owner = ed[free], owner[free]
-            new, first = np.unique(ed, return_index=True)
-            if not len(new):
-                break
+            # every frontier cell has exactly one unknown edge; a shared one is defined by
+            # the first (lowest) of its cells
+            ed = table[frontier]
+            free = ed[np.arange(len(frontier)), np.argmin(known[ed], axis=1)]
+            new, first = np.unique(free, return_index=True)
             known[new] = True
             step[new] = t
-            defined_by[new] = owner[first]
+            defined_by[new] = frontier[first]
             frontier = settle(new)
-        rest = np.flatnonzero(~known)
+        rest = np.flatnonzero(~known[:ne])
         if not len(rest):
             break
         # stuck: one generator per connected component of (unknown edges, stuck cells)
         stuck = np.flatnonzero(unk >= 2)
-        at, owner = _ragged(ptr, stuck)
-        ed = cell_edge[at]
+        ed = table[stuck]
         free = ~known[ed]
-        ed, owner = ed[free], owner[free]
+        ed, owner = ed[free], np.broadcast_to(stuck[:, None], ed.shape)[free]
         m = sp.csr_matrix((np.ones(len(ed)), (ed, owner)), shape=(ne, nc))
         in_cells = np.diff(m.indptr)
         lonely = rest[in_cells[rest] == 0]  # in no cell at all: each is a generator
