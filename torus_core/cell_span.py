@@ -181,6 +181,19 @@ def _ragged(ptr, rows):
     return at, owner
 
 
+def _padded(ptr, values, fill):
+    """The segments of a CSR pointer array ``ptr`` (C + 1,) as the rows of a (C, L) table of
+    ``values``, L the longest segment, padded with ``fill``. The elimination's rounds are small
+    and many, so plain 2-D takes of a few rows replace ragged gathers (fewer numpy calls)."""
+    lens = np.diff(ptr)
+    if np.all(lens == lens[0]):
+        return values.reshape(len(lens), -1)
+    table = np.full((len(lens), int(lens.max())), fill, values.dtype)
+    table[np.repeat(np.arange(len(lens)), lens),
+          np.arange(len(values)) - np.repeat(ptr[:-1], lens)] = values
+    return table
+
+
 @dataclass(frozen=True)
 class Elimination:
     """The order in which :func:`_eliminate` defined the edges' labels."""
@@ -203,14 +216,9 @@ def _eliminate(ne, ptr, cell_edge, known):
     :class:`Elimination`.
     """
     nc = len(ptr) - 1
-    lens = np.diff(ptr)
-    cell_of = np.repeat(np.arange(nc), lens)
-    # the cells as rows of a padded (C, L) table: pad entries name the extra edge ne, which is
-    # always known, so a round's gathers are plain 2-D takes (rounds are small and many: the
-    # per-call overhead is what they cost)
-    width = int(lens.max())
-    table = np.full((nc, width), ne, np.int64)
-    table[cell_of, np.arange(len(cell_edge)) - np.repeat(ptr[:-1], lens)] = cell_edge
+    cell_of = np.repeat(np.arange(nc), np.diff(ptr))
+    # pad entries name the extra edge ne, which is always known
+    table = _padded(ptr, cell_edge, ne)
     # the cells of every edge: a CSR by edge (a counting sort, linear)
     by_edge = sp.csr_matrix((cell_of + 1, (cell_edge, np.arange(len(cell_edge)))),
                             shape=(ne, len(cell_edge)))
