@@ -92,6 +92,9 @@ __all__ = ["HOLE_SEARCHES", "MAX_GENERATORS", "MAX_FINAL_GENERATORS", "LOOP_SOUR
 #: volume; an exact search finds the same cycles as one with a larger limit up to its own.
 HOLE_SEARCHES = ((1.6, "generators"), (2.5, "open generators"), (1.6, "open classes"),
                  (3.0, "open classes"), (4.0, "open classes"))
+#: Sources per chunk of the hole search's truncated trees (the sources are in the graph's
+#: bandwidth order, so a chunk's balls overlap; its dense arrays are sources x their union).
+HOLE_CHUNK_SOURCES = 40
 #: Sources of the loop search (full shortest-path trees) on a k = 10 graph, spread along it.
 LOOP_SOURCES = 16
 #: More generators than this (a very holey or noisy graph): leave it to the exact MCB.
@@ -441,7 +444,9 @@ def _hole_cycles(g: CycleGraph, sources, limit_weight, bits, echelon: GF2Echelon
 
     Returns a list of (weight, vertex sequence (L,) int64, edge ids (L,) int64)."""
     parts = []
-    per = max(1, CHUNK_ENTRIES // max(g.n, 1))
+    # small chunks: the dense (sources, members) arrays of a chunk grow with both; the
+    # candidates, and so the holes, do not depend on the chunking
+    per = max(1, min(HOLE_CHUNK_SOURCES, CHUNK_ENTRIES // max(g.n, 1)))
     for s0 in range(0, len(sources), per):
         f = ShortestPathForests(g, sources[s0:s0 + per], 0.5 * limit_weight * (1 + 1e-9))
         i, j, e, w = f.candidates(g, -np.inf, limit_weight * (1 + 1e-9))
@@ -603,6 +608,16 @@ def _winding_candidates(f: ShortestPathForests, g: CycleGraph, omega):
     return i, j, e, f.dist[i] + g.weights[e] + f.dist[j], cls
 
 
+def _largest_first(x, m):
+    """The indices of the m largest entries of ``x`` (1-D), largest first, ties by index:
+    ``np.argsort(-x, kind="stable")[:m]`` without sorting all of ``x``."""
+    if m >= len(x):
+        return np.argsort(-x, kind="stable")
+    threshold = np.partition(x, len(x) - m)[len(x) - m]  # the m-th largest value
+    top = np.flatnonzero(x >= threshold)  # every tie of it too, in index order
+    return top[np.argsort(-x[top], kind="stable")[:m]]
+
+
 def _shortest_loop_bound(sigma, lengths, box=6, directions=8):
     """A lower bound on the weight of every cycle of non-zero class.
 
@@ -626,7 +641,7 @@ def _shortest_loop_bound(sigma, lengths, box=6, directions=8):
     for t, d in enumerate(dirs):
         a = np.abs(sigma @ d)
         ratio = a / lengths
-        o = np.argsort(-ratio, kind="stable")[:max(64, len(a) // 20)]
+        o = _largest_first(ratio, max(64, len(a) // 20))
         lam = ratio[o]  # candidate lambdas, decreasing; the excess uses the edges above
         excess = np.concatenate([[0.0], np.cumsum(a[o])[:-1]]) - lam * np.concatenate(
             [[0.0], np.cumsum(lengths[o])[:-1]])
