@@ -538,18 +538,18 @@ def _lattice_basis(rows, tol=1e-7, max_denominator=10_000):
     return basis
 
 
-def _short_loops(g: CycleGraph, omega, n_sources):
+def _short_loops(g: CycleGraph, kappa, n_sources):
     """Two short loops whose classes form a basis of Z^2, from the Horton candidates of a few
     well spread sources (full Dijkstra each).
 
-    omega : (E, 2) float64 closed form with integer periods. A candidate's class is its
-    period (par_v[x] + omega(x -> y) - par_v[y], par_v the integral along v's tree).
+    kappa : (E, 2) int64, an integer closed form. A candidate's class is
+    its period (par_v[x] + kappa(x -> y) - par_v[y], par_v the sum along v's tree).
     Returns ([Cycle, Cycle] lightest first, (2, 2) int64 classes) or (None, None).
     """
     order = g.order
     sources = np.unique(order[np.linspace(0, len(order) - 1, n_sources).astype(np.int64)])
     f = ShortestPathForests(g, sources)
-    i, j, e, w, cls = _winding_candidates(f, g, omega)
+    i, j, e, w, cls = _winding_candidates(f, g, kappa)
     if not len(w):
         return None, None
     # the greedy of the minimum cycle basis (GF(2)): the lightest loop, then the lightest one
@@ -567,44 +567,43 @@ def _short_loops(g: CycleGraph, omega, n_sources):
     return loops, cls[pick]
 
 
-def _winding_candidates(f: ShortestPathForests, g: CycleGraph, omega):
+def _winding_candidates(f: ShortestPathForests, g: CycleGraph, kappa):
     """The Horton candidates of the full trees ``f`` (:meth:`ShortestPathForests.candidates`,
-    same order) whose period under ``omega`` (E, 2) is not zero, and those periods.
+    same order) whose period is not zero, and those periods.
 
-    The periods come first, on the dense (sources, edges) grid: a few whole-array operations
-    (the same sums as on the pairs), after which the candidate tests touch the winding
-    (source, edge) pairs only, about a third of the candidates.
+    kappa : (E, 2) int64, an integer closed form (a cycle's period is its sum).
+    The periods come first, on the dense (sources, edges) grid: a few whole-array integer
+    operations, after which the candidate tests touch the winding (source, edge) pairs only,
+    about a third of the candidates.
     Returns (i, j, e, weight, periods (K, 2) int64).
     """
     has = f.parent_edge >= 0
     pe = f.parent_edge[has]
-    down = np.where(g.edges[pe, 1] == f.vertex[has], 1.0, -1.0)  # parent -> child along e
-    step = np.zeros((len(f.parent), 2))
-    step[has] = omega[pe] * down[:, None]
+    down = np.where(g.edges[pe, 1] == f.vertex[has], 1, -1)  # parent -> child along e
+    # int32 pairs: a path sum is at most 2 n max|kappa| << 2^31; a pair viewed as one int64
+    # is zero exactly when both periods are
+    step = np.zeros((len(f.parent), 2), np.int32)
+    step[has] = kappa[pe] * down[:, None]
     par = path_to_root_reduce(f.parent, step, op="sum")
     n_rows = f.index.shape[0]
-    dense = np.zeros((n_rows, g.n, 2))
+    dense = np.zeros((n_rows, g.n, 2), np.int32)
     dense[f.row, f.vertex] = par  # full trees: every vertex of the source's component
     up = g.up_eid  # the order of candidates(): by the smaller endpoint x, then edge
-    x, y, om = g.edges[up, 0], g.up_hi, omega[up]
-    rows, cols = [], []
+    x, y, k_up = g.edges[up, 0], g.up_hi, kappa[up].astype(np.int32)
+    winding = np.empty((n_rows, len(up)), bool)
     per = max(1, CHUNK_ENTRIES // max(n_rows, 1))
     for c0 in range(0, len(up), per):
         sl = slice(c0, c0 + per)
-        period = np.round(dense[:, x[sl]] + om[sl] - dense[:, y[sl]])  # the same sums as below
-        r, c = np.nonzero(np.any(period != 0, axis=2))
-        rows.append(r)
-        cols.append(c + c0)
-    rows, cols = np.concatenate(rows), np.concatenate(cols)
-    o = np.lexsort((cols, rows))  # row-major, as the pairs of candidates()
-    rows, cols = rows[o], cols[o]
+        period = dense[:, x[sl]] + k_up[sl] - dense[:, y[sl]]
+        winding[:, sl] = period.view(np.int64)[..., 0] != 0
+    rows, cols = np.nonzero(winding)  # row-major, as the pairs of candidates()
     i, j = f.index[rows, x[cols]], f.index[rows, y[cols]]
     e = up[cols]
     ok = (i >= 0) & (j >= 0)
     i, j, e = i[ok], j[ok], e[ok]
     ok = (f.parent[j] != i) & (f.parent[i] != j) & (f.branch[i] != f.branch[j])
     i, j, e = i[ok], j[ok], e[ok]
-    cls = np.round(par[i] + omega[e] - par[j]).astype(np.int64)
+    cls = par[i].astype(np.int64) + kappa[e] - par[j]
     return i, j, e, f.dist[i] + g.weights[e] + f.dist[j], cls
 
 
@@ -818,7 +817,16 @@ def certified_loops(span: CellSpan, omega, tree, smooth=None, hole_score=None,
     heaviest = span.heaviest_cell
     # about LOOP_SOURCES full searches on a k = 10 graph: fewer on denser graphs
     sources = int(np.clip(LOOP_SOURCES * 6 * g.n / max(len(e), 1), 4, LOOP_SOURCES))
-    loops, classes = _short_loops(g, omega, sources)
+    # the integer jumps of omega across the level lines of its integral uv: the same periods,
+    # exact integer sums for the loop search and the cocycles of the exact loops
+    uv = np.mod(integrate_one_forms(tree[0], tree[2], e, omega), 1.0)
+    jump = omega - (uv[e[:, 1]] - uv[e[:, 0]])
+    kappa = np.round(jump)
+    if np.abs(jump - kappa).max() > 1e-6:
+        info["reason"] = "omega's periods are not integers"
+        return None
+    kappa = kappa.astype(np.int64)
+    loops, classes = _short_loops(g, kappa, sources)
     if loops is None:
         info["reason"] = "no pair of loops found that generates the period lattice"
         return None
@@ -826,7 +834,6 @@ def certified_loops(span: CellSpan, omega, tree, smooth=None, hole_score=None,
     # omega minus the differential of its high-frequency part (same periods)
     sigma = omega
     if smooth is not None:
-        uv = np.mod(integrate_one_forms(tree[0], tree[2], e, omega), 1.0)
         noise = wrap(uv - smooth(uv))
         sigma = omega - (noise[e[:, 1]] - noise[e[:, 0]])
     bound = _shortest_loop_bound(sigma, w)
@@ -835,13 +842,7 @@ def certified_loops(span: CellSpan, omega, tree, smooth=None, hole_score=None,
         # the bound is too weak (uneven sampling): the exact lightest loops instead, phase 2
         # of the MCB with the integer jumps of omega across its level lines as cocycles
         # (small support; their classes are omega's periods)
-        uv = np.mod(integrate_one_forms(tree[0], tree[2], e, omega), 1.0)
-        jump = omega - (uv[e[:, 1]] - uv[e[:, 0]])
-        kappa = np.round(jump)
-        if np.abs(jump - kappa).max() > 1e-6:
-            info["reason"] = "omega's periods are not integers"
-            return None
-        bit = kappa.astype(np.int64) & 1
+        bit = kappa & 1
         found = lightest_independent_classes(g, (bit[:, 0] | (bit[:, 1] << 1)).astype(np.uint64),
                                              2, None, info)
         flat = np.concatenate(found)

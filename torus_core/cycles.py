@@ -253,16 +253,19 @@ class ShortestPathForests:
             self.members = self.local = np.arange(n, dtype=np.int64)
             dist, pred = csgraph.dijkstra(g.adj, directed=True, indices=sources, limit=limit,
                                           return_predecessors=True)
-        reached = np.isfinite(dist)
-        self.row, col = (x.astype(np.int64) for x in np.nonzero(reached))
+        # one pass over the dense (S, m) arrays: the flat positions of the reached pairs
+        width = dist.shape[1]
+        flat = np.flatnonzero(np.isfinite(dist))
+        self.row = flat // width
+        col = flat - self.row * width
         self.vertex = self.members[col]
-        self.dist = dist[reached]
+        self.dist = dist.reshape(-1)[flat]
         self.index = np.full(dist.shape, -1, np.int64)
-        self.index[reached] = np.arange(len(self.row))
-        pv = pred[reached].astype(np.int64)
+        pidx = np.arange(len(flat))
+        self.index.reshape(-1)[flat] = pidx
+        pv = pred.reshape(-1)[flat].astype(np.int64)
         is_root = pv < 0
-        pidx = np.arange(len(self.row))
-        pidx[~is_root] = self.index[self.row[~is_root], pv[~is_root]]
+        pidx[~is_root] = self.index.reshape(-1)[self.row[~is_root] * width + pv[~is_root]]
         self.parent = pidx
         self.parent_edge = np.full(len(self.row), -1, np.int64)
         # keys (vertex, parent) increase along each row: numpy's binary search reuses the
