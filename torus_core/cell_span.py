@@ -265,17 +265,21 @@ def _eliminate(ne, ptr, cell_edge, known):
         stuck = np.flatnonzero(unk >= 2)
         ed = table[stuck]
         free = ~known[ed]
-        ed, owner = ed[free], np.broadcast_to(stuck[:, None], ed.shape)[free]
-        m = sp.csr_matrix((np.ones(len(ed)), (ed, owner)), shape=(ne, nc))
-        in_cells = np.diff(m.indptr)
+        ed, owner = ed[free], np.broadcast_to(np.arange(len(stuck))[:, None], ed.shape)[free]
+        in_cells = np.bincount(ed, minlength=ne)
         lonely = rest[in_cells[rest] == 0]  # in no cell at all: each is a generator
         if first_stall is None:  # seams end on the holes' boundaries (or in no cell)
             seam_ends = rest[in_cells[rest] <= 1]
         pick = list(lonely)
         if len(ed):
-            link = (m @ m.T).tocsr()
-            _, comp = csgraph.connected_components(link, directed=False)
-            cand = np.unique(ed)
+            # the components of the bipartite graph (unknown edges, stuck cells): only which
+            # edges share one matters (the picks do not depend on the components' numbering)
+            cand, node = np.unique(ed, return_inverse=True)
+            link = sp.csr_matrix((np.ones(len(ed)), (node, len(cand) + owner)),
+                                 shape=(len(cand) + len(stuck),) * 2)
+            _, comp_of_node = csgraph.connected_components(link, directed=False)
+            comp = np.zeros(ne, np.int64)
+            comp[cand] = comp_of_node[:len(cand)]
             # per component the edge in the fewest stuck cells (a seam's end), lowest id
             o = np.lexsort((cand, in_cells[cand], comp[cand]))
             cand = cand[o]
