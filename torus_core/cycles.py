@@ -296,18 +296,18 @@ class ShortestPathForests:
         so those touch the band only.
         """
         x = self.vertex
-        cnt = g.up_ptr[x + 1] - g.up_ptr[x]
+        lo = g.up_ptr[x]
+        cnt = g.up_ptr[x + 1] - lo
         total = int(cnt.sum())
         owner = np.repeat(np.arange(len(x)), cnt)
-        start = np.cumsum(cnt) - cnt
-        pos = np.arange(total) - np.repeat(start - g.up_ptr[x], cnt)  # into g.up_*
+        pos = np.arange(total) + np.repeat(lo - (np.cumsum(cnt) - cnt), cnt)  # into g.up_*
         # the pair of the other end in the same row (flat index into the dense (S, m) table);
         # no separate d(v, x) + w(e) <= w_hi filter: the weight test below implies it, and on
         # trees truncated at w_hi / 2 it hardly removes anything
         ly = self.local[g.up_hi[pos]]
         width = self.index.shape[1]
-        j = np.where(ly >= 0, self.index.reshape(-1)[self.row[owner] * width + ly], -1)
-        ok = j >= 0
+        j = self.index.reshape(-1)[np.repeat(self.row * width, cnt) + ly]
+        ok = (ly >= 0) & (j >= 0)  # (a pad ly = -1 reads some entry: masked here)
         i, j, pos = owner[ok], j[ok], pos[ok]
         w = self.dist[i] + g.up_weight[pos] + self.dist[j]
         ok = (w > w_lo) & (w <= w_hi)
