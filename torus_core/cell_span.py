@@ -158,16 +158,14 @@ def graph_triangles(g: CycleGraph):
     Returns (vertices (T, 3) int64, edge ids (T, 3) int64 of ab, bc, ac).
     """
     e = g.edges
-    deg = np.diff(g.adj.indptr)
     a, b = e[:, 0], e[:, 1]
-    # for every edge (a, b): the neighbours c > b of a, then is (b, c) an edge?
-    starts = g.adj.indptr[a]
-    cnt = deg[a]
+    # for every edge (a, b): the neighbours c > b of a (the rest of a's sorted row after b),
+    # then is (b, c) an edge?
+    after_b = g.adjacency_position(a, b) + 1
+    cnt = g.adj.indptr[a + 1] - after_b
     owner = np.repeat(np.arange(len(e)), cnt)
-    at = np.repeat(starts - (np.cumsum(cnt) - cnt), cnt) + np.arange(int(cnt.sum()))
+    at = np.repeat(after_b - (np.cumsum(cnt) - cnt), cnt) + np.arange(int(cnt.sum()))
     c = g.adj.indices[at].astype(np.int64)
-    up = c > b[owner]
-    owner, c = owner[up], c[up]
     bc = g.find_edge(b[owner], c)
     hit = bc >= 0
     owner, c, bc = owner[hit], c[hit], bc[hit]

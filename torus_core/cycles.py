@@ -175,6 +175,11 @@ class CycleGraph:
         pos = np.searchsorted(self._keys, a * self.n + b)
         return self._key_eid[pos]
 
+    def adjacency_position(self, a, b):
+        """Positions (int64) of the pairs (a, b) in ``adj.indices`` / ``adj.data`` (rows sorted
+        by column); the pairs must be edges."""
+        return np.searchsorted(self._keys, a * self.n + b)
+
     def find_edge(self, a, b):
         """Edge ids of the vertex pairs (a, b), -1 where (a, b) is not an edge."""
         key = a * self.n + b
