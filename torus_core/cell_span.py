@@ -636,7 +636,8 @@ def _shortest_loop_bound(sigma, lengths, box=6, directions=8):
     dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)  # (m, 2), the axes at 0 and m/2
     r = np.arange(-box, box + 1)
     p = np.stack(np.meshgrid(r, r), axis=-1).reshape(-1, 2)
-    p = p[np.any(p != 0, axis=1)]
+    # one of p, -p (the same |l . p| for every l): the upper half-plane
+    p = p[(p[:, 1] > 0) | ((p[:, 1] == 0) & (p[:, 0] > 0))]
     best = np.zeros(len(p))
     outside = np.inf
     for t, d in enumerate(dirs):
@@ -654,7 +655,8 @@ def _shortest_loop_bound(sigma, lengths, box=6, directions=8):
         def value(target):
             return np.max((np.asarray(target)[:, None] - excess[None, :]) / lam[None, :], axis=1)
 
-        best = np.maximum(best, value(np.abs(p @ d)))
+        target, where = np.unique(np.abs(p @ d), return_inverse=True)  # repeats on the axes
+        best = np.maximum(best, value(target)[where])
         if t in (0, directions // 2):
             outside = min(outside, float(value(np.array([box + 1.0]))[0]))
     return unit * float(min(best.min(), outside))
