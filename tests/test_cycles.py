@@ -320,3 +320,19 @@ def test_dense_graphs_and_restricted_bands_match_brute_force_horton(name, n, k, 
     np.testing.assert_allclose(weights_of(basis), expected, rtol=1e-9)
     assert stats["local_triangles_skipped"] > len(basis)  # most candidates never eliminated
     assert len(stats["local_sources"]) >= 2 and min(stats["local_sources"][1:]) < n
+
+
+def test_adjacency_position_points_at_the_pair_in_the_sorted_rows():
+    from torus_core.cycles import CycleGraph
+
+    rng = np.random.default_rng(5)
+    n = 30
+    pairs = np.array([(a, b) for a in range(n) for b in range(a + 1, n) if rng.random() < 0.3])
+    pairs = pairs[rng.permutation(len(pairs))]  # edge ids in no particular order
+    weights = rng.random(len(pairs)) + 0.5
+    g = CycleGraph(n, pairs, weights)
+    for a, b in ((pairs[:, 0], pairs[:, 1]), (pairs[:, 1], pairs[:, 0])):
+        pos = g.adjacency_position(a, b)
+        assert np.all((g.adj.indptr[a] <= pos) & (pos < g.adj.indptr[a + 1]))
+        assert np.array_equal(g.adj.indices[pos], b)
+        assert np.array_equal(g.adj.data[pos], weights)
