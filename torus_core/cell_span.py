@@ -544,8 +544,8 @@ def _short_loops(g: CycleGraph, kappa, n_sources):
     """Two short loops whose classes form a basis of Z^2, from the Horton candidates of a few
     well spread sources (full Dijkstra each).
 
-    kappa : (E, 2) int64, an integer closed form. A candidate's class is
-    its period (par_v[x] + kappa(x -> y) - par_v[y], par_v the sum along v's tree).
+    kappa : (E, 2) int64, an integer closed form. A candidate's class is its period
+    (par_v[x] + kappa(x -> y) - par_v[y], par_v the sum along v's tree).
     Returns ([Cycle, Cycle] lightest first, (2, 2) int64 classes) or (None, None).
     """
     order = g.order

@@ -312,7 +312,7 @@ class ShortestPathForests:
         ly = self.local[g.up_hi[pos]]
         width = self.index.shape[1]
         j = self.index.reshape(-1)[np.repeat(self.row * width, cnt) + ly]
-        ok = (ly >= 0) & (j >= 0)  # (a pad ly = -1 reads some entry: masked here)
+        ok = (ly >= 0) & (j >= 0)  # ly = -1 (not searched) read some entry: masked
         i, j, pos = owner[ok], j[ok], pos[ok]
         w = self.dist[i] + g.up_weight[pos] + self.dist[j]
         ok = (w > w_lo) & (w <= w_hi)
