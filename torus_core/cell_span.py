@@ -249,7 +249,7 @@ def _eliminate(ne, ptr, cell_edge, known):
             t += 1
             # every frontier cell has exactly one unknown edge; a shared one is defined by
             # the first (lowest) of its cells
-            ed = table[frontier]
+            ed = np.take(table, frontier, axis=0)  # (take: faster row gathers, same values)
             free = ed[np.arange(len(frontier)), np.argmin(known[ed], axis=1)]
             new, first = np.unique(free, return_index=True)
             known[new] = True
@@ -261,7 +261,7 @@ def _eliminate(ne, ptr, cell_edge, known):
             break
         # stuck: one generator per connected component of (unknown edges, stuck cells)
         stuck = np.flatnonzero(unk >= 2)
-        ed = table[stuck]
+        ed = np.take(table, stuck, axis=0)
         free = ~known[ed]
         ed, owner = ed[free], np.broadcast_to(np.arange(len(stuck))[:, None], ed.shape)[free]
         in_cells = np.bincount(ed, minlength=ne)
@@ -319,7 +319,7 @@ def _replay(ptr, cell_edge, cell_sign, step, defined_by, generators, values, gf2
         cells = defined_by[new]
         at, _ = _ragged(ptr, cells)
         starts = np.cumsum(ptr[cells + 1] - ptr[cells]) - (ptr[cells + 1] - ptr[cells])
-        terms = lab[cell_edge[at]]  # the new edges' own rows are still 0
+        terms = np.take(lab, cell_edge[at], axis=0)  # the new edges' own rows are still 0
         if gf2:
             lab[new] = np.bitwise_xor.reduceat(terms, starts, axis=0)
         else:
@@ -336,7 +336,7 @@ def _cell_sums(ptr, cell_edge, cell_sign, lab, cells, gf2=False):
         return np.zeros((0,) + lab.shape[1:], lab.dtype)
     if np.all(ptr[cells + 1] - ptr[cells] == 3):  # triangles: three gathers
         at = ptr[cells]
-        a, b, c = (lab[cell_edge[at + i]] for i in range(3))
+        a, b, c = (np.take(lab, cell_edge[at + i], axis=0) for i in range(3))
         if gf2:
             return a ^ b ^ c
         sa, sb, sc = (cell_sign[at + i, None] for i in range(3))
@@ -345,8 +345,9 @@ def _cell_sums(ptr, cell_edge, cell_sign, lab, cells, gf2=False):
     lens = ptr[cells + 1] - ptr[cells]
     starts = np.cumsum(lens) - lens
     if gf2:
-        return np.bitwise_xor.reduceat(lab[cell_edge[at]], starts, axis=0)
-    return np.add.reduceat(cell_sign[at, None] * lab[cell_edge[at]], starts, axis=0)
+        return np.bitwise_xor.reduceat(np.take(lab, cell_edge[at], axis=0), starts, axis=0)
+    return np.add.reduceat(cell_sign[at, None] * np.take(lab, cell_edge[at], axis=0), starts,
+                           axis=0)
 
 
 def _relations(ptr, cell_edge, cell_sign, lab, defined_by, gf2=False):
@@ -453,7 +454,7 @@ def _hole_cycles(g: CycleGraph, sources, limit_weight, bits, echelon: GF2Echelon
         f = ShortestPathForests(g, sources[s0:s0 + per], 0.5 * limit_weight * (1 + 1e-9))
         i, j, e, w = f.candidates(g, -np.inf, limit_weight * (1 + 1e-9))
         par = f.path_xor(bits)  # all words in one pass over the trees
-        cls = par[i] ^ par[j] ^ bits[e]
+        cls = np.take(par, i, axis=0) ^ np.take(par, j, axis=0) ^ np.take(bits, e, axis=0)
         nz = np.any(cls != 0, axis=1)
         i, j, e, w, cls = i[nz], j[nz], e[nz], w[nz], cls[nz]
         # only the lightest candidate of each class can enter the greedy
@@ -585,7 +586,7 @@ def _winding_candidates(f: ShortestPathForests, g: CycleGraph, kappa):
     # int32 pairs: a path sum is at most 2 n max|kappa| << 2^31; a pair viewed as one int64
     # is zero exactly when both periods are
     step = np.zeros((len(f.parent), 2), np.int32)
-    step[has] = kappa[pe] * down[:, None]
+    step[has] = np.take(kappa, pe, axis=0) * down[:, None]
     par = path_to_root_reduce(f.parent, step, op="sum")
     n_rows = f.index.shape[0]
     dense = np.zeros((n_rows, g.n, 2), np.int32)
@@ -596,7 +597,7 @@ def _winding_candidates(f: ShortestPathForests, g: CycleGraph, kappa):
     per = max(1, CHUNK_ENTRIES // max(n_rows, 1))
     for c0 in range(0, len(up), per):
         sl = slice(c0, c0 + per)
-        period = dense[:, x[sl]] + k_up[sl] - dense[:, y[sl]]
+        period = np.take(dense, x[sl], axis=1) + k_up[sl] - np.take(dense, y[sl], axis=1)
         winding[:, sl] = period.view(np.int64)[..., 0] != 0
     rows, cols = np.nonzero(winding)  # row-major, as the pairs of candidates()
     i, j = f.index[rows, x[cols]], f.index[rows, y[cols]]
@@ -605,7 +606,8 @@ def _winding_candidates(f: ShortestPathForests, g: CycleGraph, kappa):
     i, j, e = i[ok], j[ok], e[ok]
     ok = (f.parent[j] != i) & (f.parent[i] != j) & (f.branch[i] != f.branch[j])
     i, j, e = i[ok], j[ok], e[ok]
-    cls = par[i].astype(np.int64) + kappa[e] - par[j]
+    cls = (np.take(par, i, axis=0).astype(np.int64) + np.take(kappa, e, axis=0)
+           - np.take(par, j, axis=0))
     return i, j, e, f.dist[i] + g.weights[e] + f.dist[j], cls
 
 

@@ -289,7 +289,7 @@ class ShortestPathForests:
         to the root, (R,) or (R, c)."""
         acc = np.zeros((len(self.parent),) + np.shape(edge_values)[1:], np.uint64)
         has = self.parent_edge >= 0
-        acc[has] = edge_values[self.parent_edge[has]]
+        acc[has] = np.take(edge_values, self.parent_edge[has], axis=0)
         return path_to_root_reduce(self.parent, acc, op="xor")
 
     def candidates(self, g: CycleGraph, w_lo=-np.inf, w_hi=np.inf):
