@@ -309,15 +309,17 @@ class ShortestPathForests:
         # the pair of the other end in the same row (flat index into the dense (S, m) table);
         # no separate d(v, x) + w(e) <= w_hi filter: the weight test below implies it, and on
         # trees truncated at w_hi / 2 it hardly removes anything
-        ly = self.local[g.up_hi[pos]]
+        # (np.take: the same gathers as indexing, faster on these long index arrays)
+        ly = np.take(self.local, np.take(g.up_hi, pos))
         width = self.index.shape[1]
-        j = self.index.reshape(-1)[np.repeat(self.row * width, cnt) + ly]
+        j = np.take(self.index, np.repeat(self.row * width, cnt) + ly)  # flat (S, m) index
         ok = (ly >= 0) & (j >= 0)  # ly = -1 (not searched) read some entry: masked
         i, j, pos = owner[ok], j[ok], pos[ok]
-        w = self.dist[i] + g.up_weight[pos] + self.dist[j]
+        w = np.take(self.dist, i) + np.take(g.up_weight, pos) + np.take(self.dist, j)
         ok = (w > w_lo) & (w <= w_hi)
         i, j, pos, w = i[ok], j[ok], pos[ok], w[ok]
-        ok = (self.parent[j] != i) & (self.parent[i] != j) & (self.branch[i] != self.branch[j])
+        ok = ((np.take(self.parent, j) != i) & (np.take(self.parent, i) != j)
+              & (np.take(self.branch, i) != np.take(self.branch, j)))
         return i[ok], j[ok], g.up_eid[pos[ok]], w[ok]
 
     def labelled_candidates(self, g: CycleGraph, label):
