@@ -413,7 +413,7 @@ def _lightest_per_class(w, cls):
     if len(w) == 0:
         return np.zeros(0, np.int64)
     o = np.lexsort((w,) + tuple(cls[:, t] for t in range(cls.shape[1] - 1, -1, -1)))
-    c = cls[o]
+    c = np.take(cls, o, axis=0)
     first = np.ones(len(o), bool)
     first[1:] = np.any(c[1:] != c[:-1], axis=1)
     return o[first]
@@ -456,10 +456,10 @@ def _hole_cycles(g: CycleGraph, sources, limit_weight, bits, echelon: GF2Echelon
         par = f.path_xor(bits)  # all words in one pass over the trees
         cls = np.take(par, i, axis=0) ^ np.take(par, j, axis=0) ^ np.take(bits, e, axis=0)
         nz = np.any(cls != 0, axis=1)
-        i, j, e, w, cls = i[nz], j[nz], e[nz], w[nz], cls[nz]
+        i, j, e, w, cls = i[nz], j[nz], e[nz], w[nz], np.compress(nz, cls, axis=0)
         # only the lightest candidate of each class can enter the greedy
         keep = _lightest_per_class(w, cls)
-        i, j, e, w, cls = i[keep], j[keep], e[keep], w[keep], cls[keep]
+        i, j, e, w, cls = i[keep], j[keep], e[keep], w[keep], np.take(cls, keep, axis=0)
         flat, lengths, eids = f.cycles(i, j, e)
         parts.append((w, cls, flat, lengths, eids))
     if not parts:

@@ -264,13 +264,13 @@ class ShortestPathForests:
         self.row = flat // width
         col = flat - self.row * width
         self.vertex = self.members[col]
-        self.dist = dist.reshape(-1)[flat]
+        self.dist = np.take(dist, flat)
         self.index = np.full(dist.shape, -1, np.int64)
         pidx = np.arange(len(flat))
         self.index.reshape(-1)[flat] = pidx
-        pv = pred.reshape(-1)[flat].astype(np.int64)
+        pv = np.take(pred, flat).astype(np.int64)
         is_root = pv < 0
-        pidx[~is_root] = self.index.reshape(-1)[self.row[~is_root] * width + pv[~is_root]]
+        pidx[~is_root] = np.take(self.index, self.row[~is_root] * width + pv[~is_root])
         self.parent = pidx
         self.parent_edge = np.full(len(self.row), -1, np.int64)
         # keys (vertex, parent) increase along each row: numpy's binary search reuses the
