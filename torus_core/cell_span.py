@@ -600,7 +600,8 @@ def _winding_candidates(f: ShortestPathForests, g: CycleGraph, kappa):
         period = np.take(dense, x[sl], axis=1) + k_up[sl] - np.take(dense, y[sl], axis=1)
         winding[:, sl] = period.view(np.int64)[..., 0] != 0
     rows, cols = np.nonzero(winding)  # row-major, as the pairs of candidates()
-    i, j = f.index[rows, x[cols]], f.index[rows, y[cols]]
+    width = f.index.shape[1]
+    i, j = np.take(f.index, rows * width + x[cols]), np.take(f.index, rows * width + y[cols])
     e = up[cols]
     ok = (i >= 0) & (j >= 0)
     i, j, e = i[ok], j[ok], e[ok]
