@@ -309,7 +309,7 @@ def _replay(ptr, cell_edge, cell_sign, step, defined_by, generators, values, gf2
     ne = len(step)
     lab = np.zeros((ne,) + values.shape[1:], values.dtype)
     lab[generators] = values
-    order = np.argsort(step, kind="stable")
+    order = np.argsort(step * ne + np.arange(ne))  # stable by step (distinct keys: quicksort)
     bounds = np.searchsorted(step[order], np.arange(1, int(step.max()) + 2))
     for s in range(len(bounds) - 1):
         new = order[bounds[s]:bounds[s + 1]]

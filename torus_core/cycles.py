@@ -135,12 +135,12 @@ class CycleGraph:
         eids = np.concatenate([np.arange(E), np.arange(E)])
         # directed keys a*n+b, sorted: edge id of (a, b) by binary search
         keys = rows * n + cols
-        order = np.argsort(keys, kind="stable")
+        order = np.argsort(keys)  # distinct keys: any sort gives this order
         self._keys = keys[order]
         self._key_eid = eids[order]
         self.adj = sp.csr_matrix((np.concatenate([weights, weights]), (rows, cols)), shape=(n, n))
         # edges grouped by their smaller endpoint (used to enumerate candidate edges)
-        up = np.argsort(a, kind="stable")
+        up = np.argsort(a * E + np.arange(E))  # stable by a (distinct keys: a quicksort)
         self.up_eid = up
         self.up_hi = b[up]  # larger endpoint and weight of those edges, in that order
         self.up_weight = weights[up]
