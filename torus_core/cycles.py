@@ -163,7 +163,7 @@ class CycleGraph:
         off = np.flatnonzero(~in_tree)
         hi = np.maximum(self.rank[a[off]], self.rank[b[off]])
         lo = np.minimum(self.rank[a[off]], self.rank[b[off]])
-        off = off[np.lexsort((lo, hi))]
+        off = off[np.argsort(hi * n + lo)]  # by (hi, lo): distinct for distinct edges
         self.coord = np.full(E, -1, np.int64)
         self.coord[off] = np.arange(len(off))
         self.coord_edge = off
