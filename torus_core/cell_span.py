@@ -307,27 +307,32 @@ def _replay(ptr, cell_edge, cell_sign, step, defined_by, generators, values, gf2
     Returns (E, c) labels, 0 on the tree edges.
     """
     ne = len(step)
-    lab = np.zeros((ne,) + values.shape[1:], values.dtype)
+    lab = np.zeros((ne + 1,) + values.shape[1:], values.dtype)  # row ne: the pad edge, 0
     lab[generators] = values
     order = np.argsort(step * ne + np.arange(ne))  # stable by step (distinct keys: quicksort)
-    bounds = np.searchsorted(step[order], np.arange(1, int(step.max()) + 2))
-    for s in range(len(bounds) - 1):
-        new = order[bounds[s]:bounds[s + 1]]
-        new = new[defined_by[new] >= 0]
-        if not len(new):
+    order = order[np.take(defined_by, order) >= 0]  # the edges a cell defined, round by round
+    if not len(order):
+        return lab[:ne]
+    # their cells as the rows of a padded table in that order: a round is a slice of it
+    cells = np.take(defined_by, order)
+    at, _ = _ragged(ptr, cells)
+    sub_ptr = np.concatenate([[0], np.cumsum(ptr[cells + 1] - ptr[cells])])
+    edge_table = _padded(sub_ptr, cell_edge[at], ne)
+    sign_table = _padded(sub_ptr, cell_sign[at], 0)
+    bounds = np.searchsorted(np.take(step, order), np.arange(1, int(step.max()) + 2))
+    for b0, b1 in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
+        if b0 == b1:
             continue
-        cells = defined_by[new]
-        at, _ = _ragged(ptr, cells)
-        starts = np.cumsum(ptr[cells + 1] - ptr[cells]) - (ptr[cells + 1] - ptr[cells])
-        terms = np.take(lab, cell_edge[at], axis=0)  # the new edges' own rows are still 0
+        new, ed = order[b0:b1], edge_table[b0:b1]
+        terms = np.take(lab, ed, axis=0)  # (F, L, c); the new edges' own rows are still 0
         if gf2:
-            lab[new] = np.bitwise_xor.reduceat(terms, starts, axis=0)
+            lab[new] = np.bitwise_xor.reduce(terms, axis=1)
         else:
-            total = np.add.reduceat(cell_sign[at, None] * terms, starts, axis=0)
-            mine = cell_edge[at] == np.repeat(new, ptr[cells + 1] - ptr[cells])
-            own = np.add.reduceat(np.where(mine, cell_sign[at], 0), starts)
+            sg = sign_table[b0:b1]
+            total = (sg[:, :, None] * terms).sum(axis=1)
+            own = np.where(ed == new[:, None], sg, 0).sum(axis=1)
             lab[new] = -own[:, None] * total
-    return lab
+    return lab[:ne]
 
 
 def _cell_sums(ptr, cell_edge, cell_sign, lab, cells, gf2=False):
