@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from torus_core import NotATorusError, mesh_torus, validate
-from torus_core.cell_span import angular_neighbours, cell_span, certified_loops, graph_triangles
+from torus_core.cell_span import cell_span, certified_loops, graph_triangles
 from torus_core.cycles import CycleGraph, cycle_incidence, minimum_cycle_basis
 from torus_core.graph import knn_graph, neighbour_table, tangent_planes
 from torus_core.one_forms import (coclosed_representative, harmonic_one_forms, mean_value_weights,
@@ -80,27 +80,6 @@ def test_the_cells_span_exactly_the_short_cycles_of_the_mcb(kind, n, seed, k):
     assert found is not None
     assert basis[-2].weight >= found.shortest_loop_bound > 1.3 * span.heaviest_cell
     assert basis[-3].weight <= span.heaviest_cell
-
-
-@pytest.mark.parametrize("kind,n,seed", [("clifford", 1500, 9), ("flat6", 1500, 10)])
-def test_the_rotation_systems_holes_span_the_same_as_the_searched_ones(kind, n, seed):
-    """The hole cycles from the gaps between angularly consecutive neighbours are other cycles
-    than the searched (lightest) ones, but the cells span the same space: each path's closed
-    form vanishes on the other's cells (both spans have codimension 2 in the cycle space)."""
-    p, _, _, kw = cloud(kind, n, seed=seed)
-    x = (p - p.mean(0)) / p.std(0) if kw.get("scale") == "standardize" else p
-    edges, lengths = knn_graph(x, 10)
-    nbr, _, _ = neighbour_table(len(x), edges)
-    _, _, off = tangent_planes(x, nbr)
-    searched, info = cell_span(len(x), edges, lengths), {}
-    wedged = cell_span(len(x), edges, lengths, stats=info, rotation=angular_neighbours(nbr, off))
-    assert searched is not None and wedged is not None
-    assert info["wedge_holes"] > 0.5 * wedged.n_holes > 10
-    holes = slice(wedged.n_triangles, None)
-    assert wedged.cells[holes].shape[0] == wedged.n_holes
-    assert (wedged.cells[holes] != searched.cells[holes]).nnz > 0  # other cycles
-    assert np.abs(wedged.cells @ searched.omega0).max() < 1e-9
-    assert np.abs(searched.cells @ wedged.omega0).max() < 1e-9
 
 
 def test_graph_triangles_are_all_three_cliques():

@@ -94,11 +94,9 @@ HOLE_SEARCHES = ((1.6, "generators"), (2.5, "open generators"), (1.6, "open clas
                  (3.0, "open classes"), (4.0, "open classes"))
 #: With a rotation system (:func:`_wedge_holes`): the limit (in heaviest triangles) of the
 #: truncated trees from the vertices of the gaps no 4- or 5-cycle closes, which replace the
-#: first search from the generators. At 1.6 about half the 6- to 12-cycles are missed (more
-#: sources for the searches after it); at 2.5-3.0 nearly none, but some holes come out up to
-#: 1.3x heavier than the lightest of their class (a weaker loop-gap test: one cloud of twelve
-#: fell back to the exact path).
-WIDE_GAP_SEARCH = 2.0
+#: first search from the generators (most of the 6- to 12-cycles at k = 10 are found here;
+#: at 1.6 about a quarter of them are missed, so the searches after it need more sources).
+WIDE_GAP_SEARCH = 3.0
 #: Sources per chunk of the hole search's truncated trees (the sources are in the graph's
 #: bandwidth order, so a chunk's balls overlap; its dense arrays are sources x their union).
 HOLE_CHUNK_SOURCES = 40
@@ -846,6 +844,8 @@ def cell_span(n, edges, weights, stats=None, rotation=None) -> CellSpan | None:
         # uses); the last pass uses a vertex cover of the edges carrying a cocycle of what is
         # still missing (every cycle of an open class uses such an edge: an exact search)
         open_gen = np.ones(ne, bool)
+        if holes:  # only the generators that still carry an open class
+            open_gen = _open_edges(bits, echelon, ng)
         for _, _, eids in holes:
             open_gen[eids] = False
         cover, cover_rank = None, -1
