@@ -80,9 +80,9 @@ from .cycles import (CHUNK_ENTRIES, CycleGraph, GF2Echelon, ShortestPathForests,
 from .homology import GAP_RATIO, HOLE_LIKE
 from .parameterization import integrate_one_forms, wrap
 
-__all__ = ["HOLE_SEARCHES", "WIDE_GAP_SEARCH", "MAX_GENERATORS", "MAX_FINAL_GENERATORS", "LOOP_SOURCES",
+__all__ = ["HOLE_SEARCHES", "MAX_GENERATORS", "MAX_FINAL_GENERATORS", "LOOP_SOURCES",
            "Loops", "certified_loops", "CellSpan",
-           "graph_triangles", "angular_neighbours", "cell_span"]
+           "graph_triangles", "cell_span"]
 
 #: The hole searches, in order while holes are open: (weight limit in heaviest triangles,
 #: sources): the smaller ends of the generator edges, both ends of those no accepted hole uses,
@@ -92,11 +92,6 @@ __all__ = ["HOLE_SEARCHES", "WIDE_GAP_SEARCH", "MAX_GENERATORS", "MAX_FINAL_GENE
 #: volume; an exact search finds the same cycles as one with a larger limit up to its own.
 HOLE_SEARCHES = ((1.6, "generators"), (2.5, "open generators"), (1.6, "open classes"),
                  (3.0, "open classes"), (4.0, "open classes"))
-#: With a rotation system (:func:`_wedge_holes`): the limit (in heaviest triangles) of the
-#: truncated trees from the vertices of the gaps no 4- or 5-cycle closes, which replace the
-#: first search from the generators (most of the 6- to 12-cycles at k = 10 are found here;
-#: at 1.6 about a quarter of them are missed, so the searches after it need more sources).
-WIDE_GAP_SEARCH = 3.0
 #: Sources per chunk of the hole search's truncated trees (the sources are in the graph's
 #: bandwidth order, so a chunk's balls overlap; its dense arrays are sources x their union).
 HOLE_CHUNK_SOURCES = 40
@@ -450,104 +445,6 @@ def _open_edges(bits, echelon: GF2Echelon, ng):
     return out
 
 
-def angular_neighbours(neighbours, offsets2d):
-    """Each vertex's graph neighbours in angular order around it in its tangent plane.
-
-    neighbours : (n, m) int64 neighbour table padded with -1
-    (:func:`torus_core.graph.neighbour_table`); offsets2d : (n, m, 2) float64 their offsets in
-    the tangent planes (:func:`torus_core.graph.tangent_planes`).
-    Returns (n, m) int64, each row sorted by angle (either sense), padding -1 last.
-    """
-    valid = neighbours >= 0
-    ang = np.where(valid, np.arctan2(offsets2d[..., 1], offsets2d[..., 0]), np.inf)
-    return np.take_along_axis(neighbours, np.argsort(ang, axis=1), axis=1)
-
-
-def _open_wedges(g: CycleGraph, rotation):
-    """The wedges (y; x, z) of angularly consecutive neighbours x, z of y that are not joined
-    by an edge: a gap in the triangles at y. Returns (y, x, z), each (K,) int64."""
-    n, m = rotation.shape
-    deg = np.sum(rotation >= 0, axis=1)
-    nxt = np.roll(rotation, -1, axis=1)
-    last = np.arange(m)[None, :] == deg[:, None] - 1
-    nxt = np.where(last, rotation[:, :1], nxt)  # the row is a circle
-    ok = (rotation >= 0) & (deg[:, None] >= 3)
-    y = np.broadcast_to(np.arange(n, dtype=np.int64)[:, None], (n, m))[ok]
-    x, z = rotation[ok], nxt[ok]
-    gap = g.find_edge(x, z) < 0
-    return y[gap], x[gap], z[gap]
-
-
-def _wedge_holes(g: CycleGraph, rotation, bits, echelon: GF2Echelon, need, limit_weight):
-    """Hole cycles from the gaps of a rotation system: each open wedge (y; x, z) closed by the
-    4-cycles y x d z and, where there is none, the 5-cycles y x p q z, of non-zero GF(2)
-    class, lighter than ``limit_weight``, accepted greedily by weight into ``echelon`` until
-    its rank is ``need``. No search: O(wedges m^2) vectorised work. They need not be the
-    lightest cycles of their classes (see the module docstring: any cells lighter than the
-    certified bound give the same span), and the Horton searches complete what they miss.
-
-    Returns a list of (weight, vertex sequence (L,) int64, edge ids (L,) int64)."""
-    y, x, z = _open_wedges(g, rotation)
-    m = rotation.shape[1]
-    ne = len(g.edges)
-
-    def eid(a, b):  # the extra edge ne (never an edge) where (a, b) is not one
-        found = g.find_edge(a, b)
-        return np.where(found < 0, ne, found)
-
-    # 4-cycles y x d z: d a neighbour of both x and z other than y
-    d = rotation[x]
-    k4, c4 = np.nonzero((d >= 0) & (d != y[:, None]))
-    d = d[k4, c4]
-    e4 = np.stack([eid(y[k4], x[k4]), eid(x[k4], d), eid(d, z[k4]), eid(z[k4], y[k4])], axis=1)
-    ok = np.all(e4 < ne, axis=1)
-    k4, d, e4 = k4[ok], d[ok], e4[ok]
-    v4 = np.stack([y[k4], x[k4], d, z[k4]], axis=1)
-    # 5-cycles y x p q z on the wedges without a 4-cycle (larger gaps)
-    rest = np.setdiff1d(np.arange(len(y)), k4)
-    closed5 = np.zeros(len(y), bool)
-    v5, e5 = [np.zeros((0, 5), np.int64)], [np.zeros((0, 5), np.int64)]
-    per = max(1, CHUNK_ENTRIES // (m * m))
-    for s0 in range(0, len(rest), per):
-        r = rest[s0:s0 + per]
-        p, q = rotation[x[r]][:, :, None], rotation[z[r]][:, None, :]
-        yr = y[r][:, None, None]
-        k, a, b = np.nonzero((p >= 0) & (q >= 0) & (p != q) & (p != yr) & (q != yr)
-                             & (p != z[r][:, None, None]) & (q != x[r][:, None, None]))
-        k = r[k]
-        pp = rotation[x[k], a]
-        qq = rotation[z[k], b]
-        epq = g.find_edge(pp, qq)
-        hit = epq >= 0
-        k, pp, qq, epq = k[hit], pp[hit], qq[hit], epq[hit]
-        closed5[k] = True
-        v5.append(np.stack([y[k], x[k], pp, qq, z[k]], axis=1))
-        e5.append(np.stack([eid(y[k], x[k]), eid(x[k], pp), epq, eid(qq, z[k]),
-                            eid(z[k], y[k])], axis=1))
-    holes = []
-    cands = []
-    for verts, es in ((v4, e4), (np.concatenate(v5), np.concatenate(e5))):
-        w = g.weights[es].sum(axis=1)
-        cls = np.take(bits, es[:, 0], axis=0)
-        for t in range(1, es.shape[1]):
-            cls = cls ^ np.take(bits, es[:, t], axis=0)
-        ok = (w <= limit_weight) & np.any(cls != 0, axis=1)
-        cands.append((w[ok], cls[ok], verts[ok], es[ok]))
-    w = np.concatenate([c[0] for c in cands])
-    cls = np.concatenate([c[1] for c in cands])
-    keep = _lightest_per_class(w, cls)
-    keep = keep[np.argsort(w[keep], kind="stable")]
-    for t in keep.tolist():
-        if len(echelon.rows) == need:
-            break
-        if echelon.insert(_words_to_int(cls[t])):
-            c = 0 if t < len(cands[0][0]) else 1
-            i = t if c == 0 else t - len(cands[0][0])
-            holes.append((float(w[t]), cands[c][2][i], cands[c][3][i]))
-    wide = np.setdiff1d(rest, np.flatnonzero(closed5))
-    return holes, np.unique(y[wide])
-
-
 def _hole_cycles(g: CycleGraph, sources, limit_weight, bits, echelon: GF2Echelon, need):
     """Hole cycles: the lightest Horton candidates of non-zero GF(2) class (``bits`` (E, w)
     uint64 edge labels) from ``sources`` up to ``limit_weight``, accepted greedily into
@@ -773,7 +670,7 @@ def _shortest_loop_bound(sigma, lengths, box=6, directions=8):
     return unit * float(min(best.min(), outside))
 
 
-def cell_span(n, edges, weights, stats=None, rotation=None) -> CellSpan | None:
+def cell_span(n, edges, weights, stats=None) -> CellSpan | None:
     """The short-cycle span of the kNN graph from triangles and hole cycles, certified.
 
     Parameters
@@ -782,9 +679,6 @@ def cell_span(n, edges, weights, stats=None, rotation=None) -> CellSpan | None:
     weights : (E,) float64 > 0 edge lengths
     stats : optional dict, filled with counts and seconds (and the reason when None is
         returned)
-    rotation : optional (n, m) int64, every vertex's neighbours in angular order in its
-        tangent plane, padded with -1 (:func:`angular_neighbours`): the gaps between
-        consecutive ones give most hole cycles without a search (:func:`_wedge_holes`)
 
     Returns :class:`CellSpan`, or None when the cells' first Betti number is not 2 over GF(2)
     and the reals (then the exact minimum cycle basis must decide). The loops and the rest of
@@ -829,31 +723,17 @@ def cell_span(n, edges, weights, stats=None, rotation=None) -> CellSpan | None:
         echelon.insert(_words_to_int(row))
     clock("seconds_elimination")
     holes = []
-    passes = HOLE_SEARCHES
-    if rotation is not None and len(echelon.rows) < ng - 2:
-        # most holes are the gaps between angularly consecutive neighbours, closed by 4- and
-        # 5-cycles without a search; the wider gaps by truncated trees from their vertices
-        holes, wide = _wedge_holes(g, rotation, bits, echelon, ng - 2,
-                                   HOLE_SEARCHES[0][0] * heaviest)
-        info["wedge_holes"] = len(holes)
-        clock("seconds_wedge_holes")
-        passes = ((WIDE_GAP_SEARCH, "wide gaps"),) + HOLE_SEARCHES[1:]
     if len(echelon.rows) < ng - 2:
+        # a hole's generator edge ends a seam at the hole's boundary: search from there
         # a seam of the elimination often ends at a hole, so first search from the
         # generators' edges (their smaller ends, then both ends of those no accepted hole
         # uses); the last pass uses a vertex cover of the edges carrying a cocycle of what is
         # still missing (every cycle of an open class uses such an edge: an exact search)
         open_gen = np.ones(ne, bool)
-        if holes:  # only the generators that still carry an open class
-            open_gen = _open_edges(bits, echelon, ng)
-        for _, _, eids in holes:
-            open_gen[eids] = False
         cover, cover_rank = None, -1
-        for factor, where in passes:
+        for factor, where in HOLE_SEARCHES:
             if where == "generators":
                 sources = np.unique(e[gens, 0])
-            elif where == "wide gaps":
-                sources = wide
             elif where == "open generators":
                 sources = np.unique(e[gens[open_gen[gens]]])
             else:  # "open classes": the cover changes only when holes were accepted

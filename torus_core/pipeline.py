@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .cell_span import angular_neighbours, cell_span, certified_loops
+from .cell_span import cell_span, certified_loops
 from .coarse import extend_parameterization, graph_loop, loop_region, subsample
 from .cycles import cycle_incidence, minimum_cycle_basis
 from .denoise import fold_positions
@@ -391,8 +391,7 @@ def _mesh_cells(graph, edge_weights, triangulation, seed, stage, diag):
     n, edges = len(graph.points), graph.edges
     info = {}
     with stage("cycles"):
-        span = cell_span(n, edges, graph.lengths, stats=info,
-                         rotation=angular_neighbours(graph.neighbours, graph.tangent_offsets))
+        span = cell_span(n, edges, graph.lengths, stats=info)
     found = None
     if span is not None:
         with stage("one_forms"):
