@@ -15,7 +15,9 @@ from .errors import DisconnectedGraphError, InputError, TorusMeshError
 __all__ = ["Attempt", "AttemptLog", "TIME_FACTOR", "MIN_ATTEMPTS", "MIN_ATTEMPTS_THIN",
            "K_CANDIDATES", "SUBSAMPLE_CANDIDATES",
            "SECTOR_POSITION", "SECTOR_K", "SUBSAMPLE_POINTS_AROUND", "WHOLE_CLOUD_FRACTION",
-           "subsample_floor", "candidates", "thin_loop_first", "run_attempts"]
+           "TUBE_WINDING_AROUND", "TUBE_WINDING_MAX_POINTS",
+           "subsample_floor", "candidates", "thin_loop_first", "with_tube_winding",
+           "run_attempts"]
 
 #: New attempts start only while the total stays within about this many first-attempt times.
 TIME_FACTOR = 3.0
@@ -44,6 +46,14 @@ SUBSAMPLE_POINTS_AROUND = 10.0
 #: cloud itself: the exact path then runs on every point (CR3BP tori at 2 % amplitude and 10^4
 #: points, about 12 points around the thin loop: refused by every subsample, meshed exactly).
 WHOLE_CLOUD_FRACTION = 0.6
+#: A refused tube-like cloud whose thin-loop estimate is below this many points around tries
+#: the tube winding (:mod:`torus_core.tube_winding`) next: random samples of thin tori at
+#: 9-14 points around, whose minimum cycle basis holds several copies of the thin loop among
+#: its short cycles. Above it the loop is resolved by the graph and its frames would not
+#: cover the cross-section (:data:`torus_core.tube_winding.FRAME_NEIGHBOURS_MAX`).
+TUBE_WINDING_AROUND = 17.0
+#: ... on clouds up to this size (it runs the minimum cycle basis on every point).
+TUBE_WINDING_MAX_POINTS = 10000
 
 
 @dataclass(frozen=True)
@@ -54,9 +64,13 @@ class Attempt:
     k: int
     subsample: int | None = None
     graph: str = "knn"
+    #: the short cycles' periods from their winding around a thin tube
+    #: (:mod:`torus_core.tube_winding`) instead of zero
+    tube_winding: bool = False
 
     def label(self) -> str:
         return f"k={self.k}" + (" sector graph" if self.graph != "knn" else "") + \
+            (" tube winding" if self.tube_winding else "") + \
             (f", subsample {self.subsample}" if self.subsample else "")
 
 
@@ -67,7 +81,8 @@ class AttemptLog:
     entries: list = field(default_factory=list)
 
     def as_list(self) -> list:
-        return [{"k": a.k, "graph": a.graph, "subsample": a.subsample, "seconds": round(t, 3),
+        return [{"k": a.k, "graph": a.graph, "subsample": a.subsample,
+                 **({"tube_winding": True} if a.tube_winding else {}), "seconds": round(t, 3),
                  "refused": None if why is None else why} for a, t, why in self.entries]
 
     def labels(self) -> str:
@@ -143,6 +158,18 @@ def thin_loop_first(settings, default_k=K_CANDIDATES[0]):
     tube (measured: CR3BP tori at 8-9 points around that meshed did so at k = 8, after k = 10,
     14 and the sector graph). Stable otherwise."""
     return sorted(settings, key=lambda s: not 8 <= s.k < default_k)
+
+
+def with_tube_winding(settings, points_around, n_points, k=K_CANDIDATES[0]):
+    """The remaining ``settings`` with the tube winding at ``k`` first, when the refused cloud
+    is a tube with fewer than :data:`TUBE_WINDING_AROUND` points around (``points_around``,
+    None: not tube-like) and at most :data:`TUBE_WINDING_MAX_POINTS` points; else unchanged.
+    None of the other settings resolves a random thin tube at 9-14 points around (measured:
+    k = 6-20, the sector graph, well-spaced subsamples on the grid's ``thin rho=0.05``)."""
+    if points_around is None or not 0 < points_around < TUBE_WINDING_AROUND or \
+            n_points > TUBE_WINDING_MAX_POINTS:
+        return list(settings)
+    return [Attempt(k, tube_winding=True)] + list(settings)
 
 
 def run_attempts(attempt_fn, settings, n_points, time_factor=TIME_FACTOR, automatic_k=True,

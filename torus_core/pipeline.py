@@ -28,7 +28,7 @@ from __future__ import annotations
 import time
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -40,7 +40,7 @@ from .denoise import fold_positions
 from .errors import (InputError, NonManifoldError, NotATorusError, ParameterizationFoldError,
                      TorusMeshError)
 from .attempts import (K_CANDIDATES, MIN_ATTEMPTS, MIN_ATTEMPTS_THIN, Attempt, candidates,
-                       run_attempts, subsample_floor, thin_loop_first)
+                       run_attempts, subsample_floor, thin_loop_first, with_tube_winding)
 from .graph import (auto_scale, check_points, knn_graph, merge_duplicates, merge_near_duplicates,
                     neighbour_table, scale_points, tangent_planes)
 from .homology import (POINTS_AROUND_NEEDED, check_surface_dimension, hole_likeness,
@@ -52,7 +52,10 @@ from .orientation import orient_faces
 from .parameterization import integrate_one_forms, local_affine_smoothing, wrapped_differences
 from .refinement import HARMONIC_ROUNDS, CloudGraph, FlatTorusMesh, refine
 from .result import TorusMesh
+from .topology import mesh_edges
 from .triangulation import flat_torus_areas
+from .tube_winding import (frame_neighbours, tube_angles, tube_basis, tube_chart_fold_test,
+                           tube_chart_offsets, tube_frames)
 from .validation import ValidationReport, validate
 
 __all__ = ["DEFAULT_K", "MAX_K", "TRIANGULATIONS", "CYCLE_MODES", "EXACT_MAX_POINTS",
@@ -227,6 +230,9 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
         tried.append(setting)
         # a setting without a subsample runs on every point: the default exact path
         # ("cells") unless the user asked for the paper's "exact"
+        if setting.tube_winding:
+            return _mesh_attempt(x, fold_x, setting, "tube", triangulation, seed, stage, tree,
+                                 points_around=thin_loop().points_around)
         return _mesh_attempt(x, fold_x, setting, "exact" if mode == "exact" else "cells",
                              triangulation, seed, stage, tree)
 
@@ -247,8 +253,10 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
         under-sampled one needs fewer attempts before the time budget may stop them."""
         thin = thin_loop()
         around = np.inf if thin is None else thin.points_around / POINTS_AROUND_NEEDED
-        return (thin_loop_first(rest) if around < REORDER_FRACTION else rest,
-                MIN_ATTEMPTS_THIN if around < 1.0 else MIN_ATTEMPTS)
+        rest = thin_loop_first(rest) if around < REORDER_FRACTION else rest
+        # a random thin tube: the thin loop's copies among the short cycles, told by winding
+        rest = with_tube_winding(rest, getattr(thin, "points_around", None), n)
+        return rest, MIN_ATTEMPTS_THIN if around < 1.0 else MIN_ATTEMPTS
 
     try:
         # far below the need no other k helps: refuse after the first attempt
@@ -285,11 +293,12 @@ class AttemptResult:
 
 
 def _mesh_attempt(x, fold_x, setting, exact_mode, triangulation, seed, stage,
-                  tree=None) -> AttemptResult:
+                  tree=None, points_around=None) -> AttemptResult:
     """Steps 1-7 on the scaled, distinct points x (n, D) with the neighbourhood size and graph
     of ``setting`` (:class:`torus_core.attempts.Attempt`): the fast path when it has a
-    subsample size, else ``exact_mode`` ("cells" or "exact") on every point; folds judged on
-    ``fold_x`` (n, D); ``tree`` an optional cKDTree of x."""
+    subsample size, else ``exact_mode`` ("cells", "exact" or "tube": the tube winding, for
+    a cloud with about ``points_around`` points around its thin loop) on every point; folds
+    judged on ``fold_x`` (n, D); ``tree`` an optional cKDTree of x."""
     k = setting.k
     diag = {}
     fast = bool(setting.subsample)
@@ -306,6 +315,9 @@ def _mesh_attempt(x, fold_x, setting, exact_mode, triangulation, seed, stage,
     if fast:
         meshed, loops = _mesh_fast(graph, edge_weights, sub, coarse_run.result, triangulation,
                                    seed, stage, diag)
+    elif exact_mode == "tube":
+        meshed, loops = _mesh_tube(graph, edge_weights, triangulation, seed, stage, diag,
+                                   points_around)
     else:
         done = _mesh_cells(graph, edge_weights, triangulation, seed, stage, diag) \
             if exact_mode == "cells" else None
@@ -461,16 +473,57 @@ def _mesh_exact(graph, edge_weights, triangulation, seed, stage, diag):
     raise not_a_torus_after_tries(cw, reasons)
 
 
-def _mesh_from_forms(graph, omega, triangulation, seed, stage) -> MeshedForms:
+def _mesh_tube(graph, edge_weights, triangulation, seed, stage, diag, points_around):
+    """Steps 2-7 with the minimum cycle basis whose short cycles keep their winding around a
+    thin tube (:mod:`torus_core.tube_winding`): a random thin torus's kNN graph has holes as
+    long as the thin loop, and several of its short basis cycles go around the loop."""
+    n, edges = len(graph.points), graph.edges
+    with stage("cycles"):
+        basis = minimum_cycle_basis(n, edges, graph.lengths)
+        frames = tube_frames(graph.points, graph.tree, frame_neighbours(points_around))
+        tube = tube_basis(basis, cycle_incidence(basis, len(edges)),
+                          tube_angles(frames, graph.points, edges))
+        # the local steps (weights, affine smoothing) in the unrolled tube
+        offsets2d = tube_chart_offsets(frames, graph.points, graph.neighbours)
+        graph = replace(graph, tangent_offsets=offsets2d)
+        edge_weights = symmetric_edge_weights(graph.edge_id,
+                                              mean_value_weights(offsets2d, graph.neighbours),
+                                              len(edges))
+    with stage("one_forms"):
+        omega, residuals = harmonic_one_forms(n, edges, edge_weights, tube.constraints,
+                                              tube.loops, tree=graph.tree)
+    # folds judged in the unrolled tube: a correct mesh of a tube this coarse has faces that
+    # bend by more than the dihedral test allows
+    meshed = _mesh_from_forms(graph, omega, triangulation, seed, stage,
+                              fold_test=tube_chart_fold_test(frames, graph.points))
+    tor, pol = basis[tube.toroidal], basis[tube.poloidal]
+    cw = np.array([c.weight for c in basis])
+    diag.update(cycles="tube winding", n_cycles=len(basis), residuals=residuals,
+                tube_winding={"frame_neighbours": frame_neighbours(points_around),
+                              "winding_short_cycles": tube.n_winding,
+                              "worst_fraction": round(tube.worst_fraction, 4)},
+                cycle_gap_ratio=float(tor.weight / np.delete(cw, tube.toroidal).max()),
+                longest_local_cycle_length=float(np.sort(cw)[-2]),
+                cycle_length_histogram=np.bincount([len(c.vertices) for c in basis]).tolist())
+    diag.update(meshed.diagnostics)
+    diag.update(loop_pairs_tried=1, toroidal_cycle_length=float(tor.weight),
+                poloidal_cycle_length=float(pol.weight))
+    return meshed, Loops(tor.vertices, pol.vertices, float(tor.weight), float(pol.weight))
+
+
+def _mesh_from_forms(graph, omega, triangulation, seed, stage, fold_test=None) -> MeshedForms:
     """Steps 4-7 from the one-forms (E, 2): (u, v) -> mesh -> sidedness -> validation.
-    Raises ParameterizationFoldError / NotATorusError if the result is not a valid torus."""
+    ``fold_test``: an edge-local fold test (faces, h1, h2) -> bool replacing the dihedral test
+    in R^D (:func:`torus_core.tube_winding.tube_chart_fold_test`), for the refinement and the
+    validation. Raises ParameterizationFoldError / NotATorusError if the result is not a valid
+    torus."""
     diag = {}
     with stage("parameterization"):
         parent, _, tree_edge = graph.tree
         uv = np.mod(integrate_one_forms(parent, tree_edge, graph.edges, omega), 1.0)
         uv, smoothed = local_affine_smoothing(uv, graph.neighbours, graph.tangent_offsets)
     diag["local_smoothing_max_shift"] = smoothed
-    refined = refine(graph, uv, triangulation, seed, stage)
+    refined = refine(graph, uv, triangulation, seed, stage, fold_test=fold_test)
     mesh = refined.mesh
     diag.update(harmonic_map_solver=refined.harmonic_solver,
                 fold_repair_vertices_moved=refined.fold_repair_vertices_moved,
@@ -480,6 +533,11 @@ def _mesh_from_forms(graph, omega, triangulation, seed, stage) -> MeshedForms:
         faces, diag["parameter_folds_after_flips"] = _sidedness(mesh)
     with stage("validation"):
         report = validate(graph.fold_metric_points(), faces, fold_scale=None)
+        if fold_test is not None:
+            edges = mesh_edges(faces)
+            ambient = report.folded_edges
+            report = replace(report, folded_edges=int(fold_test(faces, edges.h1, edges.h2).sum()))
+            diag["dihedral_folded_edges"] = int(ambient)
     diag["validation"] = report.as_dict()
     _require_torus(report)
     return MeshedForms(faces=faces, uv=refined.uv, diagnostics=diag)

@@ -148,21 +148,24 @@ def triangulate(graph: CloudGraph, uv, method="periodic", seed=0, previous=None,
                          ambient_flips=n_flips)
 
 
-def folded_pairs(points, mesh: FlatTorusMesh):
+def folded_pairs(points, mesh: FlatTorusMesh, fold_test=None):
     """Twin half-edges (h1, h2), each (P,) int64, of the edges across which ``mesh`` folds in
     R^D (:func:`torus_core.topology.folded_across`; ``points`` (n, D) already in the fold
-    test's metric, :meth:`CloudGraph.fold_metric_points`). Only the edges flips touched since the last
+    test's metric, :meth:`CloudGraph.fold_metric_points`), or by ``fold_test(faces, h1, h2)``
+    -> (P,) bool when given. Only the edges flips touched since the last
     call on this mesh's adjacency, and the ones folded then, are tested again: the verdict
     depends on nothing else."""
     adj = mesh.adjacency
     h1 = adj.pending("fold")
     h2 = adj.twin[h1]
-    folded = folded_across(points, mesh.faces, h1, h2, fold_scale=None)
+    folded = folded_across(points, mesh.faces, h1, h2, fold_scale=None) if fold_test is None \
+        else fold_test(mesh.faces, h1, h2)
     adj.defer("fold", h1[folded])
     return h1[folded], h2[folded]
 
 
-def refine(graph: CloudGraph, uv, method="periodic", seed=0, stage=None) -> RefinedMesh:
+def refine(graph: CloudGraph, uv, method="periodic", seed=0, stage=None,
+           fold_test=None) -> RefinedMesh:
     """Harmonic rounds and fold repair from the graph's (u, v) (module docstring).
 
     Parameters
@@ -172,6 +175,7 @@ def refine(graph: CloudGraph, uv, method="periodic", seed=0, stage=None) -> Refi
     seed : seed of the patch centres
     stage : optional callable(name) -> context manager timing the "one_forms" (harmonic map)
         and "triangulation" steps
+    fold_test : optional edge-local fold test for :func:`folded_pairs` (default: in R^D)
 
     Returns :class:`RefinedMesh`; its faces may still fold or not be a torus (the pipeline's
     validation decides).
@@ -190,7 +194,7 @@ def refine(graph: CloudGraph, uv, method="periodic", seed=0, stage=None) -> Refi
             solvers.append(solver)
         with stage("triangulation"):
             mesh = triangulate(graph, uv, method, seed, previous=mesh)
-            h1, h2 = folded_pairs(fx, mesh)
+            h1, h2 = folded_pairs(fx, mesh, fold_test)
             if not len(h1):
                 break
             # swapped close pairs: re-place them by their surroundings; if that leaves folds,
@@ -200,7 +204,7 @@ def refine(graph: CloudGraph, uv, method="periodic", seed=0, stage=None) -> Refi
             moved += m
             mesh = triangulate(graph, uv, method, seed, previous=mesh,
                                moved=np.flatnonzero(np.any(uv != uv_before, axis=1)))
-            if not len(folded_pairs(fx, mesh)[0]):
+            if not len(folded_pairs(fx, mesh, fold_test)[0]):
                 break
     return RefinedMesh(mesh=mesh, uv=uv, fold_repair_vertices_moved=int(moved),
                        harmonic_solver=", ".join(solvers))
