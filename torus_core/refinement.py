@@ -175,7 +175,9 @@ def refine(graph: CloudGraph, uv, method="periodic", seed=0, stage=None,
     seed : seed of the patch centres
     stage : optional callable(name) -> context manager timing the "one_forms" (harmonic map)
         and "triangulation" steps
-    fold_test : optional edge-local fold test for :func:`folded_pairs` (default: in R^D)
+    fold_test : optional edge-local fold test for :func:`folded_pairs` (default: in R^D);
+        when given, folds are not repaired by re-placing vertices (its tangent planes are in
+        R^D), only by the harmonic rounds
 
     Returns :class:`RefinedMesh`; its faces may still fold or not be a torus (the pipeline's
     validation decides).
@@ -195,8 +197,12 @@ def refine(graph: CloudGraph, uv, method="periodic", seed=0, stage=None,
         with stage("triangulation"):
             mesh = triangulate(graph, uv, method, seed, previous=mesh)
             h1, h2 = folded_pairs(fx, mesh, fold_test)
-            if not len(h1):
-                break
+            if not len(h1) or fold_test is not None:
+                # a custom fold test (an unrolled tube): the repair's tangent planes in R^D
+                # would not hold the surroundings either; the harmonic rounds alone decide
+                if not len(h1):
+                    break
+                continue
             # swapped close pairs: re-place them by their surroundings; if that leaves folds,
             # smooth again (next round)
             uv_before = uv

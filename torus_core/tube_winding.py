@@ -41,7 +41,7 @@ from scipy.spatial import cKDTree
 from ._tree import path_to_root_reduce
 from .errors import NotATorusError
 
-__all__ = ["FRAME_NEIGHBOURS_MIN", "FRAME_NEIGHBOURS_MAX", "INTEGER_TOLERANCE",
+__all__ = ["FRAME_NEIGHBOURS_MIN", "FRAME_NEIGHBOURS_MAX", "INTEGER_TOLERANCE", "CHART_REACH",
            "LONG_LOOP_RATIO", "TubeFrames", "TubeBasis", "frame_neighbours", "tube_frames",
            "tube_angles", "tube_chart_offsets", "tube_chart_fold_test", "tube_basis"]
 
@@ -50,6 +50,11 @@ __all__ = ["FRAME_NEIGHBOURS_MIN", "FRAME_NEIGHBOURS_MAX", "INTEGER_TOLERANCE",
 FRAME_NEIGHBOURS_MIN, FRAME_NEIGHBOURS_MAX = 60, 300
 #: A basis cycle's winding sum must lie this close to an integer (measured: <= 0.07 turn).
 INTEGER_TOLERANCE = 0.25
+#: A face of the unrolled tube that reaches further than this around it (turns, from an edge's
+#: first end) cannot be judged in the chart and counts as folded. Measured on random tubes at
+#: 9.5-10 points around: correct meshes reach at most 0.35-0.39 (median edge 0.12), the one
+#: folded face the chart test missed 0.48-0.49.
+CHART_REACH = 0.45
 #: The longest basis cycle (the only one around the thick loop) must be this many times
 #: longer than every other basis cycle (measured on thin clouds: 15-20x).
 LONG_LOOP_RATIO = 2.0
@@ -175,7 +180,8 @@ def tube_chart_fold_test(frames: TubeFrames, points):
     such edges where the random sample leaves a gap (measured: 1-4 per 2,000-point cloud, zero
     folds against the true angles). In the chart of the edge's first end (along the axis,
     turn around it: the tube unrolled) the two opposite vertices of an unfolded mesh lie on
-    opposite sides of the edge. Returns callable(faces (F, 3), h1 (P,), h2 (P,)) -> (P,) bool,
+    opposite sides of the edge; a face reaching more than :data:`CHART_REACH` around
+    cannot be judged so and counts as folded. Returns callable(faces (F, 3), h1 (P,), h2 (P,)) -> (P,) bool,
     True where folded (the twin half-edges' convention of :mod:`torus_core.topology`)."""
     from .topology import half_edge_vertices
 
@@ -191,7 +197,8 @@ def tube_chart_fold_test(frames: TubeFrames, points):
         e, pc, pd = chart(a, b), chart(a, c), chart(a, d)
         side_c = e[:, 0] * pc[:, 1] - e[:, 1] * pc[:, 0]
         side_d = e[:, 0] * pd[:, 1] - e[:, 1] * pd[:, 0]
-        return side_c * side_d > 0
+        reach = np.abs(np.column_stack([e[:, 1], pc[:, 1], pd[:, 1]])).max(axis=1)
+        return (side_c * side_d > 0) | (reach > CHART_REACH)
 
     return test
 
