@@ -15,7 +15,7 @@ from .errors import DisconnectedGraphError, InputError, TorusMeshError
 __all__ = ["Attempt", "AttemptLog", "TIME_FACTOR", "MIN_ATTEMPTS", "MIN_ATTEMPTS_THIN",
            "K_CANDIDATES", "SUBSAMPLE_CANDIDATES",
            "SECTOR_POSITION", "SECTOR_K", "SUBSAMPLE_POINTS_AROUND", "WHOLE_CLOUD_FRACTION",
-           "TUBE_WINDING_AROUND", "TUBE_WINDING_MAX_POINTS",
+           "TUBE_WINDING_AROUND", "TUBE_WINDING_MIN_AROUND", "TUBE_WINDING_MAX_POINTS",
            "subsample_floor", "candidates", "thin_loop_first", "with_tube_winding",
            "run_attempts"]
 
@@ -52,6 +52,9 @@ WHOLE_CLOUD_FRACTION = 0.6
 #: its short cycles. Above it the loop is resolved by the graph and its frames would not
 #: cover the cross-section (:data:`torus_core.tube_winding.FRAME_NEIGHBOURS_MAX`).
 TUBE_WINDING_AROUND = 17.0
+#: ... and at least this many (the under-sampled refusal stays below: the winding meshes some
+#: clouds at 7.7-7.8 around, 2 of 3 seeds, not reliably).
+TUBE_WINDING_MIN_AROUND = 8.5
 #: ... on clouds up to this size (it runs the minimum cycle basis on every point).
 TUBE_WINDING_MAX_POINTS = 10000
 
@@ -162,11 +165,12 @@ def thin_loop_first(settings, default_k=K_CANDIDATES[0]):
 
 def with_tube_winding(settings, points_around, n_points, k=K_CANDIDATES[0]):
     """The remaining ``settings`` with the tube winding at ``k`` first, when the refused cloud
-    is a tube with fewer than :data:`TUBE_WINDING_AROUND` points around (``points_around``,
-    None: not tube-like) and at most :data:`TUBE_WINDING_MAX_POINTS` points; else unchanged.
+    is a tube with :data:`TUBE_WINDING_MIN_AROUND` to :data:`TUBE_WINDING_AROUND` points
+    around (``points_around``, None: not tube-like) and at most :data:`TUBE_WINDING_MAX_POINTS` points; else unchanged.
     None of the other settings resolves a random thin tube at 9-14 points around (measured:
     k = 6-20, the sector graph, well-spaced subsamples on the grid's ``thin rho=0.05``)."""
-    if points_around is None or not 0 < points_around < TUBE_WINDING_AROUND or \
+    if points_around is None or \
+            not TUBE_WINDING_MIN_AROUND <= points_around < TUBE_WINDING_AROUND or \
             n_points > TUBE_WINDING_MAX_POINTS:
         return list(settings)
     return [Attempt(k, tube_winding=True)] + list(settings)

@@ -49,7 +49,7 @@ __all__ = ["FRAME_NEIGHBOURS_MIN", "FRAME_NEIGHBOURS_MAX", "INTEGER_TOLERANCE", 
 #: the tube about one circumference long, so about 1.6 tube diameters in radius), clipped.
 FRAME_NEIGHBOURS_MIN, FRAME_NEIGHBOURS_MAX = 60, 300
 #: A basis cycle's winding sum must lie this close to an integer (measured: <= 0.07 turn).
-INTEGER_TOLERANCE = 0.25
+INTEGER_TOLERANCE = 0.35
 #: A face of the unrolled tube that reaches further than this around it (turns, from an edge's
 #: first end) cannot be judged in the chart and counts as folded. Measured on random tubes at
 #: 9.5-10 points around: correct meshes reach at most 0.35-0.39 (median edge 0.12), the one
