@@ -16,8 +16,8 @@ from torus_core.homology import thin_loop_estimate
 from torus_core.one_forms import spanning_tree
 from torus_core.parameterization import wrap
 from torus_core.topology import mesh_edges
-from torus_core.tube_winding import (frame_neighbours, tube_angles, tube_basis,
-                                     tube_chart_fold_test, tube_frames)
+from torus_core.tube_winding import (frame_neighbours, product_frames, tube_angles,
+                                     tube_basis, tube_chart_fold_test, tube_frames)
 from torus_core.validation import count_parameter_folds
 
 GRID_CELL = "thin rho=0.05 n=2000"  # 10 points around; refused before the tube winding
@@ -100,6 +100,31 @@ def test_chart_fold_test_finds_swapped_vertices():
     assert tube_chart_fold_test(frames, q)(mesh.faces, e.h1, e.h2).sum() > 0
 
 
+@pytest.mark.parametrize("seed", (0, 1, 2))
+def test_standard_map_torus_at_500_points_meshes_by_its_product_frame(seed):
+    # amplitudes (0.03, 0.06): 15.6 points around the thinner loop, but the k = 10 graph's
+    # holes are as long as that loop (4 edges); not a tube at any neighbourhood's scale
+    cell = next(c for c in robustness_grid("full")
+                if c.name == "sparse shape=standard-map amplitudes=0 n=500")
+    c = make_cloud(cell, seed)
+    assert thin_loop_estimate(c.points) is None and product_frames(c.points) is not None
+    mesh = mesh_torus(c.points)
+    d = mesh.diagnostics
+    assert d["cycles"] == "tube winding" and d["tube_winding"]["frames"] == "product"
+    assert d["tube_winding"]["winding_short_cycles"] >= 3  # measured 4-6
+    report = validate(mesh.vertices, mesh.faces)
+    assert report.closed and report.consistently_oriented and report.genus == 1
+    assert report.unreferenced_vertices == 0 and d["validation"]["folded_edges"] == 0
+    assert count_parameter_folds(mesh.faces, c.angles[mesh.input_index]) == 0
+
+
+def test_product_frames_only_for_product_like_clouds():
+    assert product_frames(standard_torus(800, seed=0)[0]) is None  # R^3
+    assert product_frames(flat_torus(800, dim=4, radii=[1.0, 0.1], seed=0)[0]) is not None
+    ball = np.random.default_rng(0).normal(size=(800, 4))  # no annulus in either plane
+    assert product_frames(ball) is None
+
+
 @pytest.mark.parametrize("seed", (0, 2))
 def test_under_sampled_thin_tori_are_still_refused_in_numbers(seed):
     # rho = 0.1 at 600 points: 7.7 around (the tube winding meshes some such clouds, not all)
@@ -118,4 +143,6 @@ def test_tube_winding_comes_only_after_a_refusal_and_in_its_range():
     assert with_tube_winding(rest, 10.0, 2000)[1:] == rest
     for around, n in ((None, 2000), (8.0, 2000), (30.0, 2000), (10.0, 50000)):
         assert with_tube_winding(rest, around, n) == rest
+    assert with_tube_winding(rest, None, 500, product_like=True)[0].tube_winding
+    assert with_tube_winding(rest, 30.0, 500, product_like=True) == rest  # a tube decides
     assert Attempt(10, tube_winding=True).label() == "k=10 tube winding"

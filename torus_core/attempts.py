@@ -163,15 +163,21 @@ def thin_loop_first(settings, default_k=K_CANDIDATES[0]):
     return sorted(settings, key=lambda s: not 8 <= s.k < default_k)
 
 
-def with_tube_winding(settings, points_around, n_points, k=K_CANDIDATES[0]):
+def with_tube_winding(settings, points_around, n_points, k=K_CANDIDATES[0],
+                      product_like=False):
     """The remaining ``settings`` with the tube winding at ``k`` first, when the refused cloud
     is a tube with :data:`TUBE_WINDING_MIN_AROUND` to :data:`TUBE_WINDING_AROUND` points
-    around (``points_around``, None: not tube-like) and at most :data:`TUBE_WINDING_MAX_POINTS` points; else unchanged.
-    None of the other settings resolves a random thin tube at 9-14 points around (measured:
-    k = 6-20, the sector graph, well-spaced subsamples on the grid's ``thin rho=0.05``)."""
-    if points_around is None or \
-            not TUBE_WINDING_MIN_AROUND <= points_around < TUBE_WINDING_AROUND or \
-            n_points > TUBE_WINDING_MAX_POINTS:
+    around (``points_around``; None: not tube-like), or is no tube but ``product_like``
+    (:func:`torus_core.tube_winding.product_frames`), and has at most
+    :data:`TUBE_WINDING_MAX_POINTS` points; else unchanged. None of the other settings
+    resolves a random thin tube at 9-14 points around (measured: k = 6-20, the sector graph,
+    well-spaced subsamples on the grid's ``thin rho=0.05``), nor the standard map's
+    product-like torus at 500 points (k = 5-8, the sector graph)."""
+    if n_points > TUBE_WINDING_MAX_POINTS:
+        return list(settings)
+    tube = points_around is not None and \
+        TUBE_WINDING_MIN_AROUND <= points_around < TUBE_WINDING_AROUND
+    if not (tube or (points_around is None and product_like)):
         return list(settings)
     return [Attempt(k, tube_winding=True)] + list(settings)
 

@@ -55,7 +55,7 @@ from .result import TorusMesh
 from .topology import mesh_edges
 from .triangulation import flat_torus_areas
 from .tube_winding import (frame_neighbours, tube_angles, tube_basis, tube_chart_fold_test,
-                           tube_chart_offsets, tube_frames)
+                           tube_chart_offsets, tube_frames, product_frames)
 from .validation import ValidationReport, validate
 
 __all__ = ["DEFAULT_K", "MAX_K", "TRIANGULATIONS", "CYCLE_MODES", "EXACT_MAX_POINTS",
@@ -232,7 +232,7 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
         # ("cells") unless the user asked for the paper's "exact"
         if setting.tube_winding:
             return _mesh_attempt(x, fold_x, setting, "tube", triangulation, seed, stage, tree,
-                                 points_around=thin_loop().points_around)
+                                 points_around=getattr(thin_loop(), "points_around", None))
         return _mesh_attempt(x, fold_x, setting, "exact" if mode == "exact" else "cells",
                              triangulation, seed, stage, tree)
 
@@ -255,7 +255,8 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
         around = np.inf if thin is None else thin.points_around / POINTS_AROUND_NEEDED
         rest = thin_loop_first(rest) if around < REORDER_FRACTION else rest
         # a random thin tube: the thin loop's copies among the short cycles, told by winding
-        rest = with_tube_winding(rest, getattr(thin, "points_around", None), n)
+        rest = with_tube_winding(rest, getattr(thin, "points_around", None), n,
+                                 product_like=thin is None and product_frames(x) is not None)
         return rest, MIN_ATTEMPTS_THIN if around < 1.0 else MIN_ATTEMPTS
 
     try:
@@ -297,7 +298,8 @@ def _mesh_attempt(x, fold_x, setting, exact_mode, triangulation, seed, stage,
     """Steps 1-7 on the scaled, distinct points x (n, D) with the neighbourhood size and graph
     of ``setting`` (:class:`torus_core.attempts.Attempt`): the fast path when it has a
     subsample size, else ``exact_mode`` ("cells", "exact" or "tube": the tube winding, for
-    a cloud with about ``points_around`` points around its thin loop) on every point; folds
+    a cloud with about ``points_around`` points around its thin loop, None: product-like)
+    on every point; folds
     judged on ``fold_x`` (n, D); ``tree`` an optional cKDTree of x."""
     k = setting.k
     diag = {}
@@ -480,7 +482,13 @@ def _mesh_tube(graph, edge_weights, triangulation, seed, stage, diag, points_aro
     n, edges = len(graph.points), graph.edges
     with stage("cycles"):
         basis = minimum_cycle_basis(n, edges, graph.lengths)
-        frames = tube_frames(graph.points, graph.tree, frame_neighbours(points_around))
+        if points_around is None:
+            frames = product_frames(graph.points)
+            if frames is None:
+                raise NotATorusError("tube winding: the cloud is neither a thin tube nor "
+                                     "product-like")
+        else:
+            frames = tube_frames(graph.points, graph.tree, frame_neighbours(points_around))
         tube = tube_basis(basis, cycle_incidence(basis, len(edges)),
                           tube_angles(frames, graph.points, edges))
         # the local steps (weights, affine smoothing) in the unrolled tube
@@ -499,7 +507,8 @@ def _mesh_tube(graph, edge_weights, triangulation, seed, stage, diag, points_aro
     tor, pol = basis[tube.toroidal], basis[tube.poloidal]
     cw = np.array([c.weight for c in basis])
     diag.update(cycles="tube winding", n_cycles=len(basis), residuals=residuals,
-                tube_winding={"frame_neighbours": frame_neighbours(points_around),
+                tube_winding={"frames": "product" if points_around is None else
+                              f"tube, {frame_neighbours(points_around)} neighbours",
                               "winding_short_cycles": tube.n_winding,
                               "worst_fraction": round(tube.worst_fraction, 4)},
                 cycle_gap_ratio=float(tor.weight / np.delete(cw, tube.toroidal).max()),

@@ -26,7 +26,12 @@ closedness equations become "circulation = winding x thin loop" instead of "= 0"
 rewritten (a unimodular change) as one thin loop, one long loop and C - 2 chains of zero
 periods, which :func:`torus_core.one_forms.harmonic_one_forms` solves as on the exact path.
 
-Used only after the default attempt was refused on a tube-like cloud
+A *product-like* torus (about a product of two closed curves in two 2-planes, as near an
+elliptic-elliptic fixed point: the standard map's tori at 500 points, aspect about 2) is no
+tube at the scale of a neighbourhood; there one global frame (:func:`product_frames`: the
+angle around the centre in the plane of the 3rd-4th principal directions) counts the turns.
+
+Used only after the default attempt was refused on a tube-like or product-like cloud
 (:mod:`torus_core.attempts`); a cloud whose sums are not clearly integers, or with no
 winding short cycle, or whose longest basis cycle does not stand out, is refused here.
 """
@@ -42,7 +47,8 @@ from ._tree import path_to_root_reduce
 from .errors import NotATorusError
 
 __all__ = ["FRAME_NEIGHBOURS_MIN", "FRAME_NEIGHBOURS_MAX", "INTEGER_TOLERANCE", "CHART_REACH",
-           "LONG_LOOP_RATIO", "TubeFrames", "TubeBasis", "frame_neighbours", "tube_frames",
+           "LONG_LOOP_RATIO", "PRODUCT_ANNULUS", "TubeFrames", "TubeBasis", "frame_neighbours",
+           "tube_frames", "product_frames",
            "tube_angles", "tube_chart_offsets", "tube_chart_fold_test", "tube_basis"]
 
 #: Neighbours per cross-section frame: about m^2 for m points around the thin loop (a slab of
@@ -55,6 +61,12 @@ INTEGER_TOLERANCE = 0.35
 #: 9.5-10 points around: correct meshes reach at most 0.35-0.39 (median edge 0.12), the one
 #: folded face the chart test missed 0.48-0.49.
 CHART_REACH = 0.45
+#: A cloud whose projections on the planes of its 1st-2nd and of its 3rd-4th principal
+#: directions both keep every point at least this fraction of the median radius from the
+#: centre is *product-like* (about a product of two closed curves, e.g. a torus near an
+#: elliptic-elliptic fixed point): one global frame serves every point. Measured on
+#: standard-map tori at 500 points: 0.71-0.73 and 0.37.
+PRODUCT_ANNULUS = 0.2
 #: The longest basis cycle (the only one around the thick loop) must be this many times
 #: longer than every other basis cycle (measured on thin clouds: 15-20x).
 LONG_LOOP_RATIO = 2.0
@@ -147,6 +159,36 @@ def _turns(frames: TubeFrames, x, a, b):
     qb = np.einsum("edk,ed->ek", plane, x[b] - centre)
     turn = np.arctan2(qb[:, 1], qb[:, 0]) - np.arctan2(qa[:, 1], qa[:, 0])
     return np.angle(np.exp(1j * turn)) / (2 * np.pi)
+
+
+def product_frames(points) -> TubeFrames | None:
+    """One global frame for a product-like cloud (:data:`PRODUCT_ANNULUS`), or None.
+
+    A torus that is about a product of two closed curves in two 2-planes (the cloud's 1st-2nd
+    and 3rd-4th principal directions) is no thin tube at the scale of a neighbourhood (the
+    standard map's tori at 500 points: aspect about 2, 15 points around the thinner loop), but
+    the angle around the centre in the second plane counts the turns of the thinner loop for
+    every cycle at once. The frames: that plane at the cloud's centre for every point; the axis
+    of a point is the direction of turning in the first plane (along the thicker loop).
+    ``points`` (n, D) float64, D >= 4."""
+    x = np.asarray(points, dtype=np.float64)
+    n, d = x.shape
+    if d < 4 or n < 8:
+        return None
+    centre = x.mean(axis=0)
+    off = x - centre
+    _, vec = np.linalg.eigh(off.T @ off / n)
+    thick, thin = vec[:, ::-1][:, :2], vec[:, ::-1][:, 2:4]
+    q_thick, q_thin = off @ thick, off @ thin
+    for q in (q_thick, q_thin):
+        r = np.hypot(q[:, 0], q[:, 1])
+        if r.min() < PRODUCT_ANNULUS * np.median(r):
+            return None
+    axes = np.column_stack([-q_thick[:, 1], q_thick[:, 0]]) @ thick.T
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    radius = float(np.sqrt(np.mean(np.sum(q_thin ** 2, axis=1))))
+    return TubeFrames(np.tile(centre, (n, 1)), axes, np.tile(thin, (n, 1, 1)),
+                      np.full(n, radius))
 
 
 def tube_angles(frames: TubeFrames, points, edges):
