@@ -54,7 +54,10 @@ __all__ = ["FRAME_NEIGHBOURS_MIN", "FRAME_NEIGHBOURS_MAX", "INTEGER_TOLERANCE", 
 #: Neighbours per cross-section frame: about m^2 for m points around the thin loop (a slab of
 #: the tube about one circumference long, so about 1.6 tube diameters in radius), clipped.
 FRAME_NEIGHBOURS_MIN, FRAME_NEIGHBOURS_MAX = 60, 300
-#: A basis cycle's winding sum must lie this close to an integer (measured: <= 0.07 turn).
+#: A basis cycle's winding sum must lie this close to an integer. Measured: 0.06-0.13 turn on
+#: random tubes in R^3 and R^4, 0.28 on a flat torus in R^6 whose cross-section plane turns
+#: along the tube. A wrong rounding gives periods that no torus has: the mesh's validation
+#: then refuses it.
 INTEGER_TOLERANCE = 0.35
 #: A face of the unrolled tube that reaches further than this around it (turns, from an edge's
 #: first end) cannot be judged in the chart and counts as folded. Measured on random tubes at
@@ -68,7 +71,8 @@ CHART_REACH = 0.45
 #: standard-map tori at 500 points: 0.71-0.73 and 0.37.
 PRODUCT_ANNULUS = 0.2
 #: The longest basis cycle (the only one around the thick loop) must be this many times
-#: longer than every other basis cycle (measured on thin clouds: 15-20x).
+#: longer than every other basis cycle (measured: 10-21x on thin tubes, 4.3x on the standard
+#: map's torus at 500 points).
 LONG_LOOP_RATIO = 2.0
 
 
