@@ -71,7 +71,7 @@ CHART_REACH = 0.45
 #: standard-map tori at 500 points: 0.71-0.73 and 0.37.
 PRODUCT_ANNULUS = 0.2
 #: The longest basis cycle (the only one around the thick loop) must be this many times
-#: longer than every other basis cycle (measured: 10-21x on thin tubes, 4.3x on the standard
+#: longer than every other basis cycle (measured: 8-21x on thin tubes, 4.3x on the standard
 #: map's torus at 500 points).
 LONG_LOOP_RATIO = 2.0
 
