@@ -299,8 +299,7 @@ def _mesh_attempt(x, fold_x, setting, exact_mode, triangulation, seed, stage,
     of ``setting`` (:class:`torus_core.attempts.Attempt`): the fast path when it has a
     subsample size, else ``exact_mode`` ("cells", "exact" or "tube": the tube winding, for
     a cloud with about ``points_around`` points around its thin loop, None: product-like)
-    on every point; folds
-    judged on ``fold_x`` (n, D); ``tree`` an optional cKDTree of x."""
+    on every point; folds judged on ``fold_x`` (n, D); ``tree`` an optional cKDTree of x."""
     k = setting.k
     diag = {}
     fast = bool(setting.subsample)
