@@ -16,12 +16,12 @@ from scipy.sparse.csgraph import breadth_first_order, connected_components
 
 from ._tree import path_to_root_reduce
 from .errors import NonManifoldError, NonOrientableError
-from .topology import check_faces, mesh_edges
+from .topology import MeshEdges, check_faces, mesh_edges
 
 __all__ = ["orient_faces"]
 
 
-def orient_faces(faces):
+def orient_faces(faces, edges: MeshEdges | None = None):
     """Consistently orient a triangle mesh by propagation over face adjacency.
 
     The first face of each connected component keeps its vertex order; every other face is
@@ -30,6 +30,8 @@ def orient_faces(faces):
     Parameters
     ----------
     faces : (F, 3) int array
+    edges : optional :func:`torus_core.topology.mesh_edges` of ``faces``, when the caller has
+        it already (the pipeline hands the same one on to validation)
 
     Returns
     -------
@@ -46,7 +48,7 @@ def orient_faces(faces):
     nf = len(f)
     if nf == 0:
         return f.copy(), np.zeros(0, bool), np.zeros(0, np.int64)
-    e = mesh_edges(f)
+    e = mesh_edges(f) if edges is None else edges
     f1, f2, same, counts = e.f1, e.f2, e.same_direction, e.counts
     if np.any(counts > 2):
         raise NonManifoldError(
@@ -55,6 +57,8 @@ def orient_faces(faces):
         )
     inner = sp.csr_matrix((np.ones(len(f1) * 2), (np.r_[f1, f2], np.r_[f2, f1])), shape=(nf, nf))
     _, comp = connected_components(inner, directed=False)
+    if not same.any():  # already consistent (a Delaunay mesh is): the propagation flips nothing
+        return f.copy(), np.zeros(nf, bool), comp.astype(np.int64)
     # A virtual root node nf is linked to the lowest-index face of every component, so one BFS
     # covers all components and each component's seed face keeps its vertex order.
     first_face = np.full(comp.max() + 1, nf)

@@ -52,6 +52,7 @@ from .orientation import orient_faces
 from .parameterization import integrate_one_forms, local_affine_smoothing, wrapped_differences
 from .refinement import HARMONIC_ROUNDS, CloudGraph, FlatTorusMesh, refine
 from .result import TorusMesh
+from .topology import mesh_edges
 from .triangulation import flat_torus_areas
 from .validation import ValidationReport, validate
 
@@ -477,9 +478,9 @@ def _mesh_from_forms(graph, omega, triangulation, seed, stage) -> MeshedForms:
                 parameter_metric=mesh.metric.tolist(), lattice=mesh.lattice.tolist(),
                 ambient_flips=int(mesh.ambient_flips))
     with stage("orientation"):
-        faces, diag["parameter_folds_after_flips"] = _sidedness(mesh)
+        faces, diag["parameter_folds_after_flips"], edges = _sidedness(mesh)
     with stage("validation"):
-        report = validate(graph.fold_metric_points(), faces, fold_scale=None)
+        report = validate(graph.fold_metric_points(), faces, fold_scale=None, edges=edges)
     diag["validation"] = report.as_dict()
     _require_torus(report)
     return MeshedForms(faces=faces, uv=refined.uv, diagnostics=diag)
@@ -488,12 +489,17 @@ def _mesh_from_forms(graph, omega, triangulation, seed, stage) -> MeshedForms:
 def _sidedness(mesh: FlatTorusMesh):
     """Step 6: the paper's sidedness propagation, then one deterministic global sign
     (counter-clockwise in the parameter plane). Returns (faces (F, 3) int64, number of faces
-    whose flat-torus orientation disagrees with the majority)."""
-    faces, _, _ = orient_faces(mesh.faces)
+    whose flat-torus orientation disagrees with the majority, the
+    :func:`torus_core.topology.mesh_edges` of the returned faces when no face was reversed,
+    else None)."""
+    edges = mesh_edges(mesh.faces)
+    faces, flipped, _ = orient_faces(mesh.faces, edges=edges)
     area = flat_torus_areas(mesh.q, mesh.lattice, faces)
     if np.sum(area < 0) > np.sum(area > 0):
         faces = faces[:, ::-1].copy()
-    return faces, int(min(np.sum(area < 0), np.sum(area > 0)))
+        flipped[:] = True
+    return (faces, int(min(np.sum(area < 0), np.sum(area > 0))),
+            None if flipped.any() else edges)
 
 
 def _require_torus(report: ValidationReport):

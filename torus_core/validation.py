@@ -17,7 +17,7 @@ from scipy.sparse.csgraph import connected_components
 from .errors import InputError, NonManifoldError, NonOrientableError
 from .orientation import orient_faces
 from .parameterization import wrap
-from .topology import check_faces, folded_across, mesh_edges
+from .topology import MeshEdges, check_faces, folded_across, mesh_edges
 
 __all__ = ["ValidationReport", "validate", "count_parameter_folds"]
 
@@ -121,7 +121,8 @@ def _vertex_manifold(f, n, h1, h2) -> bool:
     return bool(np.all(np.bincount(comp_owner, minlength=n) <= 1))
 
 
-def validate(vertices, faces, *, fold_scale="auto") -> ValidationReport:
+def validate(vertices, faces, *, fold_scale="auto", edges: MeshEdges | None = None
+             ) -> ValidationReport:
     """Check a triangle mesh: closedness, manifoldness, orientation, components, genus, folds.
 
     Parameters
@@ -130,6 +131,8 @@ def validate(vertices, faces, *, fold_scale="auto") -> ValidationReport:
     faces : (F, 3) int array of indices into ``vertices``
     fold_scale : "auto" (the fold test after :func:`torus_core.graph.auto_scale`) or None
         (the vertices are already in the metric to judge folds in)
+    edges : optional :func:`torus_core.topology.mesh_edges` of ``faces``, when the caller has
+        it already
 
     Returns
     -------
@@ -153,7 +156,7 @@ def validate(vertices, faces, *, fold_scale="auto") -> ValidationReport:
         sf = sorted_f[o]
         duplicate = int(np.sum(np.all(sf[1:] == sf[:-1], axis=1)))
     if len(f):
-        e = mesh_edges(f)
+        e = mesh_edges(f) if edges is None else edges
         same, counts, h1, h2, edges = e.same_direction, e.counts, e.h1, e.h2, e.edges
     else:
         edges, counts = np.zeros((0, 2), np.int64), np.zeros(0, np.int64)
@@ -179,7 +182,7 @@ def validate(vertices, faces, *, fold_scale="auto") -> ValidationReport:
             orientable = True  # a consistent orientation is one
         else:
             try:
-                orient_faces(f)
+                orient_faces(f, edges=e)
                 orientable = True
             except (NonOrientableError, NonManifoldError):
                 orientable = False
