@@ -28,7 +28,7 @@ def path_to_root_reduce(parent, value, op="sum"):
         nxt = anc[anc]
         if np.array_equal(nxt, anc):
             return acc
-        acc = combine(acc, acc[anc])
+        acc = combine(acc, np.take(acc, anc, axis=0))
         anc = nxt
 
 

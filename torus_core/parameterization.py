@@ -34,7 +34,7 @@ def wrap(d, period=1.0):
 def wrapped_differences(uv, edges):
     """(E, 2) edge differences ``uv[b] - uv[a]`` wrapped to the nearest lattice vector (each
     component in [-1/2, 1/2]): a closed one-form. ``uv`` (n, 2) float64, ``edges`` (E, 2) int."""
-    return wrap(uv[edges[:, 1]] - uv[edges[:, 0]])
+    return wrap(np.take(uv, edges[:, 1], axis=0) - np.take(uv, edges[:, 0], axis=0))
 
 
 def integrate_one_forms(parent, tree_edge, edges, omega):
@@ -53,7 +53,7 @@ def integrate_one_forms(parent, tree_edge, edges, omega):
     nz = tree_edge >= 0
     t = tree_edge[nz]
     forward = edges[t, 0] == parent[nz]  # edge stored as (parent, child)
-    val[nz] = omega[t] * np.where(forward, 1.0, -1.0)[:, None]
+    val[nz] = np.take(omega, t, axis=0) * np.where(forward, 1.0, -1.0)[:, None]
     return path_to_root_reduce(parent, val, op="sum")
 
 
@@ -234,7 +234,7 @@ def local_affine_smoothing(uv, nbr, offsets2d, sweeps=3):
     row = np.repeat(np.arange(n), valid.sum(axis=1))
     col, p = nbr[valid], offset_row[valid]  # row by row, neighbours in increasing order: CSR
     weights = sp.csr_matrix((p, col, np.r_[0, np.cumsum(valid.sum(axis=1))]), shape=(n, n))
-    shift = -np.round(uv[col] - uv[row])
+    shift = -np.round(np.take(uv, col, axis=0) - np.take(uv, row, axis=0))
     const = np.column_stack([np.bincount(row, p * shift[:, c], minlength=n) for c in range(2)])
     keep = (1.0 - np.bincount(row, p, minlength=n))[:, None]  # 0 up to rounding
     start = uv.copy()

@@ -195,8 +195,8 @@ def fold_test(points, a, b, c, d):
     def rows(r):
         # (pc - (pc.e) e / |e|^2) . (pd - (pd.e) e / |e|^2) > 0, times |e|^2: only dot products
         # (no normalised copies), in row chunks that stay in cache
-        pa = points[a[r]]
-        e, pc, pd = points[b[r]] - pa, points[c[r]] - pa, points[d[r]] - pa
+        pa = np.take(points, a[r], axis=0)
+        e, pc, pd = (np.take(points, x[r], axis=0) - pa for x in (b, c, d))
         dot = lambda u, v: np.einsum("ij,ij->i", u, v)  # noqa: E731
         out[r] = dot(pc, pd) * dot(e, e) - dot(pc, e) * dot(pd, e) > 0
 

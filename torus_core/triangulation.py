@@ -44,7 +44,7 @@ __all__ = ["PARALLEL_DELAUNAY_POINTS", "periodic_delaunay", "patch_delaunay", "a
 
 def signed_areas(y, faces):
     """Signed areas (F,) of triangles in 2D coordinates ``y`` (n, 2)."""
-    t = y[faces]
+    t = np.take(y, faces, axis=0)
     a, b = t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]
     return 0.5 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
 
@@ -144,7 +144,7 @@ def _strip_delaunay(q, basis, inverse, heights, mm, lo, hi):
         for j in (-1, 0, 1):
             qs = q + (i, j)
             keep = np.flatnonzero(np.all((qs >= box_lo) & (qs < box_hi), axis=1))
-            copies_q.append(qs[keep])
+            copies_q.append(np.take(qs, keep, axis=0))
             copies_id.append(keep)
             # the original copy of a point of this strip owns the triangles it is lowest in
             copies_orig.append(np.full(len(keep), i == 0 and j == 0) & (q[keep, 0] >= lo)
@@ -198,7 +198,7 @@ def _bfs_patch(nbr, seed, size):
 
 
 def _circumcircles(y, simp):
-    p = y[simp]
+    p = np.take(y, simp, axis=0)
     a, b, c = p[:, 0], p[:, 1], p[:, 2]
     d = 2 * (a[:, 0] * (b[:, 1] - c[:, 1]) + b[:, 0] * (c[:, 1] - a[:, 1]) + c[:, 0] * (a[:, 1] - b[:, 1]))
     sa, sb, sc = (a ** 2).sum(1), (b ** 2).sum(1), (c ** 2).sum(1)
@@ -290,14 +290,55 @@ def patch_delaunay(n, edges, omega, metric_transform, nbr, edge_id, sign, seed=0
         "cover the torus consistently (too sparse or folded)")
 
 
-def _cos_sin(points, o, a, b):
-    """Cosine and sine (times |u| |v|) of the angle at vertex o of triangles (o, a, b) in R^D,
-    and |u| |v|. Arrays of indices."""
-    u = points[a] - points[o]
-    v = points[b] - points[o]
-    dot = np.einsum("ij,ij->i", u, v)
-    norms = np.sqrt(np.einsum("ij,ij->i", u, u) * np.einsum("ij,ij->i", v, v))
-    return dot, np.sqrt(np.maximum(norms ** 2 - dot ** 2, 0.0)), norms
+#: A flip pass that tests at least this fraction of a mesh's edges (its first round) computes
+#: per-face quantities once for all three corners or sides instead of per edge: an edge's two
+#: faces are each shared with two other edges.
+PER_FACE_FRACTION = 0.5
+
+
+def _corner_angles(points, faces, corners=None):
+    """The angle at corners of triangles in R^D: (cos, sin, norms) (k,) float64 each, cosine
+    and sine times ``norms`` = |u| |v| for the corner's two sides u, v.
+
+    ``points`` (n, D) float64, ``faces`` (F, 3) int64, ``corners`` (k,) int64 flat corner ids
+    ``3 f + c`` (vertex ``faces[f, c]``; module :mod:`torus_core.topology`'s numbering); None:
+    all 3F corners, from each face's three side vectors once (the same floating-point
+    operations as one corner at a time, so the same bits)."""
+    if corners is not None:
+        f, c = corners // 3, corners % 3
+        o, nxt, prv = faces[f, c], faces[f, (c + 1) % 3], faces[f, (c + 2) % 3]
+        po = np.take(points, o, axis=0)
+        u = np.take(points, nxt, axis=0) - po
+        v = np.take(points, prv, axis=0) - po
+        dot = np.einsum("ij,ij->i", u, v)
+        norms = np.sqrt(np.einsum("ij,ij->i", u, u) * np.einsum("ij,ij->i", v, v))
+        return dot, np.sqrt(np.maximum(norms ** 2 - dot ** 2, 0.0)), norms
+    out = np.empty((3, len(faces), 3))
+
+    def rows(r):  # face chunks: in cache, and on both cores
+        fr = faces[r]
+        corner = [np.take(points, fr[:, k], axis=0) for k in range(3)]
+        side = [corner[(k + 1) % 3] - corner[k] for k in range(3)]  # k -> k + 1
+        sq = [np.einsum("ij,ij->i", e, e) for e in side]
+        for k in range(3):  # corner k: u = side k, v = -(side k + 2)
+            dot = -np.einsum("ij,ij->i", side[k], side[(k + 2) % 3])
+            norms = np.sqrt(sq[k] * sq[(k + 2) % 3])
+            out[0, r, k], out[2, r, k] = dot, norms
+            out[1, r, k] = np.sqrt(np.maximum(norms ** 2 - dot ** 2, 0.0))
+
+    for_row_chunks(rows, len(faces), rows=1 << 15)
+    return out[0].reshape(-1), out[1].reshape(-1), out[2].reshape(-1)
+
+
+def _side_vectors(q, basis, faces, halfedges=None):
+    """(k, 2) float64 half-edges ``3 f + c`` (corner c to c + 1) of flat-torus triangles as
+    vectors of the metric plane, ``wrap(q[target] - q[source]) @ basis``; None: all 3F."""
+    if halfedges is None:
+        src, dst = faces.reshape(-1), np.roll(faces, -1, axis=1).reshape(-1)
+    else:
+        f, c = halfedges // 3, halfedges % 3
+        src, dst = faces[f, c], faces[f, (c + 1) % 3]
+    return wrap(np.take(q, dst, axis=0) - np.take(q, src, axis=0)) @ basis
 
 
 def ambient_delaunay_flips(points, faces, max_rounds=12, adjacency=None, fold_points=None):
@@ -319,21 +360,20 @@ def ambient_delaunay_flips(points, faces, max_rounds=12, adjacency=None, fold_po
     """
     fold_points = fold_metric(points) if fold_points is None else fold_points
 
-    def violation(a, b, c, d):
-        bad = np.empty(len(a), bool)
-        prio = np.full(len(a), -np.inf)
-
-        def rows(r):  # row chunks: in cache, and on both cores
-            # angle(c) + angle(d) > pi  <=>  sin(angle(c) + angle(d)) < 0
-            cos_c, sin_c, nc = _cos_sin(points, c[r], a[r], b[r])
-            cos_d, sin_d, nd = _cos_sin(points, d[r], a[r], b[r])
-            s = (sin_c * cos_d + cos_c * sin_d) / np.maximum(nc * nd, 1e-300)
-            hit = s < -1e-9
-            bad[r] = hit
-            p = prio[r]  # a view: written in place
-            p[hit] = np.arctan2(sin_c[hit], cos_c[hit]) + np.arctan2(sin_d[hit], cos_d[hit])
-
-        for_row_chunks(rows, len(a), rows=1 << 16)
+    def violation(f, h1, h2):
+        # angle(c) + angle(d) > pi  <=>  sin(angle(c) + angle(d)) < 0, at the corners
+        # opposite the edge in its two faces
+        opposite = np.r_[3 * (h1 // 3) + (h1 % 3 + 2) % 3, 3 * (h2 // 3) + (h2 % 3 + 2) % 3]
+        if len(h1) >= PER_FACE_FRACTION * 1.5 * len(f):
+            cos, sin, norms = (x[opposite] for x in _corner_angles(points, f))
+        else:
+            cos, sin, norms = _corner_angles(points, f, opposite)
+        k = len(h1)
+        cos_c, sin_c, nc, cos_d, sin_d, nd = cos[:k], sin[:k], norms[:k], cos[k:], sin[k:], norms[k:]
+        s = (sin_c * cos_d + cos_c * sin_d) / np.maximum(nc * nd, 1e-300)
+        bad = s < -1e-9
+        prio = np.full(k, -np.inf)
+        prio[bad] = (np.arctan2(sin_c[bad], cos_c[bad]) + np.arctan2(sin_d[bad], cos_d[bad]))
         return bad, prio
 
     def acceptable(new1, new2):
@@ -369,18 +409,22 @@ def planar_delaunay_flips(q, basis, faces, max_rounds=200, adjacency=None, sign=
     if sign == 0:
         raise ParameterizationFoldError("internal: planar flips need an embedded triangulation")
 
-    def rel(i, j):
-        d = q[j] - q[i]
-        return wrap(d) @ basis
-
-    def violation(a, b, c, d):
-        pb, pc, pd = rel(a, b), rel(a, c), rel(a, d)
+    def violation(f, h1, h2):
+        # with a at the origin: b, c, d of the edge (a, b) between faces (a, b, c) and
+        # (b, a, d) are the sides a -> b (h1), -(c -> a) and a -> d (after h2 in its face)
+        sides = np.r_[h1, 3 * (h1 // 3) + (h1 % 3 + 2) % 3, 3 * (h2 // 3) + (h2 % 3 + 1) % 3]
+        if len(h1) >= PER_FACE_FRACTION * 1.5 * len(f):
+            vec = _side_vectors(q, basis, f)[sides]
+        else:
+            vec = _side_vectors(q, basis, f, sides)
+        k = len(h1)
+        pb, pc, pd = vec[:k], -vec[k:2 * k], vec[2 * k:]
         lb, lc, ld = (np.einsum("ij,ij->i", p, p) for p in (pb, pc, pd))
         det = (pb[:, 0] * (pc[:, 1] * ld - lc * pd[:, 1])
                - pb[:, 1] * (pc[:, 0] * ld - lc * pd[:, 0])
                + lb * (pc[:, 0] * pd[:, 1] - pc[:, 1] * pd[:, 0]))
-        # with a at the origin, incircle(a, b, c, d) = -det[b; c; d]: > 0 when d lies inside
-        # the circle through a, b, c (counter-clockwise)
+        # incircle(a, b, c, d) = -det[b; c; d]: > 0 when d lies inside the circle through
+        # a, b, c (counter-clockwise)
         det = -det * sign / np.maximum(lb * np.sqrt(lc * ld), 1e-300)
         bad = det > 1e-10
         return bad, np.where(bad, det, -np.inf)
@@ -479,8 +523,9 @@ def flat_torus_areas(q, basis, faces):
     """Signed doubled areas (F,) float64 of triangles on the flat torus, each unwrapped around
     its corner 0. ``q`` (n, 2) lattice coordinates, ``basis`` (2, 2) lattice vectors (rows),
     ``faces`` (F, 3) int64; positive where counter-clockwise in the plane ``q @ basis``."""
-    d1 = wrap(q[faces[:, 1]] - q[faces[:, 0]]) @ basis
-    d2 = wrap(q[faces[:, 2]] - q[faces[:, 0]]) @ basis
+    q0 = np.take(q, faces[:, 0], axis=0)
+    d1 = wrap(np.take(q, faces[:, 1], axis=0) - q0) @ basis
+    d2 = wrap(np.take(q, faces[:, 2], axis=0) - q0) @ basis
     return d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
 
 
@@ -498,8 +543,9 @@ def embedded_orientation(q, basis, faces):
 def _lawson(n, faces, violation, acceptable, max_rounds, adjacency=None, recheck_key=None):
     """Rounds of independent edge flips.
 
-    ``violation(a, b, c, d)`` -> (bad (k,) bool, priority (k,) float) for edges (a, b) between
-    faces (a, b, c) and (b, a, d); ``acceptable(new1, new2)`` -> (k,) bool for the faces a flip
+    ``violation(f, h1, h2)`` -> (bad (k,) bool, priority (k,) float) for the edges (a, b)
+    between faces (a, b, c) and (b, a, d) of the current faces ``f`` (F, 3), given as their
+    half-edges h1 (a -> b) and twins h2 (b -> a), each (k,) int64; ``acceptable(new1, new2)`` -> (k,) bool for the faces a flip
     would create, (c, d, b) and (d, c, a). With ``recheck_key``, a criterion whose verdict on an
     untouched edge cannot change between passes, a pass on a shared ``adjacency`` starts from
     the edges recorded for it instead of all edges. Returns (faces, number of flips)."""
@@ -516,18 +562,17 @@ def _lawson(n, faces, violation, acceptable, max_rounds, adjacency=None, recheck
         cand = cand[twin[cand] >= 0]
         if len(cand) == 0:
             break
-        g1, g2 = cand // 3, twin[cand] // 3
-        c1, c2 = cand % 3, twin[cand] % 3
-        a, b = f[g1, c1], f[g1, (c1 + 1) % 3]
-        c, d = f[g1, (c1 + 2) % 3], f[g2, (c2 + 2) % 3]
-        bad, prio_all = violation(a, b, c, d)
+        bad, prio_all = violation(f, cand, twin[cand])
         idx = np.flatnonzero(bad)
         left = cand[idx]
         if len(idx) == 0:
             break
         score = prio_all[idx]
-        g1, g2, a, b, c, d = g1[idx], g2[idx], a[idx], b[idx], c[idx], d[idx]
         viol = cand[idx]
+        g1, g2 = viol // 3, twin[viol] // 3
+        c1, c2 = viol % 3, twin[viol] % 3
+        a, b = f[g1, c1], f[g1, (c1 + 1) % 3]
+        c, d = f[g1, (c1 + 2) % 3], f[g2, (c2 + 2) % 3]
         # the new edge (c, d) must not exist already
         newkey = np.minimum(c, d) * n + np.maximum(c, d)
         pos = np.minimum(np.searchsorted(ekey, newkey), len(ekey) - 1)
