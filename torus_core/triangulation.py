@@ -61,7 +61,10 @@ def _morton_order(y, bits=8):
         v = (v | (v << 2)) & 0x33333333
         return (v | (v << 1)) & 0x55555555
 
-    return np.argsort(spread(g[:, 0]) | (spread(g[:, 1]) << 1), kind="stable")
+    key = spread(g[:, 0]) | (spread(g[:, 1]) << 1)
+    if bits <= 8:  # a 16-bit key: numpy's stable sort is then a radix sort
+        key = key.astype(np.uint16)
+    return np.argsort(key, kind="stable")
 
 
 def _delaunay(y):
@@ -140,11 +143,13 @@ def _strip_delaunay(q, basis, inverse, heights, mm, lo, hi):
     kept triangle joins two copies of one point (the margin is too small))."""
     box_lo, box_hi = np.array([lo - mm[0], -mm[1]]), np.array([hi + mm[0], 1 + mm[1]])
     copies_q, copies_id, copies_orig = [], [], []
+    # the points whose translate by (i, j) lies in the box: one test per axis and shift
+    inside = [[(q[:, axis] + s >= box_lo[axis]) & (q[:, axis] + s < box_hi[axis])
+               for s in (-1, 0, 1)] for axis in (0, 1)]
     for i in (-1, 0, 1):
         for j in (-1, 0, 1):
-            qs = q + (i, j)
-            keep = np.flatnonzero(np.all((qs >= box_lo) & (qs < box_hi), axis=1))
-            copies_q.append(np.take(qs, keep, axis=0))
+            keep = np.flatnonzero(inside[0][i + 1] & inside[1][j + 1])
+            copies_q.append(np.take(q, keep, axis=0) + (i, j))
             copies_id.append(keep)
             # the original copy of a point of this strip owns the triangles it is lowest in
             copies_orig.append(np.full(len(keep), i == 0 and j == 0) & (q[keep, 0] >= lo)
@@ -157,7 +162,7 @@ def _strip_delaunay(q, basis, inverse, heights, mm, lo, hi):
     # keep a triangle in the translate where its lowest-index vertex is the original copy
     lowest = np.argmin(ids, axis=1)
     pick = corig[simp[np.arange(len(simp)), lowest]]
-    simp, ids = simp[pick], ids[pick]
+    simp, ids = np.compress(pick, simp, axis=0), np.compress(pick, ids, axis=0)
     faces = ids.astype(np.int64)
     flip = signed_areas(y, simp) < 0
     faces[flip] = faces[flip][:, ::-1]
@@ -201,14 +206,15 @@ def _circumcircles(y, simp):
     p = np.take(y, simp, axis=0)
     a, b, c = p[:, 0], p[:, 1], p[:, 2]
     d = 2 * (a[:, 0] * (b[:, 1] - c[:, 1]) + b[:, 0] * (c[:, 1] - a[:, 1]) + c[:, 0] * (a[:, 1] - b[:, 1]))
-    sa, sb, sc = (a ** 2).sum(1), (b ** 2).sum(1), (c ** 2).sum(1)
+    sa, sb, sc = (v[:, 0] ** 2 + v[:, 1] ** 2 for v in (a, b, c))  # = (v ** 2).sum(1), faster
     # a collinear triangle (d = 0) has no circumcircle: its centre comes out inf / nan, which
     # the caller reads as "not inside the copied region"
     with np.errstate(divide="ignore", invalid="ignore"):
         ux = (sa * (b[:, 1] - c[:, 1]) + sb * (c[:, 1] - a[:, 1]) + sc * (a[:, 1] - b[:, 1])) / d
         uy = (sa * (c[:, 0] - b[:, 0]) + sb * (a[:, 0] - c[:, 0]) + sc * (b[:, 0] - a[:, 0])) / d
     centre = np.column_stack([ux, uy])
-    return centre, np.linalg.norm(a - centre, axis=1)
+    r = a - centre
+    return centre, np.sqrt(r[:, 0] ** 2 + r[:, 1] ** 2)
 
 
 def patch_delaunay(n, edges, omega, metric_transform, nbr, edge_id, sign, seed=0,
