@@ -77,9 +77,9 @@ def parameter_metric(omega, lengths):
     if len(o) > METRIC_EDGES:  # three numbers: an even spread of edges pins them down
         step = -(-len(o) // METRIC_EDGES)
         o, lengths = o[::step], lengths[::step]
-    a = np.column_stack([o[:, 0] ** 2, 2 * o[:, 0] * o[:, 1], o[:, 1] ** 2])
     wt = 1.0 / np.maximum(lengths, 1e-300) ** 2
-    a = a * wt[:, None]
+    a = np.empty((len(o), 3))
+    a[:, 0], a[:, 1], a[:, 2] = o[:, 0] ** 2 * wt, 2 * o[:, 0] * o[:, 1] * wt, o[:, 1] ** 2 * wt
     target = lengths ** 2 * wt  # = 1
     # start from the edges of typical stretch |omega| / length (a wild edge would dominate even
     # the first fit), then keep the edges that fit within 4x the median residual
@@ -88,12 +88,12 @@ def parameter_metric(omega, lengths):
     keep = (ratio >= lo) & (ratio <= hi)
     sol = np.zeros(3)
     for _ in range(3):
-        ak = a[keep]  # 3 unknowns: the normal equations are fast
+        ak = np.compress(keep, a, axis=0)  # 3 unknowns: the normal equations are fast
         normal = ak.T @ ak
         if not np.isfinite(normal).all() or np.linalg.cond(normal) > 1e12:
             sol = np.zeros(3)
             break
-        sol = np.linalg.solve(normal, ak.T @ target[keep])
+        sol = np.linalg.solve(normal, ak.T @ np.compress(keep, target))
         res = np.abs(a @ sol - target)
         keep = res <= 4 * np.median(res) + 1e-12
     g = np.array([[sol[0], sol[1]], [sol[1], sol[2]]])
@@ -231,9 +231,11 @@ def local_affine_smoothing(uv, nbr, offsets2d, sweeps=3):
     # period, so each edge's wrap is the same whole shift in every sweep: the sweep is linear,
     # one sparse product (n x n, no padding) plus a constant
     valid = nbr >= 0
-    row = np.repeat(np.arange(n), valid.sum(axis=1))
-    col, p = nbr[valid], offset_row[valid]  # row by row, neighbours in increasing order: CSR
-    weights = sp.csr_matrix((p, col, np.r_[0, np.cumsum(valid.sum(axis=1))]), shape=(n, n))
+    degree = valid.sum(axis=1)
+    row = np.repeat(np.arange(n), degree)
+    # row by row, neighbours in increasing order: CSR
+    col, p = np.compress(valid.ravel(), nbr), np.compress(valid.ravel(), offset_row)
+    weights = sp.csr_matrix((p, col, np.r_[0, np.cumsum(degree)]), shape=(n, n))
     shift = -np.round(np.take(uv, col, axis=0) - np.take(uv, row, axis=0))
     const = np.column_stack([np.bincount(row, p * shift[:, c], minlength=n) for c in range(2)])
     keep = (1.0 - np.bincount(row, p, minlength=n))[:, None]  # 0 up to rounding
@@ -247,17 +249,22 @@ def local_affine_smoothing(uv, nbr, offsets2d, sweeps=3):
 def _offset_rows(offsets2d, valid):
     """Weights P (r, m) with b_i = sum_k P_ik du_ik, the intercept of the affine fit
     ``du_ik ~ M_i t_ik + b_i``: P_ik = 1/c_i - (t_ik - tbar_i)^T S_i^-1 tbar_i, with S_i the
-    centred 2x2 scatter matrix of the tangent offsets."""
-    cnt = np.maximum(valid.sum(axis=1), 1).astype(np.float64)
-    tbar = offsets2d.sum(axis=1) / cnt[:, None]
-    dt = np.where(valid[..., None], offsets2d - tbar[:, None, :], 0.0)
-    sxx = np.einsum("nk,nk->n", dt[..., 0], dt[..., 0])
-    sxy = np.einsum("nk,nk->n", dt[..., 0], dt[..., 1])
-    syy = np.einsum("nk,nk->n", dt[..., 1], dt[..., 1])
+    centred 2x2 scatter matrix of the tangent offsets.
+
+    Computed on (2, m, r) copies (a neighbour slot, then the rows): every sum over a row's
+    neighbours runs slot by slot along contiguous memory, the order the (r, m, 2) layout
+    summed in, so the same bits about twice as fast."""
+    t = np.ascontiguousarray(offsets2d.transpose(2, 1, 0))  # (2, m, r)
+    vt = np.ascontiguousarray(valid.T)  # (m, r)
+    cnt = np.maximum(vt.sum(axis=0), 1).astype(np.float64)
+    tbar = t.sum(axis=1) / cnt  # (2, r)
+    dt = np.where(vt, t - tbar[:, None, :], 0.0)
+    sxx = np.einsum("kn,kn->n", dt[0], dt[0])
+    sxy = np.einsum("kn,kn->n", dt[0], dt[1])
+    syy = np.einsum("kn,kn->n", dt[1], dt[1])
     eps = 1e-12 * (sxx + syy) + 1e-300
     sxx, syy = sxx + eps, syy + eps
     det = sxx * syy - sxy ** 2
-    g0 = (syy * tbar[:, 0] - sxy * tbar[:, 1]) / det  # S^-1 tbar, closed-form 2x2 inverse
-    g1 = (sxx * tbar[:, 1] - sxy * tbar[:, 0]) / det
-    return np.where(valid, 1.0 / cnt[:, None] - dt[..., 0] * g0[:, None]
-                    - dt[..., 1] * g1[:, None], 0.0)
+    g0 = (syy * tbar[0] - sxy * tbar[1]) / det  # S^-1 tbar, closed-form 2x2 inverse
+    g1 = (sxx * tbar[1] - sxy * tbar[0]) / det
+    return np.where(vt, 1.0 / cnt - dt[0] * g0 - dt[1] * g1, 0.0).T
