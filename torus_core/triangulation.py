@@ -84,8 +84,10 @@ def _delaunay(y):
 
 
 #: From this many points on, :func:`periodic_delaunay` triangulates two halves of the domain
-#: in two threads (Qhull releases the GIL): Qhull is the single largest step at 10^6 points.
-PARALLEL_DELAUNAY_POINTS = 200_000
+#: in two threads (Qhull releases the GIL): Qhull is the single largest step of the
+#: triangulation stage from about 10^5 points on. The halves give the same triangles, in
+#: another order (the flip passes after it pick the same flips in either order).
+PARALLEL_DELAUNAY_POINTS = 50_000
 
 
 def periodic_delaunay(q, basis, margin=None, windows=None):
