@@ -18,7 +18,7 @@ from ._tree import path_to_root_reduce
 from .errors import NonManifoldError, NonOrientableError
 from .topology import MeshEdges, check_faces, mesh_edges
 
-__all__ = ["orient_faces"]
+__all__ = ["orient_faces", "orientation_flips"]
 
 
 def orient_faces(faces, edges: MeshEdges | None = None):
@@ -31,7 +31,7 @@ def orient_faces(faces, edges: MeshEdges | None = None):
     ----------
     faces : (F, 3) int array
     edges : optional :func:`torus_core.topology.mesh_edges` of ``faces``, when the caller has
-        it already (the pipeline hands the same one on to validation)
+        it already
 
     Returns
     -------
@@ -45,9 +45,25 @@ def orient_faces(faces, edges: MeshEdges | None = None):
     NonOrientableError if no consistent orientation exists (Moebius strip, Klein bottle, ...).
     """
     f = check_faces(faces)
+    flip, comp = _propagate(f, edges, components=True)
+    out = f.copy()
+    out[flip] = out[flip][:, ::-1]
+    return out, flip, comp
+
+
+def orientation_flips(faces, edges: MeshEdges | None = None) -> np.ndarray:
+    """(F,) bool: the rows :func:`orient_faces` reverses, without the component labels (on a
+    mesh that is already consistent, a Delaunay mesh, that is one test over its edges).
+    Same arguments and errors."""
+    return _propagate(check_faces(faces), edges, components=False)[0]
+
+
+def _propagate(f, edges, components):
+    """(flip (F,) bool, component (F,) int64 or None unless ``components``) for the checked
+    faces ``f`` (F, 3) int64 (:func:`orient_faces`)."""
     nf = len(f)
     if nf == 0:
-        return f.copy(), np.zeros(0, bool), np.zeros(0, np.int64)
+        return np.zeros(0, bool), np.zeros(0, np.int64)
     e = mesh_edges(f) if edges is None else edges
     f1, f2, same, counts = e.f1, e.f2, e.same_direction, e.counts
     if np.any(counts > 2):
@@ -55,10 +71,13 @@ def orient_faces(faces, edges: MeshEdges | None = None):
             f"{int(np.sum(counts > 2))} edge(s) are shared by more than two faces; "
             "orientation is only defined on edge-manifold meshes"
         )
-    inner = sp.csr_matrix((np.ones(len(f1) * 2), (np.r_[f1, f2], np.r_[f2, f1])), shape=(nf, nf))
-    _, comp = connected_components(inner, directed=False)
-    if not same.any():  # already consistent (a Delaunay mesh is): the propagation flips nothing
-        return f.copy(), np.zeros(nf, bool), comp.astype(np.int64)
+    comp = None
+    if components or same.any():
+        inner = sp.csr_matrix((np.ones(len(f1) * 2), (np.r_[f1, f2], np.r_[f2, f1])),
+                              shape=(nf, nf))
+        comp = connected_components(inner, directed=False)[1].astype(np.int64)
+    if not same.any():  # already consistent: the propagation flips nothing
+        return np.zeros(nf, bool), comp
     # A virtual root node nf is linked to the lowest-index face of every component, so one BFS
     # covers all components and each component's seed face keeps its vertex order.
     first_face = np.full(comp.max() + 1, nf)
@@ -80,6 +99,4 @@ def orient_faces(faces, edges: MeshEdges | None = None):
             f"the mesh is not orientable: {int(bad.sum())} adjacent face pair(s) disagree "
             "whichever way faces are flipped (a Moebius strip or Klein bottle in the mesh)"
         )
-    out = f.copy()
-    out[flip] = out[flip][:, ::-1]
-    return out, flip, comp.astype(np.int64)
+    return flip, comp

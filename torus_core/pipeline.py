@@ -48,7 +48,7 @@ from .homology import (POINTS_AROUND_NEEDED, check_surface_dimension, hole_liken
                        not_a_torus_after_tries, thin_loop_estimate, under_sampled_error)
 from .one_forms import (coclosed_representative, harmonic_one_forms, mean_value_weights,
                         spanning_tree, symmetric_edge_weights)
-from .orientation import orient_faces
+from .orientation import orientation_flips
 from .parameterization import integrate_one_forms, local_affine_smoothing, wrapped_differences
 from .refinement import HARMONIC_ROUNDS, CloudGraph, FlatTorusMesh, refine
 from .result import TorusMesh
@@ -493,7 +493,9 @@ def _sidedness(mesh: FlatTorusMesh):
     :func:`torus_core.topology.mesh_edges` of the returned faces when no face was reversed,
     else None)."""
     edges = mesh_edges(mesh.faces)
-    faces, flipped, _ = orient_faces(mesh.faces, edges=edges)
+    flipped = orientation_flips(mesh.faces, edges)
+    faces = mesh.faces.copy()
+    faces[flipped] = faces[flipped][:, ::-1]
     area = flat_torus_areas(mesh.q, mesh.lattice, faces)
     if np.sum(area < 0) > np.sum(area > 0):
         faces = faces[:, ::-1].copy()
