@@ -159,6 +159,28 @@ def test_folded_edges_and_validate_on_a_hand_made_fold():
     assert validate(flat, faces).folded_edges == 0
 
 
+def test_vertex_manifold_on_two_octahedra_sharing_a_vertex():
+    octa = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4],
+                     [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
+    second = np.where(octa == 0, 0, octa + 5)  # vertices 0, 6 .. 10: pinched at vertex 0
+    points = np.random.default_rng(0).normal(size=(11, 3))
+    one = validate(points[:6], octa)
+    assert one.closed and one.consistently_oriented and one.vertex_manifold
+    assert one.euler_characteristic == 2 and one.genus == 0
+    both = np.r_[octa, second]
+    two = validate(points, both)
+    # closed and consistent: the fan test follows the corners around each vertex, and vertex
+    # 0 has two fans of four corners each
+    assert two.closed and two.consistently_oriented and two.n_components == 1
+    assert not two.vertex_manifold and not two.is_torus
+    # the same with one face reversed: not consistent, the graph search decides
+    flipped = both.copy()
+    flipped[9] = flipped[9, ::-1]
+    r = validate(points, flipped)
+    assert not r.consistently_oriented and r.orientable and not r.vertex_manifold
+    assert validate(points[:6], octa[:, ::-1]).vertex_manifold
+
+
 def test_wrap_to_the_nearest_period():
     d = np.array([0.2, 0.7, -0.7, 1.45, -3.2])
     np.testing.assert_allclose(wrap(d), [0.2, -0.3, 0.3, 0.45, -0.2], atol=1e-15)

@@ -97,16 +97,34 @@ def count_parameter_folds(faces, angles, period=2 * np.pi) -> int:
     return int(np.sum(s != majority))
 
 
-def _vertex_manifold(f, n, h1, h2) -> bool:
+def _vertex_manifold(f, n, h1, h2, closed_consistent=False) -> bool:
     """Every vertex's faces form one fan (edge-manifold mesh; h1, h2 the half-edge pairs).
 
     Corners of one vertex are linked when their faces share an edge at that vertex; the vertex
-    is manifold when its corners form one connected piece."""
+    is manifold when its corners form one connected piece. On a closed, consistently oriented
+    mesh (``closed_consistent``) the links are a permutation of the corners (around each
+    vertex, to the corner across the half-edge leaving it), whose cycles are the fans: they
+    are labelled by pointer jumping instead of a graph search."""
     if len(f) == 0:
         return True
+    src = f.reshape(-1)
+    if closed_consistent:
+        twin = np.empty(len(src), np.int64)
+        twin[h1], twin[h2] = h2, h1
+        following = (3 * np.arange(len(f))[:, None] + [1, 2, 0]).reshape(-1)  # corner c + 1
+        step = np.take(following, twin)  # the twin's target is the corner's vertex
+        label = np.arange(len(src))
+        # after round r, label = the smallest corner among the next 2^r along the cycle
+        # (step jumps 2^r); once a round changes nothing, it is the cycle's smallest corner
+        while True:
+            nxt = np.minimum(label, np.take(label, step))
+            if np.array_equal(nxt, label):
+                break
+            label, step = nxt, np.take(step, step)
+        fans = src[label == np.arange(len(src))]
+        return bool(np.all(np.bincount(fans, minlength=n) <= 1))
     # half-edge h = 3 face + c runs from corner c to corner c + 1; the shared edge links the
     # corners of its two end vertices in the two faces
-    src = f.reshape(-1)
     nxt = 3 * (h1 // 3) + (h1 % 3 + 1) % 3  # corner (flat index) of the edge's far end in face 1
     nxt2 = 3 * (h2 // 3) + (h2 % 3 + 1) % 3
     same = src[h1] == src[h2]
@@ -167,7 +185,8 @@ def validate(vertices, faces, *, fold_scale="auto", edges: MeshEdges | None = No
     chi = int(used.sum()) - n_edges + len(f)
     closed = bool(len(f) > 0 and np.all(counts == 2))
     edge_manifold = bool(np.all(counts <= 2))
-    vertex_manifold = edge_manifold and (not len(f) or _vertex_manifold(f, n, h1, h2))
+    vertex_manifold = edge_manifold and (not len(f) or _vertex_manifold(
+        f, n, h1, h2, closed_consistent=closed and not same.any()))
     orientable = consistent = False
     n_components = 0
     folds = 0
