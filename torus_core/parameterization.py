@@ -236,8 +236,15 @@ def local_affine_smoothing(uv, nbr, offsets2d, sweeps=3):
     # row by row, neighbours in increasing order: CSR
     col, p = np.compress(valid.ravel(), nbr), np.compress(valid.ravel(), offset_row)
     weights = sp.csr_matrix((p, col, np.r_[0, np.cumsum(degree)]), shape=(n, n))
-    shift = -np.round(np.take(uv, col, axis=0) - np.take(uv, row, axis=0))
-    const = np.column_stack([np.bincount(row, p * shift[:, c], minlength=n) for c in range(2)])
+    const = np.zeros((n, 2))
+    for c in range(2):
+        # uv in [0, 1): an edge's whole shift -round(d) is -sign(d) where |d| > 1/2, else 0
+        # (zero terms leave the row sums as they are)
+        u = np.ascontiguousarray(uv[:, c])
+        d = np.take(u, col) - np.take(u, row)
+        wraps = np.flatnonzero(np.abs(d) > 0.5)
+        const[:, c] = np.bincount(np.take(row, wraps), np.take(p, wraps) * -np.sign(
+            np.take(d, wraps)), minlength=n)
     keep = (1.0 - np.bincount(row, p, minlength=n))[:, None]  # 0 up to rounding
     start = uv.copy()
     for _ in range(sweeps):
