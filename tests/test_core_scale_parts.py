@@ -171,15 +171,18 @@ def test_near_duplicate_pairs_are_exactly_the_pairs_within_the_radius():
 
 
 def test_half_edge_sort_is_numpys_stable_argsort():
-    from torus_core.topology import _stable_argsort
+    from torus_core.topology import _stable_sort
 
     rng = np.random.default_rng(6)
     for n, k in ((7, 50), (2000, 60000)):
         key = rng.integers(0, n, k) * n + rng.integers(0, n, k)
         key[: k // 3] = key[k // 3: 2 * (k // 3)]  # many ties
-        assert np.array_equal(_stable_argsort(key, n * n), np.argsort(key, kind="stable"))
+        ordered, order = _stable_sort(key, n * n)
+        assert np.array_equal(order, np.argsort(key, kind="stable"))
+        assert np.array_equal(ordered, np.sort(key))
     big = np.array([3, 1, 3, 2], dtype=np.int64) * 2 ** 61  # no room for the position: fallback
-    assert np.array_equal(_stable_argsort(big, 2 ** 63 - 1), [1, 3, 0, 2])
+    ordered, order = _stable_sort(big, 2 ** 63 - 1)
+    assert order.tolist() == [1, 3, 0, 2] and np.array_equal(ordered, big[[1, 3, 0, 2]])
 
 
 def test_periodic_delaunay_in_strips_is_the_same_triangulation():

@@ -81,8 +81,7 @@ def mesh_edges(faces) -> MeshEdges:
     lo, hi = np.minimum(src, dst), np.maximum(src, dst)
     n = max(int(f.max()) + 1 if f.size else 0, 1)
     key = lo * n + hi
-    order = _stable_argsort(key, n * n)
-    sk = key[order]
+    sk, order = _stable_sort(key, n * n)
     new = np.r_[True, sk[1:] != sk[:-1]] if len(sk) else np.zeros(0, bool)
     start = np.flatnonzero(new)
     uniq = sk[start]
@@ -96,14 +95,16 @@ def mesh_edges(faces) -> MeshEdges:
                      same_direction=src[h1] == src[h2])
 
 
-def _stable_argsort(key, bound):
-    """``np.argsort(key, kind="stable")`` for (k,) int64 keys in [0, bound). When the key and the
-    position fit in 63 bits together, one unstable sort of ``key * k + position`` gives the same
-    order 2-3x faster (at 10^6 points a mesh has 6e6 half-edges)."""
+def _stable_sort(key, bound):
+    """(sorted keys, ``np.argsort(key, kind="stable")``) for (k,) int64 keys in [0, bound).
+    When the key and the position fit in 63 bits together, one sort of the values
+    ``key * k + position`` (no index array to carry: about 3x faster than an argsort) gives
+    both (at 10^6 points a mesh has 6e6 half-edges)."""
     k = len(key)
     if k < 2 or (bound - 1) > (np.iinfo(np.int64).max - k) // k:
-        return np.argsort(key, kind="stable")
-    return np.argsort(key * k + np.arange(k, dtype=np.int64)) % k
+        order = np.argsort(key, kind="stable")
+        return key[order], order
+    return np.divmod(np.sort(key * k + np.arange(k, dtype=np.int64)), k)
 
 
 def half_edge_vertices(faces, h):
