@@ -35,7 +35,7 @@ def check_faces(faces) -> np.ndarray:
     if f.size and (not np.issubdtype(f.dtype, np.integer)):
         if not np.all(np.equal(np.mod(f, 1), 0)):
             raise InputError("faces must hold integer vertex indices")
-    f = f.astype(np.int64)
+    f = f.astype(np.int64, copy=False)
     if f.size and f.min() < 0:
         raise InputError("faces hold a negative vertex index")
     return f
@@ -77,22 +77,22 @@ def mesh_edges(faces) -> MeshEdges:
     """:class:`MeshEdges` of an (F, 3) triangle list: one stable sort of its 3F half-edges."""
     f = check_faces(faces)
     src = f.reshape(-1)
-    dst = np.roll(f, -1, axis=1).reshape(-1)
+    dst = f[:, [1, 2, 0]].reshape(-1)
     lo, hi = np.minimum(src, dst), np.maximum(src, dst)
     n = max(int(f.max()) + 1 if f.size else 0, 1)
     key = lo * n + hi
     sk, order = _stable_sort(key, n * n)
     new = np.r_[True, sk[1:] != sk[:-1]] if len(sk) else np.zeros(0, bool)
     start = np.flatnonzero(new)
-    uniq = sk[start]
+    uniq = np.take(sk, start)
     counts = np.diff(np.r_[start, len(sk)])
     e_of_h = np.empty(len(sk), np.int64)
     e_of_h[order] = np.cumsum(new) - 1
-    edges = np.stack([uniq // n, uniq % n], axis=1)
+    edges = np.stack(np.divmod(uniq, n), axis=1)
     first = start[counts == 2]
-    h1, h2 = order[first], order[first + 1]  # stable sort: h1 < h2
+    h1, h2 = np.take(order, first), np.take(order, first + 1)  # stable sort: h1 < h2
     return MeshEdges(edges=edges, edge_of_halfedge=e_of_h, counts=counts, h1=h1, h2=h2,
-                     same_direction=src[h1] == src[h2])
+                     same_direction=np.take(src, h1) == np.take(src, h2))
 
 
 def _stable_sort(key, bound):
@@ -107,10 +107,16 @@ def _stable_sort(key, bound):
     return np.divmod(np.sort(key * k + np.arange(k, dtype=np.int64)), k)
 
 
+_NEXT_CORNER, _PREVIOUS_CORNER = np.array([1, 2, 0]), np.array([2, 0, 1])  # c + 1, c + 2 mod 3
+
+
 def half_edge_vertices(faces, h):
     """(source, target, opposite) vertex arrays of half-edges ``h`` (k,) of (F, 3) ``faces``."""
-    f, c = h // 3, h % 3
-    return faces[f, c], faces[f, (c + 1) % 3], faces[f, (c + 2) % 3]
+    flat = np.ascontiguousarray(faces).reshape(-1)
+    c = h % 3
+    base = h - c  # flat gathers and corner tables: cheaper than faces[h // 3, (c + 1) % 3]
+    return (np.take(flat, h), np.take(flat, base + np.take(_NEXT_CORNER, c)),
+            np.take(flat, base + np.take(_PREVIOUS_CORNER, c)))
 
 
 class Adjacency:
