@@ -203,7 +203,10 @@ def fold_test(points, a, b, c, d):
         # (pc - (pc.e) e / |e|^2) . (pd - (pd.e) e / |e|^2) > 0, times |e|^2: only dot products
         # (no normalised copies), in row chunks that stay in cache
         pa = np.take(points, a[r], axis=0)
-        e, pc, pd = (np.take(points, x[r], axis=0) - pa for x in (b, c, d))
+        e, pc, pd = (np.take(points, x[r], axis=0) for x in (b, c, d))
+        e -= pa  # in place: no more temporaries than the four gathers
+        pc -= pa
+        pd -= pa
         dot = lambda u, v: np.einsum("ij,ij->i", u, v)  # noqa: E731
         out[r] = dot(pc, pd) * dot(e, e) - dot(pc, e) * dot(pd, e) > 0
 

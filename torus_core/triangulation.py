@@ -71,7 +71,7 @@ def _delaunay(y):
     # Qhull is about 30% faster on spatially coherent input (measured at 10^6 points)
     order = _morton_order(y)
     try:
-        tri = Delaunay(y[order])
+        tri = Delaunay(np.take(y, order, axis=0))
     except QhullError as e:
         raise ParameterizationFoldError(
             "the parameter points are degenerate (Qhull failed: "
@@ -80,7 +80,7 @@ def _delaunay(y):
         raise ParameterizationFoldError(
             f"{len(tri.coplanar)} point(s) coincide with others in parameter space (the "
             "parameterization folds over); try a larger k or a denser, less noisy sample")
-    return order[tri.simplices]
+    return np.take(order, tri.simplices)
 
 
 #: From this many points on, :func:`periodic_delaunay` triangulates two halves of the domain
@@ -160,7 +160,7 @@ def _strip_delaunay(q, basis, inverse, heights, mm, lo, hi):
     corig = np.concatenate(copies_orig)
     y = np.concatenate(copies_q) @ basis
     simp = _delaunay(y)
-    ids = cid[simp]
+    ids = np.take(cid, simp)
     # keep a triangle in the translate where its lowest-index vertex is the original copy
     lowest = np.argmin(ids, axis=1)
     pick = corig[simp[np.arange(len(simp)), lowest]]
