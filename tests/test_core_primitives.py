@@ -181,6 +181,15 @@ def test_vertex_manifold_on_two_octahedra_sharing_a_vertex():
     assert validate(points[:6], octa[:, ::-1]).vertex_manifold
 
 
+def test_validate_counts_duplicate_faces_whatever_their_vertex_order():
+    faces = np.array([[0, 1, 2], [2, 1, 0], [1, 2, 3], [3, 2, 1], [1, 3, 2]])
+    assert validate(np.zeros((4, 3)), faces).duplicate_faces == 3  # 1 + 2 repeats
+    # so many vertices that one integer key per face would overflow: the lexsort path
+    many = 2_100_001
+    assert many ** 3 > np.iinfo(np.int64).max
+    assert validate(np.zeros((many, 2)), faces + many - 4).duplicate_faces == 3
+
+
 def test_wrap_to_the_nearest_period():
     d = np.array([0.2, 0.7, -0.7, 1.45, -3.2])
     np.testing.assert_allclose(wrap(d), [0.2, -0.3, 0.3, 0.45, -0.2], atol=1e-15)
