@@ -36,7 +36,7 @@ from scipy.spatial import Delaunay, QhullError
 from ._chunks import for_row_chunks
 from .errors import ParameterizationFoldError
 from .parameterization import wrap
-from .topology import Adjacency, fold_metric, folded_edges, mesh_edges
+from .topology import Adjacency, fold_metric, folded_edges, half_edge_vertices, mesh_edges
 
 __all__ = ["PARALLEL_DELAUNAY_POINTS", "periodic_delaunay", "patch_delaunay", "ambient_delaunay_flips", "planar_delaunay_flips",
            "embedded_orientation", "retriangulate_around", "signed_areas", "flat_torus_areas"]
@@ -313,8 +313,7 @@ def _corner_angles(points, faces, corners=None):
     all 3F corners, from each face's three side vectors once (the same floating-point
     operations as one corner at a time, so the same bits)."""
     if corners is not None:
-        f, c = corners // 3, corners % 3
-        o, nxt, prv = faces[f, c], faces[f, (c + 1) % 3], faces[f, (c + 2) % 3]
+        o, nxt, prv = half_edge_vertices(faces, corners)  # corner c: the half-edge from it
         po = np.take(points, o, axis=0)
         u = np.take(points, nxt, axis=0) - po
         v = np.take(points, prv, axis=0) - po
@@ -342,10 +341,9 @@ def _side_vectors(q, basis, faces, halfedges=None):
     """(k, 2) float64 half-edges ``3 f + c`` (corner c to c + 1) of flat-torus triangles as
     vectors of the metric plane, ``wrap(q[target] - q[source]) @ basis``; None: all 3F."""
     if halfedges is None:
-        src, dst = faces.reshape(-1), np.roll(faces, -1, axis=1).reshape(-1)
+        src, dst = faces.reshape(-1), faces[:, [1, 2, 0]].reshape(-1)
     else:
-        f, c = halfedges // 3, halfedges % 3
-        src, dst = faces[f, c], faces[f, (c + 1) % 3]
+        src, dst, _ = half_edge_vertices(faces, halfedges)
     return wrap(np.take(q, dst, axis=0) - np.take(q, src, axis=0)) @ basis
 
 
@@ -373,7 +371,7 @@ def ambient_delaunay_flips(points, faces, max_rounds=12, adjacency=None, fold_po
         # opposite the edge in its two faces
         opposite = np.r_[3 * (h1 // 3) + (h1 % 3 + 2) % 3, 3 * (h2 // 3) + (h2 % 3 + 2) % 3]
         if len(h1) >= PER_FACE_FRACTION * 1.5 * len(f):
-            cos, sin, norms = (x[opposite] for x in _corner_angles(points, f))
+            cos, sin, norms = (np.take(x, opposite) for x in _corner_angles(points, f))
         else:
             cos, sin, norms = _corner_angles(points, f, opposite)
         k = len(h1)
@@ -422,7 +420,7 @@ def planar_delaunay_flips(q, basis, faces, max_rounds=200, adjacency=None, sign=
         # (b, a, d) are the sides a -> b (h1), -(c -> a) and a -> d (after h2 in its face)
         sides = np.r_[h1, 3 * (h1 // 3) + (h1 % 3 + 2) % 3, 3 * (h2 // 3) + (h2 % 3 + 1) % 3]
         if len(h1) >= PER_FACE_FRACTION * 1.5 * len(f):
-            vec = _side_vectors(q, basis, f)[sides]
+            vec = np.take(_side_vectors(q, basis, f), sides, axis=0)
         else:
             vec = _side_vectors(q, basis, f, sides)
         k = len(h1)
