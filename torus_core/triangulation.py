@@ -310,8 +310,9 @@ def _corner_angles(points, faces, corners=None):
 
     ``points`` (n, D) float64, ``faces`` (F, 3) int64, ``corners`` (k,) int64 flat corner ids
     ``3 f + c`` (vertex ``faces[f, c]``; module :mod:`torus_core.topology`'s numbering); None:
-    all 3F corners, from each face's three side vectors once (the same floating-point
-    operations as one corner at a time, so the same bits)."""
+    all corners, each array (3, F) (corner c of face f at [c, f]), from each face's three side
+    vectors once (the same floating-point operations as one corner at a time, so the same
+    bits)."""
     if corners is not None:
         o, nxt, prv = half_edge_vertices(faces, corners)  # corner c: the half-edge from it
         po = np.take(points, o, axis=0)
@@ -320,9 +321,9 @@ def _corner_angles(points, faces, corners=None):
         dot = np.einsum("ij,ij->i", u, v)
         norms = np.sqrt(np.einsum("ij,ij->i", u, u) * np.einsum("ij,ij->i", v, v))
         return dot, np.sqrt(np.maximum(norms ** 2 - dot ** 2, 0.0)), norms
-    out = np.empty((3, len(faces), 3))
+    out = np.empty((3, 3, len(faces)))  # (cos, sin, norms) x corner x face
 
-    def rows(r):  # face chunks: in cache, and on both cores
+    def rows(r):  # small face chunks (in cache), contiguous writes, both cores
         fr = faces[r]
         corner = [np.take(points, fr[:, k], axis=0) for k in range(3)]
         side = [corner[(k + 1) % 3] - corner[k] for k in range(3)]  # k -> k + 1
@@ -330,11 +331,11 @@ def _corner_angles(points, faces, corners=None):
         for k in range(3):  # corner k: u = side k, v = -(side k + 2)
             dot = -np.einsum("ij,ij->i", side[k], side[(k + 2) % 3])
             norms = np.sqrt(sq[k] * sq[(k + 2) % 3])
-            out[0, r, k], out[2, r, k] = dot, norms
-            out[1, r, k] = np.sqrt(np.maximum(norms ** 2 - dot ** 2, 0.0))
+            out[0, k, r], out[2, k, r] = dot, norms
+            out[1, k, r] = np.sqrt(np.maximum(norms ** 2 - dot ** 2, 0.0))
 
-    for_row_chunks(rows, len(faces), rows=1 << 15)
-    return out[0].reshape(-1), out[1].reshape(-1), out[2].reshape(-1)
+    for_row_chunks(rows, len(faces), rows=1 << 13)
+    return out[0], out[1], out[2]
 
 
 def _side_vectors(q, basis, faces, halfedges=None):
@@ -371,7 +372,9 @@ def ambient_delaunay_flips(points, faces, max_rounds=12, adjacency=None, fold_po
         # opposite the edge in its two faces
         opposite = np.r_[3 * (h1 // 3) + (h1 % 3 + 2) % 3, 3 * (h2 // 3) + (h2 % 3 + 2) % 3]
         if len(h1) >= PER_FACE_FRACTION * 1.5 * len(f):
-            cos, sin, norms = (np.take(x, opposite) for x in _corner_angles(points, f))
+            face, corner = np.divmod(opposite, 3)
+            at = corner * len(f) + face  # in the (3, F) arrays
+            cos, sin, norms = (np.take(x, at) for x in _corner_angles(points, f))
         else:
             cos, sin, norms = _corner_angles(points, f, opposite)
         k = len(h1)
