@@ -92,6 +92,9 @@ __all__ = ["HOLE_SEARCHES", "MAX_GENERATORS", "MAX_FINAL_GENERATORS", "LOOP_SOUR
 #: volume; an exact search finds the same cycles as one with a larger limit up to its own.
 HOLE_SEARCHES = ((1.6, "generators"), (2.5, "open generators"), (1.6, "open classes"),
                  (3.0, "open classes"), (4.0, "open classes"))
+#: Sources per chunk of the hole search's truncated trees (the sources are in the graph's
+#: bandwidth order, so a chunk's balls overlap; its dense arrays are sources x their union).
+HOLE_CHUNK_SOURCES = 40
 #: Sources of the loop search (full shortest-path trees) on a k = 10 graph, spread along it.
 LOOP_SOURCES = 16
 #: More generators than this (a very holey or noisy graph): leave it to the exact MCB.
@@ -155,16 +158,14 @@ def graph_triangles(g: CycleGraph):
     Returns (vertices (T, 3) int64, edge ids (T, 3) int64 of ab, bc, ac).
     """
     e = g.edges
-    deg = np.diff(g.adj.indptr)
     a, b = e[:, 0], e[:, 1]
-    # for every edge (a, b): the neighbours c > b of a, then is (b, c) an edge?
-    starts = g.adj.indptr[a]
-    cnt = deg[a]
+    # for every edge (a, b): the neighbours c > b of a (the rest of a's sorted row after b),
+    # then is (b, c) an edge?
+    after_b = g.adjacency_position(a, b) + 1
+    cnt = g.adj.indptr[a + 1] - after_b
     owner = np.repeat(np.arange(len(e)), cnt)
-    at = np.repeat(starts - (np.cumsum(cnt) - cnt), cnt) + np.arange(int(cnt.sum()))
+    at = np.repeat(after_b - (np.cumsum(cnt) - cnt), cnt) + np.arange(int(cnt.sum()))
     c = g.adj.indices[at].astype(np.int64)
-    up = c > b[owner]
-    owner, c = owner[up], c[up]
     bc = g.find_edge(b[owner], c)
     hit = bc >= 0
     owner, c, bc = owner[hit], c[hit], bc[hit]
@@ -179,6 +180,19 @@ def _ragged(ptr, rows):
     owner = np.repeat(rows, lens)
     at = np.repeat(ptr[rows] - (np.cumsum(lens) - lens), lens) + np.arange(int(lens.sum()))
     return at, owner
+
+
+def _padded(ptr, values, fill):
+    """The segments of a CSR pointer array ``ptr`` (C + 1,) as the rows of a (C, L) table of
+    ``values``, L the longest segment, padded with ``fill``. The elimination's rounds are small
+    and many, so plain 2-D takes of a few rows replace ragged gathers (fewer numpy calls)."""
+    lens = np.diff(ptr)
+    if np.all(lens == lens[0]):
+        return values.reshape(len(lens), -1)
+    table = np.full((len(lens), int(lens.max())), fill, values.dtype)
+    table[np.repeat(np.arange(len(lens)), lens),
+          np.arange(len(values)) - np.repeat(ptr[:-1], lens)] = values
+    return table
 
 
 @dataclass(frozen=True)
@@ -204,12 +218,15 @@ def _eliminate(ne, ptr, cell_edge, known):
     """
     nc = len(ptr) - 1
     cell_of = np.repeat(np.arange(nc), np.diff(ptr))
+    # pad entries name the extra edge ne, which is always known
+    table = _padded(ptr, cell_edge, ne)
     # the cells of every edge: a CSR by edge (a counting sort, linear)
     by_edge = sp.csr_matrix((cell_of + 1, (cell_edge, np.arange(len(cell_edge)))),
                             shape=(ne, len(cell_edge)))
     e_ptr = by_edge.indptr.astype(np.int64)
+    e_len = np.diff(e_ptr)
     cells_of_edge = by_edge.data.astype(np.int64) - 1
-    known = known.copy()
+    known = np.append(known, True)
     unk = np.bincount(cell_of, weights=~known[cell_edge], minlength=nc).astype(np.int64)
     step = np.zeros(ne, np.int64)
     defined_by = np.full(ne, -1, np.int64)
@@ -221,44 +238,46 @@ def _eliminate(ne, ptr, cell_edge, known):
 
     def settle(new):
         # only the cells of the new edges change: O(their size) per round, not O(cells)
-        at, _ = _ragged(e_ptr, new)
-        hit, times = np.unique(cells_of_edge[at], return_counts=True)
-        unk[hit] -= times
-        return hit[unk[hit] == 1]
+        cnt = e_len[new]
+        at = np.repeat(e_ptr[new] - (np.cumsum(cnt) - cnt), cnt) + np.arange(int(cnt.sum()))
+        touched = cells_of_edge[at]
+        np.subtract.at(unk, touched, 1)
+        return np.unique(touched[unk[touched] == 1])
 
     while True:
         while len(frontier):
             t += 1
-            at, owner = _ragged(ptr, frontier)
-            ed = cell_edge[at]
-            free = ~known[ed]
-            ed, owner = ed[free], owner[free]
-            new, first = np.unique(ed, return_index=True)
-            if not len(new):
-                break
+            # every frontier cell has exactly one unknown edge; a shared one is defined by
+            # the first (lowest) of its cells
+            ed = np.take(table, frontier, axis=0)  # (take: faster row gathers, same values)
+            free = ed[np.arange(len(frontier)), np.argmin(known[ed], axis=1)]
+            new, first = np.unique(free, return_index=True)
             known[new] = True
             step[new] = t
-            defined_by[new] = owner[first]
+            defined_by[new] = frontier[first]
             frontier = settle(new)
-        rest = np.flatnonzero(~known)
+        rest = np.flatnonzero(~known[:ne])
         if not len(rest):
             break
         # stuck: one generator per connected component of (unknown edges, stuck cells)
         stuck = np.flatnonzero(unk >= 2)
-        at, owner = _ragged(ptr, stuck)
-        ed = cell_edge[at]
+        ed = np.take(table, stuck, axis=0)
         free = ~known[ed]
-        ed, owner = ed[free], owner[free]
-        m = sp.csr_matrix((np.ones(len(ed)), (ed, owner)), shape=(ne, nc))
-        in_cells = np.diff(m.indptr)
+        ed, owner = ed[free], np.broadcast_to(np.arange(len(stuck))[:, None], ed.shape)[free]
+        in_cells = np.bincount(ed, minlength=ne)
         lonely = rest[in_cells[rest] == 0]  # in no cell at all: each is a generator
         if first_stall is None:  # seams end on the holes' boundaries (or in no cell)
             seam_ends = rest[in_cells[rest] <= 1]
         pick = list(lonely)
         if len(ed):
-            link = (m @ m.T).tocsr()
-            _, comp = csgraph.connected_components(link, directed=False)
-            cand = np.unique(ed)
+            # the components of the bipartite graph (unknown edges, stuck cells): only which
+            # edges share one matters (the picks do not depend on the components' numbering)
+            cand, node = np.unique(ed, return_inverse=True)
+            link = sp.csr_matrix((np.ones(len(ed)), (node, len(cand) + owner)),
+                                 shape=(len(cand) + len(stuck),) * 2)
+            _, comp_of_node = csgraph.connected_components(link, directed=False)
+            comp = np.zeros(ne, np.int64)
+            comp[cand] = comp_of_node[:len(cand)]
             # per component the edge in the fewest stuck cells (a seam's end), lowest id
             o = np.lexsort((cand, in_cells[cand], comp[cand]))
             cand = cand[o]
@@ -288,27 +307,32 @@ def _replay(ptr, cell_edge, cell_sign, step, defined_by, generators, values, gf2
     Returns (E, c) labels, 0 on the tree edges.
     """
     ne = len(step)
-    lab = np.zeros((ne,) + values.shape[1:], values.dtype)
+    lab = np.zeros((ne + 1,) + values.shape[1:], values.dtype)  # row ne: the pad edge, 0
     lab[generators] = values
-    order = np.argsort(step, kind="stable")
-    bounds = np.searchsorted(step[order], np.arange(1, int(step.max()) + 2))
-    for s in range(len(bounds) - 1):
-        new = order[bounds[s]:bounds[s + 1]]
-        new = new[defined_by[new] >= 0]
-        if not len(new):
+    order = np.argsort(step * ne + np.arange(ne))  # stable by step (distinct keys: quicksort)
+    order = order[np.take(defined_by, order) >= 0]  # the edges a cell defined, round by round
+    if not len(order):
+        return lab[:ne]
+    # their cells as the rows of a padded table in that order: a round is a slice of it
+    cells = np.take(defined_by, order)
+    at, _ = _ragged(ptr, cells)
+    sub_ptr = np.concatenate([[0], np.cumsum(ptr[cells + 1] - ptr[cells])])
+    edge_table = _padded(sub_ptr, cell_edge[at], ne)
+    sign_table = _padded(sub_ptr, cell_sign[at], 0)
+    bounds = np.searchsorted(np.take(step, order), np.arange(1, int(step.max()) + 2))
+    for b0, b1 in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
+        if b0 == b1:
             continue
-        cells = defined_by[new]
-        at, _ = _ragged(ptr, cells)
-        starts = np.cumsum(ptr[cells + 1] - ptr[cells]) - (ptr[cells + 1] - ptr[cells])
-        terms = lab[cell_edge[at]]  # the new edges' own rows are still 0
+        new, ed = order[b0:b1], edge_table[b0:b1]
+        terms = np.take(lab, ed, axis=0)  # (F, L, c); the new edges' own rows are still 0
         if gf2:
-            lab[new] = np.bitwise_xor.reduceat(terms, starts, axis=0)
+            lab[new] = np.bitwise_xor.reduce(terms, axis=1)
         else:
-            total = np.add.reduceat(cell_sign[at, None] * terms, starts, axis=0)
-            mine = cell_edge[at] == np.repeat(new, ptr[cells + 1] - ptr[cells])
-            own = np.add.reduceat(np.where(mine, cell_sign[at], 0), starts)
+            sg = sign_table[b0:b1]
+            total = (sg[:, :, None] * terms).sum(axis=1)
+            own = np.where(ed == new[:, None], sg, 0).sum(axis=1)
             lab[new] = -own[:, None] * total
-    return lab
+    return lab[:ne]
 
 
 def _cell_sums(ptr, cell_edge, cell_sign, lab, cells, gf2=False):
@@ -317,7 +341,7 @@ def _cell_sums(ptr, cell_edge, cell_sign, lab, cells, gf2=False):
         return np.zeros((0,) + lab.shape[1:], lab.dtype)
     if np.all(ptr[cells + 1] - ptr[cells] == 3):  # triangles: three gathers
         at = ptr[cells]
-        a, b, c = (lab[cell_edge[at + i]] for i in range(3))
+        a, b, c = (np.take(lab, cell_edge[at + i], axis=0) for i in range(3))
         if gf2:
             return a ^ b ^ c
         sa, sb, sc = (cell_sign[at + i, None] for i in range(3))
@@ -326,8 +350,9 @@ def _cell_sums(ptr, cell_edge, cell_sign, lab, cells, gf2=False):
     lens = ptr[cells + 1] - ptr[cells]
     starts = np.cumsum(lens) - lens
     if gf2:
-        return np.bitwise_xor.reduceat(lab[cell_edge[at]], starts, axis=0)
-    return np.add.reduceat(cell_sign[at, None] * lab[cell_edge[at]], starts, axis=0)
+        return np.bitwise_xor.reduceat(np.take(lab, cell_edge[at], axis=0), starts, axis=0)
+    return np.add.reduceat(cell_sign[at, None] * np.take(lab, cell_edge[at], axis=0), starts,
+                           axis=0)
 
 
 def _relations(ptr, cell_edge, cell_sign, lab, defined_by, gf2=False):
@@ -393,7 +418,7 @@ def _lightest_per_class(w, cls):
     if len(w) == 0:
         return np.zeros(0, np.int64)
     o = np.lexsort((w,) + tuple(cls[:, t] for t in range(cls.shape[1] - 1, -1, -1)))
-    c = cls[o]
+    c = np.take(cls, o, axis=0)
     first = np.ones(len(o), bool)
     first[1:] = np.any(c[1:] != c[:-1], axis=1)
     return o[first]
@@ -427,17 +452,19 @@ def _hole_cycles(g: CycleGraph, sources, limit_weight, bits, echelon: GF2Echelon
 
     Returns a list of (weight, vertex sequence (L,) int64, edge ids (L,) int64)."""
     parts = []
-    per = max(1, CHUNK_ENTRIES // max(g.n, 1))
+    # small chunks: the dense (sources, members) arrays of a chunk grow with both; the
+    # candidates, and so the holes, do not depend on the chunking
+    per = max(1, min(HOLE_CHUNK_SOURCES, CHUNK_ENTRIES // max(g.n, 1)))
     for s0 in range(0, len(sources), per):
         f = ShortestPathForests(g, sources[s0:s0 + per], 0.5 * limit_weight * (1 + 1e-9))
         i, j, e, w = f.candidates(g, -np.inf, limit_weight * (1 + 1e-9))
         par = f.path_xor(bits)  # all words in one pass over the trees
-        cls = par[i] ^ par[j] ^ bits[e]
+        cls = np.take(par, i, axis=0) ^ np.take(par, j, axis=0) ^ np.take(bits, e, axis=0)
         nz = np.any(cls != 0, axis=1)
-        i, j, e, w, cls = i[nz], j[nz], e[nz], w[nz], cls[nz]
+        i, j, e, w, cls = i[nz], j[nz], e[nz], w[nz], np.compress(nz, cls, axis=0)
         # only the lightest candidate of each class can enter the greedy
         keep = _lightest_per_class(w, cls)
-        i, j, e, w, cls = i[keep], j[keep], e[keep], w[keep], cls[keep]
+        i, j, e, w, cls = i[keep], j[keep], e[keep], w[keep], np.take(cls, keep, axis=0)
         flat, lengths, eids = f.cycles(i, j, e)
         parts.append((w, cls, flat, lengths, eids))
     if not parts:
@@ -519,18 +546,18 @@ def _lattice_basis(rows, tol=1e-7, max_denominator=10_000):
     return basis
 
 
-def _short_loops(g: CycleGraph, omega, n_sources):
+def _short_loops(g: CycleGraph, kappa, n_sources):
     """Two short loops whose classes form a basis of Z^2, from the Horton candidates of a few
     well spread sources (full Dijkstra each).
 
-    omega : (E, 2) float64 closed form with integer periods. A candidate's class is its
-    period (par_v[x] + omega(x -> y) - par_v[y], par_v the integral along v's tree).
+    kappa : (E, 2) int64, an integer closed form. A candidate's class is its period
+    (par_v[x] + kappa(x -> y) - par_v[y], par_v the sum along v's tree).
     Returns ([Cycle, Cycle] lightest first, (2, 2) int64 classes) or (None, None).
     """
     order = g.order
     sources = np.unique(order[np.linspace(0, len(order) - 1, n_sources).astype(np.int64)])
     f = ShortestPathForests(g, sources)
-    i, j, e, w, cls = _winding_candidates(f, g, omega)
+    i, j, e, w, cls = _winding_candidates(f, g, kappa)
     if not len(w):
         return None, None
     # the greedy of the minimum cycle basis (GF(2)): the lightest loop, then the lightest one
@@ -548,45 +575,56 @@ def _short_loops(g: CycleGraph, omega, n_sources):
     return loops, cls[pick]
 
 
-def _winding_candidates(f: ShortestPathForests, g: CycleGraph, omega):
+def _winding_candidates(f: ShortestPathForests, g: CycleGraph, kappa):
     """The Horton candidates of the full trees ``f`` (:meth:`ShortestPathForests.candidates`,
-    same order) whose period under ``omega`` (E, 2) is not zero, and those periods.
+    same order) whose period is not zero, and those periods.
 
-    The periods come first, on the dense (sources, edges) grid: a few whole-array operations
-    (the same sums as on the pairs), after which the candidate tests touch the winding
-    (source, edge) pairs only, about a third of the candidates.
+    kappa : (E, 2) int64, an integer closed form (a cycle's period is its sum).
+    The periods come first, on the dense (sources, edges) grid: a few whole-array integer
+    operations, after which the candidate tests touch the winding (source, edge) pairs only,
+    about a third of the candidates.
     Returns (i, j, e, weight, periods (K, 2) int64).
     """
     has = f.parent_edge >= 0
     pe = f.parent_edge[has]
-    down = np.where(g.edges[pe, 1] == f.vertex[has], 1.0, -1.0)  # parent -> child along e
-    step = np.zeros((len(f.parent), 2))
-    step[has] = omega[pe] * down[:, None]
+    down = np.where(g.edges[pe, 1] == f.vertex[has], 1, -1)  # parent -> child along e
+    # int32 pairs: a path sum is at most 2 n max|kappa| << 2^31; a pair viewed as one int64
+    # is zero exactly when both periods are
+    step = np.zeros((len(f.parent), 2), np.int32)
+    step[has] = np.take(kappa, pe, axis=0) * down[:, None]
     par = path_to_root_reduce(f.parent, step, op="sum")
     n_rows = f.index.shape[0]
-    dense = np.zeros((n_rows, g.n, 2))
+    dense = np.zeros((n_rows, g.n, 2), np.int32)
     dense[f.row, f.vertex] = par  # full trees: every vertex of the source's component
     up = g.up_eid  # the order of candidates(): by the smaller endpoint x, then edge
-    x, y, om = g.edges[up, 0], g.up_hi, omega[up]
-    rows, cols = [], []
+    x, y, k_up = g.edges[up, 0], g.up_hi, kappa[up].astype(np.int32)
+    winding = np.empty((n_rows, len(up)), bool)
     per = max(1, CHUNK_ENTRIES // max(n_rows, 1))
     for c0 in range(0, len(up), per):
         sl = slice(c0, c0 + per)
-        period = np.round(dense[:, x[sl]] + om[sl] - dense[:, y[sl]])  # the same sums as below
-        r, c = np.nonzero(np.any(period != 0, axis=2))
-        rows.append(r)
-        cols.append(c + c0)
-    rows, cols = np.concatenate(rows), np.concatenate(cols)
-    o = np.lexsort((cols, rows))  # row-major, as the pairs of candidates()
-    rows, cols = rows[o], cols[o]
-    i, j = f.index[rows, x[cols]], f.index[rows, y[cols]]
+        period = np.take(dense, x[sl], axis=1) + k_up[sl] - np.take(dense, y[sl], axis=1)
+        winding[:, sl] = period.view(np.int64)[..., 0] != 0
+    rows, cols = np.nonzero(winding)  # row-major, as the pairs of candidates()
+    width = f.index.shape[1]
+    i, j = np.take(f.index, rows * width + x[cols]), np.take(f.index, rows * width + y[cols])
     e = up[cols]
     ok = (i >= 0) & (j >= 0)
     i, j, e = i[ok], j[ok], e[ok]
     ok = (f.parent[j] != i) & (f.parent[i] != j) & (f.branch[i] != f.branch[j])
     i, j, e = i[ok], j[ok], e[ok]
-    cls = np.round(par[i] + omega[e] - par[j]).astype(np.int64)
+    cls = (np.take(par, i, axis=0).astype(np.int64) + np.take(kappa, e, axis=0)
+           - np.take(par, j, axis=0))
     return i, j, e, f.dist[i] + g.weights[e] + f.dist[j], cls
+
+
+def _largest_first(x, m):
+    """The indices of the m largest entries of ``x`` (1-D), largest first, ties by index:
+    ``np.argsort(-x, kind="stable")[:m]`` without sorting all of ``x``."""
+    if m >= len(x):
+        return np.argsort(-x, kind="stable")
+    threshold = np.partition(x, len(x) - m)[len(x) - m]  # the m-th largest value
+    top = np.flatnonzero(x >= threshold)  # every tie of it too, in index order
+    return top[np.argsort(-x[top], kind="stable")[:m]]
 
 
 def _shortest_loop_bound(sigma, lengths, box=6, directions=8):
@@ -606,13 +644,14 @@ def _shortest_loop_bound(sigma, lengths, box=6, directions=8):
     dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)  # (m, 2), the axes at 0 and m/2
     r = np.arange(-box, box + 1)
     p = np.stack(np.meshgrid(r, r), axis=-1).reshape(-1, 2)
-    p = p[np.any(p != 0, axis=1)]
+    # one of p, -p (the same |l . p| for every l): the upper half-plane
+    p = p[(p[:, 1] > 0) | ((p[:, 1] == 0) & (p[:, 0] > 0))]
     best = np.zeros(len(p))
     outside = np.inf
     for t, d in enumerate(dirs):
         a = np.abs(sigma @ d)
         ratio = a / lengths
-        o = np.argsort(-ratio, kind="stable")[:max(64, len(a) // 20)]
+        o = _largest_first(ratio, max(64, len(a) // 20))
         lam = ratio[o]  # candidate lambdas, decreasing; the excess uses the edges above
         excess = np.concatenate([[0.0], np.cumsum(a[o])[:-1]]) - lam * np.concatenate(
             [[0.0], np.cumsum(lengths[o])[:-1]])
@@ -624,7 +663,8 @@ def _shortest_loop_bound(sigma, lengths, box=6, directions=8):
         def value(target):
             return np.max((np.asarray(target)[:, None] - excess[None, :]) / lam[None, :], axis=1)
 
-        best = np.maximum(best, value(np.abs(p @ d)))
+        target, where = np.unique(np.abs(p @ d), return_inverse=True)  # repeats on the axes
+        best = np.maximum(best, value(target)[where])
         if t in (0, directions // 2):
             outside = min(outside, float(value(np.array([box + 1.0]))[0]))
     return unit * float(min(best.min(), outside))
@@ -789,7 +829,16 @@ def certified_loops(span: CellSpan, omega, tree, smooth=None, hole_score=None,
     heaviest = span.heaviest_cell
     # about LOOP_SOURCES full searches on a k = 10 graph: fewer on denser graphs
     sources = int(np.clip(LOOP_SOURCES * 6 * g.n / max(len(e), 1), 4, LOOP_SOURCES))
-    loops, classes = _short_loops(g, omega, sources)
+    # the integer jumps of omega across the level lines of its integral uv: the same periods,
+    # exact integer sums for the loop search and the cocycles of the exact loops
+    uv = np.mod(integrate_one_forms(tree[0], tree[2], e, omega), 1.0)
+    jump = omega - (uv[e[:, 1]] - uv[e[:, 0]])
+    kappa = np.round(jump)
+    if np.abs(jump - kappa).max() > 1e-6:
+        info["reason"] = "omega's periods are not integers"
+        return None
+    kappa = kappa.astype(np.int64)
+    loops, classes = _short_loops(g, kappa, sources)
     if loops is None:
         info["reason"] = "no pair of loops found that generates the period lattice"
         return None
@@ -797,7 +846,6 @@ def certified_loops(span: CellSpan, omega, tree, smooth=None, hole_score=None,
     # omega minus the differential of its high-frequency part (same periods)
     sigma = omega
     if smooth is not None:
-        uv = np.mod(integrate_one_forms(tree[0], tree[2], e, omega), 1.0)
         noise = wrap(uv - smooth(uv))
         sigma = omega - (noise[e[:, 1]] - noise[e[:, 0]])
     bound = _shortest_loop_bound(sigma, w)
@@ -806,13 +854,7 @@ def certified_loops(span: CellSpan, omega, tree, smooth=None, hole_score=None,
         # the bound is too weak (uneven sampling): the exact lightest loops instead, phase 2
         # of the MCB with the integer jumps of omega across its level lines as cocycles
         # (small support; their classes are omega's periods)
-        uv = np.mod(integrate_one_forms(tree[0], tree[2], e, omega), 1.0)
-        jump = omega - (uv[e[:, 1]] - uv[e[:, 0]])
-        kappa = np.round(jump)
-        if np.abs(jump - kappa).max() > 1e-6:
-            info["reason"] = "omega's periods are not integers"
-            return None
-        bit = kappa.astype(np.int64) & 1
+        bit = kappa & 1
         found = lightest_independent_classes(g, (bit[:, 0] | (bit[:, 1] << 1)).astype(np.uint64),
                                              2, None, info)
         flat = np.concatenate(found)
