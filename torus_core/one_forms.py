@@ -46,8 +46,8 @@ from .parameterization import wrapped_differences
 from .topology import mesh_edges
 
 __all__ = ["mean_value_weights", "spanning_tree", "graph_laplacian", "PARDISO_MIN_UNKNOWNS",
-           "MULTIGRID_MIN_UNKNOWNS",
-           "LaplacianSolution", "solve_laplacian", "spd_lu", "pardiso_solver",
+           "MULTIGRID_MIN_UNKNOWNS", "LaplacianSolution", "solve_laplacian",
+           "solve_graph_laplacian", "spd_lu", "pardiso_solver",
            "closed_form_with_periods", "symmetric_edge_weights", "coclosed_representative",
            "harmonic_one_forms", "cotangent_weights", "harmonic_on_mesh"]
 
@@ -169,23 +169,90 @@ def solve_laplacian(lap, rhs) -> LaplacianSolution:
     Returns :class:`LaplacianSolution` (``.values`` (n, k) float64).
     """
     n = lap.shape[0]
-    f = np.zeros((n, rhs.shape[1]))
-    a = lap[1:, 1:]
     solver = pardiso_solver() if n > PARDISO_MIN_UNKNOWNS else None
     error = None
     if solver is not None:
-        from pypardiso.pardiso_wrapper import PyPardisoError
-
-        upper = sp.triu(a, format="csr")
+        upper = sp.triu(lap[1:, 1:], format="csr")
         upper.sort_indices()
-        try:
-            f[1:] = _pardiso_solve(solver, upper, rhs[1:]).reshape(n - 1, -1)
-        except PyPardisoError as e:
-            error = str(e).splitlines()[0] if str(e) else type(e).__name__
-        else:
-            if np.isfinite(f).all():
-                return LaplacianSolution(f, "pardiso")
-            error = "non-finite solution"
+        f, error = _pardiso_values(solver, upper, rhs)
+        if f is not None:
+            return LaplacianSolution(f, "pardiso")
+    return _solve_without_pardiso(lap, rhs, error)
+
+
+def solve_graph_laplacian(n, edges, weights, rhs) -> LaplacianSolution:
+    """``solve_laplacian(graph_laplacian(n, edges, weights), rhs)``, for edges (E, 2) int64.
+
+    When PARDISO solves and the edges are sorted and distinct with a < b (a kNN graph's or a
+    mesh's edge list), the upper triangle it factorizes is written straight from the edge list:
+    row a of ``L`` above the diagonal holds the edges (a, b) in their order. That skips the full
+    matrix, the slice that pins vertex 0 and the triangle extraction (three sparse passes over
+    2E entries; the same arrays, so the same solve). The full matrix is built only if PARDISO
+    fails and another solver runs.
+    """
+    e = np.asarray(edges, dtype=np.int64)
+    solver = pardiso_solver() if n > PARDISO_MIN_UNKNOWNS else None
+    error = None
+    if solver is not None and _sorted_distinct(n, e):
+        f, error = _pardiso_values(solver, _upper_laplacian(n, e, weights), rhs)
+        if f is not None:
+            return LaplacianSolution(f, "pardiso")
+    elif solver is not None:
+        return solve_laplacian(graph_laplacian(n, e, weights), rhs)
+    return _solve_without_pardiso(graph_laplacian(n, e, weights), rhs, error)
+
+
+def _sorted_distinct(n, edges):
+    """Whether (E, 2) int64 edges have a < b and are sorted and distinct (as row-major keys)."""
+    if not len(edges):
+        return False
+    key = edges[:, 0] * n + edges[:, 1]
+    return bool(np.all(edges[:, 0] < edges[:, 1]) and np.all(key[1:] > key[:-1]))
+
+
+def _upper_laplacian(n, edges, weights):
+    """Upper triangle (CSR, sorted) of ``graph_laplacian(n, edges, weights)[1:, 1:]`` for sorted,
+    distinct edges a < b: row a holds its diagonal, then -w of its edges (a, b) in order."""
+    w = np.asarray(weights, dtype=np.float64)
+    deg = np.bincount(edges[:, 0], w, minlength=n) + np.bincount(edges[:, 1], w, minlength=n)
+    count = np.bincount(edges[:, 0], minlength=n)
+    indptr = np.zeros(n + 1, np.int64)
+    np.cumsum(count + 1, out=indptr[1:])
+    data = np.empty(indptr[-1])
+    indices = np.empty(indptr[-1], np.int64)
+    data[indptr[:-1]] = deg
+    indices[indptr[:-1]] = np.arange(n)
+    at = np.arange(len(edges)) + edges[:, 0] + 1  # edge j of row a: after a's diagonal
+    data[at] = -w
+    indices[at] = edges[:, 1]
+    # pin vertex 0: drop its row (its column appears in no other row of the upper triangle)
+    start = indptr[1]
+    return sp.csr_matrix((data[start:], indices[start:] - 1, indptr[1:] - start),
+                         shape=(n - 1, n - 1))
+
+
+def _pardiso_values(solver, upper, rhs):
+    """(f (n, k) float64 with f[0] = 0, None) from PARDISO on the pinned system's upper
+    triangle, or (None, why it failed)."""
+    from pypardiso.pardiso_wrapper import PyPardisoError
+
+    n = upper.shape[0] + 1
+    f = np.zeros((n, rhs.shape[1]))
+    try:
+        f[1:] = _pardiso_solve(solver, upper, rhs[1:]).reshape(n - 1, -1)
+    except PyPardisoError as e:
+        return None, str(e).splitlines()[0] if str(e) else type(e).__name__
+    if np.isfinite(f).all():
+        return f, None
+    return None, "non-finite solution"
+
+
+def _solve_without_pardiso(lap, rhs, error):
+    """Multigrid CG from :data:`MULTIGRID_MIN_UNKNOWNS` unknowns on, else (or when CG does not
+    converge) SuperLU; ``error`` why PARDISO failed, if it ran."""
+    n = lap.shape[0]
+    f = np.zeros((n, rhs.shape[1]))
+    a = lap[1:, 1:]
     if n >= MULTIGRID_MIN_UNKNOWNS:
         cg = multigrid_solve(a, rhs[1:])
         if cg.converged and np.isfinite(cg.values).all():
@@ -325,8 +392,7 @@ def coclosed_representative(n, edges, edge_weights, omega0):
     ``info["linear_solver"]`` which solver ran (:attr:`LaplacianSolution.description`).
     """
     e = np.asarray(edges, dtype=np.int64)
-    solution = solve_laplacian(graph_laplacian(n, e, edge_weights),
-                               _divergence(n, e, edge_weights, omega0))
+    solution = solve_graph_laplacian(n, e, edge_weights, _divergence(n, e, edge_weights, omega0))
     f = solution.values
     omega = omega0 + (f[e[:, 1]] - f[e[:, 0]])
     div = _divergence(n, e, edge_weights, omega)
@@ -418,6 +484,6 @@ def harmonic_on_mesh(points, faces, uv):
     n = len(points)
     edges, w = cotangent_weights(points, faces)
     du = wrapped_differences(uv, edges)
-    solution = solve_laplacian(graph_laplacian(n, edges, w), _divergence(n, edges, w, du))
+    solution = solve_graph_laplacian(n, edges, w, _divergence(n, edges, w, du))
     g = solution.values
     return np.mod(uv + g, 1.0), g, solution.description
