@@ -155,6 +155,33 @@ def test_laplacians_without_pardiso_use_multigrid_from_its_threshold(monkeypatch
     assert np.abs(cg.values - direct.values).max() < 1e-8 * np.abs(direct.values).max()
 
 
+def test_graph_laplacian_solve_from_the_edge_list_is_the_full_matrix_solve(monkeypatch):
+    from torus_core import one_forms
+    from torus_core.one_forms import graph_laplacian, solve_graph_laplacian, solve_laplacian
+
+    rng = np.random.default_rng(5)
+    t = rng.random((3000, 2)) * 2 * np.pi
+    p = np.c_[np.cos(t), np.sin(t)]
+    edges, lengths = knn_graph(p, 8)
+    w = 1.0 / lengths
+    lap = graph_laplacian(len(p), edges, w)
+    rhs = rng.normal(size=(len(p), 2))
+    rhs -= rhs.mean(axis=0)
+    # PARDISO (when installed) from 1,000 unknowns: the upper triangle from the edge list
+    monkeypatch.setattr(one_forms, "PARDISO_MIN_UNKNOWNS", 1000)
+    full = solve_laplacian(lap, rhs)
+    listed = solve_graph_laplacian(len(p), edges, w, rhs)
+    shuffled = rng.permutation(len(edges))  # not sorted: the full matrix is built instead
+    flipped = solve_graph_laplacian(len(p), edges[shuffled][:, ::-1], w[shuffled], rhs)
+    assert full.solver == listed.solver == flipped.solver
+    scale = np.abs(full.values).max()
+    for got in (listed, flipped):
+        assert np.all(got.values[0] == 0)
+        assert np.abs(got.values - full.values).max() < 1e-12 * scale
+    residual = lap @ full.values - rhs
+    assert np.abs(residual[1:]).max() < 1e-9 * np.abs(rhs).max()
+
+
 def test_near_duplicate_pairs_are_exactly_the_pairs_within_the_radius():
     from torus_core.graph import _pairs_within
 

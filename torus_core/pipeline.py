@@ -294,23 +294,30 @@ def _mesh_attempt(x, fold_x, setting, exact_mode, triangulation, seed, stage,
     diag = {}
     fast = bool(setting.subsample)
     if fast:
-        # the subsample's exact run needs nothing from the full graph: run it alongside
-        sub = subsample(len(x), size=setting.subsample, seed=seed, points=x)
+        # the subsample's choice and exact run need nothing from the full graph: run them
+        # alongside (the farthest-point choice is a sequential loop, 0.1 s at 10^5 points)
         pool = ThreadPoolExecutor(1)
-        coarse_run = pool.submit(_subsample_attempt, x[sub], fold_x[sub], k, triangulation,
-                                 seed)
+        coarse_run = pool.submit(_subsample_run, x, fold_x, setting.subsample, k,
+                                 triangulation, seed)
         pool.shutdown(wait=False)
     # 1. the neighbour graph and the co-closedness weights
     graph, edge_weights = _neighbour_graph(x, k, stage, diag, fold_x, setting.graph, tree)
     # 2. - 7. cycles, one-forms, (u, v), mesh, sidedness, validation
     if fast:
-        meshed, loops = _mesh_fast(graph, edge_weights, sub, coarse_run.result, triangulation,
-                                   seed, stage, diag)
+        meshed, loops = _mesh_fast(graph, edge_weights, coarse_run.result, triangulation, seed,
+                                   stage, diag)
     else:
         done = _mesh_cells(graph, edge_weights, triangulation, seed, stage, diag) \
             if exact_mode == "cells" else None
         meshed, loops = done or _mesh_exact(graph, edge_weights, triangulation, seed, stage, diag)
     return AttemptResult(k, meshed, loops, graph.edges, diag)
+
+
+def _subsample_run(x, fold_x, size, k, triangulation, seed):
+    """The fast path's subsample (size,) int64 of the points x (n, D) and its
+    :func:`_subsample_attempt`."""
+    sub = subsample(len(x), size=size, seed=seed, points=x)
+    return sub, _subsample_attempt(x[sub], fold_x[sub], k, triangulation, seed)
 
 
 def _subsample_attempt(x, fold_x, k, triangulation, seed) -> AttemptResult:
@@ -360,12 +367,13 @@ def _neighbour_graph(x, k, stage, diag, fold_x=None, kind="knn", search_tree=Non
     return graph, edge_weights
 
 
-def _mesh_fast(graph, edge_weights, sub, coarse_result, triangulation, seed, stage, diag):
+def _mesh_fast(graph, edge_weights, coarse_result, triangulation, seed, stage, diag):
     """Steps 2-7 on the fast path: the class of the subsample's (u, v) (``coarse_result()``
-    its :class:`AttemptResult`) extended to all points, its co-closed representative, the mesh."""
+    returns the subsample and its :class:`AttemptResult`, :func:`_subsample_run`) extended to
+    all points, its co-closed representative, the mesh."""
     x, edges = graph.points, graph.edges
     with stage("cycles"):
-        coarse = coarse_result()
+        sub, coarse = coarse_result()
         uv0, nearest = extend_parameterization(x, sub, coarse.meshed.faces, coarse.meshed.uv)
         omega0 = wrapped_differences(uv0, edges)
         loop_vertices = [graph_loop(x, edges, graph.lengths, sub[c],
