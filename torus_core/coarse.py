@@ -116,6 +116,10 @@ def loop_region(sub_faces, sub_loop, nearest, rings=2):
     return np.flatnonzero(inside[nearest])
 
 
+#: The loop search's first radius, in straight distances between waypoints (then 3).
+QUICK_STRETCH = 1.6
+
+
 def graph_loop(points, edges, lengths, waypoints, region=None, edge_id=None):
     """A closed walk in the graph through ``waypoints`` (consecutive ones joined by shortest
     paths), with back-and-forth detours removed so every vertex appears once.
@@ -130,11 +134,18 @@ def graph_loop(points, edges, lengths, waypoints, region=None, edge_id=None):
     n = len(points)
     w = np.asarray(waypoints, dtype=np.int64)
     hop = np.linalg.norm(points[w] - points[np.roll(w, -1)], axis=1).max()
-    # a shortest path between neighbouring waypoints is short: cap the search radius
-    limit = 3 * hop + 2 * float(lengths.max())
+    # a shortest path between neighbouring waypoints is short: cap the search radius. Paths
+    # found within a radius are the exact shortest paths, so the smaller radius (a kNN graph's
+    # paths are 1.05-1.2x the straight distance; a third of the searched area at 10^6 points)
+    # is tried first, then the larger one, then the whole graph
+    longest = 2 * float(lengths.max())
     keep = np.arange(n) if region is None else np.union1d(region, w)
     near = None if edge_id is None or region is None else np.unique(edge_id[keep])
-    walk = _walk(n, edges, lengths, w, keep, limit, near)
+    walk = None
+    for limit in (QUICK_STRETCH * hop + longest, 3 * hop + longest):
+        walk = _walk(n, edges, lengths, w, keep, limit, near)
+        if walk is not None:
+            break
     if walk is None:
         walk = _walk(n, edges, lengths, w, np.arange(n), np.inf)
     out, pos = [], {}
