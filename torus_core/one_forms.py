@@ -181,7 +181,8 @@ def solve_laplacian(lap, rhs) -> LaplacianSolution:
 
 
 def solve_graph_laplacian(n, edges, weights, rhs) -> LaplacianSolution:
-    """``solve_laplacian(graph_laplacian(n, edges, weights), rhs)``, for edges (E, 2) int64.
+    """``solve_laplacian(graph_laplacian(n, edges, weights), rhs)``: edges (E, 2) int64,
+    weights (E,) float64, rhs (n, k) float64; returns :class:`LaplacianSolution`.
 
     When PARDISO solves and the edges are sorted and distinct with a < b (a kNN graph's or a
     mesh's edge list), the upper triangle it factorizes is written straight from the edge list:
@@ -192,13 +193,11 @@ def solve_graph_laplacian(n, edges, weights, rhs) -> LaplacianSolution:
     """
     e = np.asarray(edges, dtype=np.int64)
     solver = pardiso_solver() if n > PARDISO_MIN_UNKNOWNS else None
-    error = None
-    if solver is not None and _sorted_distinct(n, e):
-        f, error = _pardiso_values(solver, _upper_laplacian(n, e, weights), rhs)
-        if f is not None:
-            return LaplacianSolution(f, "pardiso")
-    elif solver is not None:
+    if solver is None or not _sorted_distinct(n, e):
         return solve_laplacian(graph_laplacian(n, e, weights), rhs)
+    f, error = _pardiso_values(solver, _upper_laplacian(n, e, weights), rhs)
+    if f is not None:
+        return LaplacianSolution(f, "pardiso")
     return _solve_without_pardiso(graph_laplacian(n, e, weights), rhs, error)
 
 
