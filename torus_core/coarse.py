@@ -136,8 +136,8 @@ def graph_loop(points, edges, lengths, waypoints, region=None, edge_id=None):
     hop = np.linalg.norm(points[w] - points[np.roll(w, -1)], axis=1).max()
     # a shortest path between neighbouring waypoints is short: cap the search radius. Paths
     # found within a radius are the exact shortest paths, so the smaller radius (a kNN graph's
-    # paths are 1.05-1.2x the straight distance; a third of the searched area at 10^6 points)
-    # is tried first, then the larger one, then the whole graph
+    # paths are 1.05-1.2x the straight distance; 2/3 of the CPU time at 3x10^5 points) is
+    # tried first, then the larger one, then the whole graph
     longest = 2 * float(lengths.max())
     keep = np.arange(n) if region is None else np.union1d(region, w)
     near = None if edge_id is None or region is None else np.unique(edge_id[keep])
