@@ -135,12 +135,12 @@ class CycleGraph:
         eids = np.concatenate([np.arange(E), np.arange(E)])
         # directed keys a*n+b, sorted: edge id of (a, b) by binary search
         keys = rows * n + cols
-        order = np.argsort(keys, kind="stable")
+        order = np.argsort(keys)  # distinct keys: any sort gives this order
         self._keys = keys[order]
         self._key_eid = eids[order]
         self.adj = sp.csr_matrix((np.concatenate([weights, weights]), (rows, cols)), shape=(n, n))
         # edges grouped by their smaller endpoint (used to enumerate candidate edges)
-        up = np.argsort(a, kind="stable")
+        up = np.argsort(a * E + np.arange(E))  # stable by a (distinct keys: a quicksort)
         self.up_eid = up
         self.up_hi = b[up]  # larger endpoint and weight of those edges, in that order
         self.up_weight = weights[up]
@@ -163,7 +163,7 @@ class CycleGraph:
         off = np.flatnonzero(~in_tree)
         hi = np.maximum(self.rank[a[off]], self.rank[b[off]])
         lo = np.minimum(self.rank[a[off]], self.rank[b[off]])
-        off = off[np.lexsort((lo, hi))]
+        off = off[np.argsort(hi * n + lo)]  # by (hi, lo): distinct for distinct edges
         self.coord = np.full(E, -1, np.int64)
         self.coord[off] = np.arange(len(off))
         self.coord_edge = off
@@ -174,6 +174,11 @@ class CycleGraph:
         """Edge ids (int64, same shape) of the vertex pairs (a, b); the pairs must be edges."""
         pos = np.searchsorted(self._keys, a * self.n + b)
         return self._key_eid[pos]
+
+    def adjacency_position(self, a, b):
+        """Positions (int64) of the pairs (a, b) in ``adj.indices`` / ``adj.data`` (rows sorted
+        by column); the pairs must be edges."""
+        return np.searchsorted(self._keys, a * self.n + b)
 
     def find_edge(self, a, b):
         """Edge ids of the vertex pairs (a, b), -1 where (a, b) is not an edge."""
@@ -253,16 +258,19 @@ class ShortestPathForests:
             self.members = self.local = np.arange(n, dtype=np.int64)
             dist, pred = csgraph.dijkstra(g.adj, directed=True, indices=sources, limit=limit,
                                           return_predecessors=True)
-        reached = np.isfinite(dist)
-        self.row, col = (x.astype(np.int64) for x in np.nonzero(reached))
+        # one pass over the dense (S, m) arrays: the flat positions of the reached pairs
+        width = dist.shape[1]
+        flat = np.flatnonzero(np.isfinite(dist))
+        self.row = flat // width
+        col = flat - self.row * width
         self.vertex = self.members[col]
-        self.dist = dist[reached]
+        self.dist = np.take(dist, flat)
         self.index = np.full(dist.shape, -1, np.int64)
-        self.index[reached] = np.arange(len(self.row))
-        pv = pred[reached].astype(np.int64)
+        pidx = np.arange(len(flat))
+        self.index.reshape(-1)[flat] = pidx
+        pv = np.take(pred, flat).astype(np.int64)
         is_root = pv < 0
-        pidx = np.arange(len(self.row))
-        pidx[~is_root] = self.index[self.row[~is_root], pv[~is_root]]
+        pidx[~is_root] = np.take(self.index, self.row[~is_root] * width + pv[~is_root])
         self.parent = pidx
         self.parent_edge = np.full(len(self.row), -1, np.int64)
         # keys (vertex, parent) increase along each row: numpy's binary search reuses the
@@ -281,7 +289,7 @@ class ShortestPathForests:
         to the root, (R,) or (R, c)."""
         acc = np.zeros((len(self.parent),) + np.shape(edge_values)[1:], np.uint64)
         has = self.parent_edge >= 0
-        acc[has] = edge_values[self.parent_edge[has]]
+        acc[has] = np.take(edge_values, self.parent_edge[has], axis=0)
         return path_to_root_reduce(self.parent, acc, op="xor")
 
     def candidates(self, g: CycleGraph, w_lo=-np.inf, w_hi=np.inf):
@@ -293,23 +301,25 @@ class ShortestPathForests:
         so those touch the band only.
         """
         x = self.vertex
-        cnt = g.up_ptr[x + 1] - g.up_ptr[x]
+        lo = g.up_ptr[x]
+        cnt = g.up_ptr[x + 1] - lo
         total = int(cnt.sum())
         owner = np.repeat(np.arange(len(x)), cnt)
-        start = np.cumsum(cnt) - cnt
-        pos = np.arange(total) - np.repeat(start - g.up_ptr[x], cnt)  # into g.up_*
+        pos = np.arange(total) + np.repeat(lo - (np.cumsum(cnt) - cnt), cnt)  # into g.up_*
         # the pair of the other end in the same row (flat index into the dense (S, m) table);
         # no separate d(v, x) + w(e) <= w_hi filter: the weight test below implies it, and on
         # trees truncated at w_hi / 2 it hardly removes anything
-        ly = self.local[g.up_hi[pos]]
+        # (np.take: the same gathers as indexing, faster on these long index arrays)
+        ly = np.take(self.local, np.take(g.up_hi, pos))
         width = self.index.shape[1]
-        j = np.where(ly >= 0, self.index.reshape(-1)[self.row[owner] * width + ly], -1)
-        ok = j >= 0
+        j = np.take(self.index, np.repeat(self.row * width, cnt) + ly)  # flat (S, m) index
+        ok = (ly >= 0) & (j >= 0)  # ly = -1 (not searched) read some entry: masked
         i, j, pos = owner[ok], j[ok], pos[ok]
-        w = self.dist[i] + g.up_weight[pos] + self.dist[j]
+        w = np.take(self.dist, i) + np.take(g.up_weight, pos) + np.take(self.dist, j)
         ok = (w > w_lo) & (w <= w_hi)
         i, j, pos, w = i[ok], j[ok], pos[ok], w[ok]
-        ok = (self.parent[j] != i) & (self.parent[i] != j) & (self.branch[i] != self.branch[j])
+        ok = ((np.take(self.parent, j) != i) & (np.take(self.parent, i) != j)
+              & (np.take(self.branch, i) != np.take(self.branch, j)))
         return i[ok], j[ok], g.up_eid[pos[ok]], w[ok]
 
     def labelled_candidates(self, g: CycleGraph, label):
