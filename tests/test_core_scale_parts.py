@@ -155,6 +155,33 @@ def test_laplacians_without_pardiso_use_multigrid_from_its_threshold(monkeypatch
     assert np.abs(cg.values - direct.values).max() < 1e-8 * np.abs(direct.values).max()
 
 
+def test_graph_laplacian_solve_from_the_edge_list_is_the_full_matrix_solve(monkeypatch):
+    from torus_core import one_forms
+    from torus_core.one_forms import graph_laplacian, solve_graph_laplacian, solve_laplacian
+
+    rng = np.random.default_rng(5)
+    t = rng.random((3000, 2)) * 2 * np.pi
+    p = np.c_[np.cos(t), np.sin(t)]
+    edges, lengths = knn_graph(p, 8)
+    w = 1.0 / lengths
+    lap = graph_laplacian(len(p), edges, w)
+    rhs = rng.normal(size=(len(p), 2))
+    rhs -= rhs.mean(axis=0)
+    # PARDISO (when installed) from 1,000 unknowns: the upper triangle from the edge list
+    monkeypatch.setattr(one_forms, "PARDISO_MIN_UNKNOWNS", 1000)
+    full = solve_laplacian(lap, rhs)
+    listed = solve_graph_laplacian(len(p), edges, w, rhs)
+    shuffled = rng.permutation(len(edges))  # not sorted: the full matrix is built instead
+    flipped = solve_graph_laplacian(len(p), edges[shuffled][:, ::-1], w[shuffled], rhs)
+    assert full.solver == listed.solver == flipped.solver
+    scale = np.abs(full.values).max()
+    for got in (listed, flipped):
+        assert np.all(got.values[0] == 0)
+        assert np.abs(got.values - full.values).max() < 1e-12 * scale
+    residual = lap @ full.values - rhs
+    assert np.abs(residual[1:]).max() < 1e-9 * np.abs(rhs).max()
+
+
 def test_near_duplicate_pairs_are_exactly_the_pairs_within_the_radius():
     from torus_core.graph import _pairs_within
 
@@ -171,15 +198,18 @@ def test_near_duplicate_pairs_are_exactly_the_pairs_within_the_radius():
 
 
 def test_half_edge_sort_is_numpys_stable_argsort():
-    from torus_core.topology import _stable_argsort
+    from torus_core.topology import _stable_sort
 
     rng = np.random.default_rng(6)
     for n, k in ((7, 50), (2000, 60000)):
         key = rng.integers(0, n, k) * n + rng.integers(0, n, k)
         key[: k // 3] = key[k // 3: 2 * (k // 3)]  # many ties
-        assert np.array_equal(_stable_argsort(key, n * n), np.argsort(key, kind="stable"))
+        ordered, order = _stable_sort(key, n * n)
+        assert np.array_equal(order, np.argsort(key, kind="stable"))
+        assert np.array_equal(ordered, np.sort(key))
     big = np.array([3, 1, 3, 2], dtype=np.int64) * 2 ** 61  # no room for the position: fallback
-    assert np.array_equal(_stable_argsort(big, 2 ** 63 - 1), [1, 3, 0, 2])
+    ordered, order = _stable_sort(big, 2 ** 63 - 1)
+    assert order.tolist() == [1, 3, 0, 2] and np.array_equal(ordered, big[[1, 3, 0, 2]])
 
 
 def test_periodic_delaunay_in_strips_is_the_same_triangulation():

@@ -48,7 +48,7 @@ from .homology import (POINTS_AROUND_NEEDED, check_surface_dimension, hole_liken
                        not_a_torus_after_tries, thin_loop_estimate, under_sampled_error)
 from .one_forms import (coclosed_representative, harmonic_one_forms, mean_value_weights,
                         spanning_tree, symmetric_edge_weights)
-from .orientation import orient_faces
+from .orientation import orientation_flips
 from .parameterization import integrate_one_forms, local_affine_smoothing, wrapped_differences
 from .refinement import HARMONIC_ROUNDS, CloudGraph, FlatTorusMesh, refine
 from .result import TorusMesh
@@ -304,18 +304,18 @@ def _mesh_attempt(x, fold_x, setting, exact_mode, triangulation, seed, stage,
     diag = {}
     fast = bool(setting.subsample)
     if fast:
-        # the subsample's exact run needs nothing from the full graph: run it alongside
-        sub = subsample(len(x), size=setting.subsample, seed=seed, points=x)
+        # the subsample's choice and exact run need nothing from the full graph: run them
+        # alongside (the farthest-point choice is a sequential loop, 0.1 s at 10^5 points)
         pool = ThreadPoolExecutor(1)
-        coarse_run = pool.submit(_subsample_attempt, x[sub], fold_x[sub], k, triangulation,
-                                 seed)
+        coarse_run = pool.submit(_subsample_run, x, fold_x, setting.subsample, k,
+                                 triangulation, seed)
         pool.shutdown(wait=False)
     # 1. the neighbour graph and the co-closedness weights
     graph, edge_weights = _neighbour_graph(x, k, stage, diag, fold_x, setting.graph, tree)
     # 2. - 7. cycles, one-forms, (u, v), mesh, sidedness, validation
     if fast:
-        meshed, loops = _mesh_fast(graph, edge_weights, sub, coarse_run.result, triangulation,
-                                   seed, stage, diag)
+        meshed, loops = _mesh_fast(graph, edge_weights, coarse_run.result, triangulation, seed,
+                                   stage, diag)
     elif exact_mode == "tube":
         meshed, loops = _mesh_tube(graph, edge_weights, triangulation, seed, stage, diag,
                                    points_around)
@@ -324,6 +324,13 @@ def _mesh_attempt(x, fold_x, setting, exact_mode, triangulation, seed, stage,
             if exact_mode == "cells" else None
         meshed, loops = done or _mesh_exact(graph, edge_weights, triangulation, seed, stage, diag)
     return AttemptResult(k, meshed, loops, graph.edges, diag)
+
+
+def _subsample_run(x, fold_x, size, k, triangulation, seed):
+    """The fast path's subsample (size,) int64 of the points x (n, D) and its
+    :func:`_subsample_attempt`."""
+    sub = subsample(len(x), size=size, seed=seed, points=x)
+    return sub, _subsample_attempt(x[sub], fold_x[sub], k, triangulation, seed)
 
 
 def _subsample_attempt(x, fold_x, k, triangulation, seed) -> AttemptResult:
@@ -373,12 +380,13 @@ def _neighbour_graph(x, k, stage, diag, fold_x=None, kind="knn", search_tree=Non
     return graph, edge_weights
 
 
-def _mesh_fast(graph, edge_weights, sub, coarse_result, triangulation, seed, stage, diag):
+def _mesh_fast(graph, edge_weights, coarse_result, triangulation, seed, stage, diag):
     """Steps 2-7 on the fast path: the class of the subsample's (u, v) (``coarse_result()``
-    its :class:`AttemptResult`) extended to all points, its co-closed representative, the mesh."""
+    returns the subsample and its :class:`AttemptResult`, :func:`_subsample_run`) extended to
+    all points, its co-closed representative, the mesh."""
     x, edges = graph.points, graph.edges
     with stage("cycles"):
-        coarse = coarse_result()
+        sub, coarse = coarse_result()
         uv0, nearest = extend_parameterization(x, sub, coarse.meshed.faces, coarse.meshed.uv)
         omega0 = wrapped_differences(uv0, edges)
         loop_vertices = [graph_loop(x, edges, graph.lengths, sub[c],
@@ -538,11 +546,11 @@ def _mesh_from_forms(graph, omega, triangulation, seed, stage, fold_test=None) -
                 parameter_metric=mesh.metric.tolist(), lattice=mesh.lattice.tolist(),
                 ambient_flips=int(mesh.ambient_flips))
     with stage("orientation"):
-        faces, diag["parameter_folds_after_flips"] = _sidedness(mesh)
+        faces, diag["parameter_folds_after_flips"], edges = _sidedness(mesh)
     with stage("validation"):
-        report = validate(graph.fold_metric_points(), faces, fold_scale=None)
+        report = validate(graph.fold_metric_points(), faces, fold_scale=None, edges=edges)
         if fold_test is not None:
-            edges = mesh_edges(faces)
+            edges = mesh_edges(faces) if edges is None else edges
             ambient = report.folded_edges
             report = replace(report, folded_edges=int(fold_test(faces, edges.h1, edges.h2).sum()))
             diag["dihedral_folded_edges"] = int(ambient)
@@ -554,12 +562,19 @@ def _mesh_from_forms(graph, omega, triangulation, seed, stage, fold_test=None) -
 def _sidedness(mesh: FlatTorusMesh):
     """Step 6: the paper's sidedness propagation, then one deterministic global sign
     (counter-clockwise in the parameter plane). Returns (faces (F, 3) int64, number of faces
-    whose flat-torus orientation disagrees with the majority)."""
-    faces, _, _ = orient_faces(mesh.faces)
+    whose flat-torus orientation disagrees with the majority, the
+    :func:`torus_core.topology.mesh_edges` of the returned faces when no face was reversed,
+    else None)."""
+    edges = mesh_edges(mesh.faces)
+    flipped = orientation_flips(mesh.faces, edges)
+    faces = mesh.faces.copy()
+    faces[flipped] = faces[flipped][:, ::-1]
     area = flat_torus_areas(mesh.q, mesh.lattice, faces)
     if np.sum(area < 0) > np.sum(area > 0):
         faces = faces[:, ::-1].copy()
-    return faces, int(min(np.sum(area < 0), np.sum(area > 0)))
+        flipped[:] = True
+    return (faces, int(min(np.sum(area < 0), np.sum(area > 0))),
+            None if flipped.any() else edges)
 
 
 def _require_torus(report: ValidationReport):

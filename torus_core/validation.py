@@ -17,7 +17,7 @@ from scipy.sparse.csgraph import connected_components
 from .errors import InputError, NonManifoldError, NonOrientableError
 from .orientation import orient_faces
 from .parameterization import wrap
-from .topology import check_faces, folded_across, mesh_edges
+from .topology import MeshEdges, check_faces, folded_across, mesh_edges
 
 __all__ = ["ValidationReport", "validate", "count_parameter_folds"]
 
@@ -97,16 +97,34 @@ def count_parameter_folds(faces, angles, period=2 * np.pi) -> int:
     return int(np.sum(s != majority))
 
 
-def _vertex_manifold(f, n, h1, h2) -> bool:
+def _vertex_manifold(f, n, h1, h2, closed_consistent=False) -> bool:
     """Every vertex's faces form one fan (edge-manifold mesh; h1, h2 the half-edge pairs).
 
     Corners of one vertex are linked when their faces share an edge at that vertex; the vertex
-    is manifold when its corners form one connected piece."""
+    is manifold when its corners form one connected piece. On a closed, consistently oriented
+    mesh (``closed_consistent``) the links are a permutation of the corners (around each
+    vertex, to the corner across the half-edge leaving it), whose cycles are the fans: they
+    are labelled by pointer jumping instead of a graph search."""
     if len(f) == 0:
         return True
+    src = f.reshape(-1)
+    if closed_consistent:
+        twin = np.empty(len(src), np.int64)
+        twin[h1], twin[h2] = h2, h1
+        following = (3 * np.arange(len(f))[:, None] + [1, 2, 0]).reshape(-1)  # corner c + 1
+        step = np.take(following, twin)  # the twin's target is the corner's vertex
+        label = np.arange(len(src))
+        # after round r, label = the smallest corner among the next 2^r along the cycle
+        # (step jumps 2^r); once a round changes nothing, it is the cycle's smallest corner
+        while True:
+            nxt = np.minimum(label, np.take(label, step))
+            if np.array_equal(nxt, label):
+                break
+            label, step = nxt, np.take(step, step)
+        fans = src[label == np.arange(len(src))]
+        return bool(np.all(np.bincount(fans, minlength=n) <= 1))
     # half-edge h = 3 face + c runs from corner c to corner c + 1; the shared edge links the
     # corners of its two end vertices in the two faces
-    src = f.reshape(-1)
     nxt = 3 * (h1 // 3) + (h1 % 3 + 1) % 3  # corner (flat index) of the edge's far end in face 1
     nxt2 = 3 * (h2 // 3) + (h2 % 3 + 1) % 3
     same = src[h1] == src[h2]
@@ -121,7 +139,8 @@ def _vertex_manifold(f, n, h1, h2) -> bool:
     return bool(np.all(np.bincount(comp_owner, minlength=n) <= 1))
 
 
-def validate(vertices, faces, *, fold_scale="auto") -> ValidationReport:
+def validate(vertices, faces, *, fold_scale="auto", edges: MeshEdges | None = None
+             ) -> ValidationReport:
     """Check a triangle mesh: closedness, manifoldness, orientation, components, genus, folds.
 
     Parameters
@@ -130,6 +149,8 @@ def validate(vertices, faces, *, fold_scale="auto") -> ValidationReport:
     faces : (F, 3) int array of indices into ``vertices``
     fold_scale : "auto" (the fold test after :func:`torus_core.graph.auto_scale`) or None
         (the vertices are already in the metric to judge folds in)
+    edges : optional :func:`torus_core.topology.mesh_edges` of ``faces``, when the caller has
+        it already
 
     Returns
     -------
@@ -143,17 +164,20 @@ def validate(vertices, faces, *, fold_scale="auto") -> ValidationReport:
     if f.size and f.max() >= n:
         raise InputError(f"faces index vertex {int(f.max())} but there are only {n} vertices")
     degenerate = int(np.sum((f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])))
-    sorted_f = np.sort(f, axis=1)
+    # each face's vertices in increasing order, as np.sort(f, axis=1) but 3x faster
+    a, b, c = f[:, 0], f[:, 1], f[:, 2]
+    lo, hi = np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)
+    mid = a + b + c - lo - hi
     duplicate = 0
     if len(f) and n ** 3 < np.iinfo(np.int64).max:  # one integer key per face: one sort
-        key = np.sort((sorted_f[:, 0] * n + sorted_f[:, 1]) * n + sorted_f[:, 2])
+        key = np.sort((lo * n + mid) * n + hi)
         duplicate = int(np.sum(key[1:] == key[:-1]))
     elif len(f):
-        o = np.lexsort(sorted_f.T[::-1])
-        sf = sorted_f[o]
+        o = np.lexsort((hi, mid, lo))
+        sf = np.column_stack([lo, mid, hi])[o]
         duplicate = int(np.sum(np.all(sf[1:] == sf[:-1], axis=1)))
     if len(f):
-        e = mesh_edges(f)
+        e = mesh_edges(f) if edges is None else edges
         same, counts, h1, h2, edges = e.same_direction, e.counts, e.h1, e.h2, e.edges
     else:
         edges, counts = np.zeros((0, 2), np.int64), np.zeros(0, np.int64)
@@ -164,7 +188,8 @@ def validate(vertices, faces, *, fold_scale="auto") -> ValidationReport:
     chi = int(used.sum()) - n_edges + len(f)
     closed = bool(len(f) > 0 and np.all(counts == 2))
     edge_manifold = bool(np.all(counts <= 2))
-    vertex_manifold = edge_manifold and (not len(f) or _vertex_manifold(f, n, h1, h2))
+    vertex_manifold = edge_manifold and (not len(f) or _vertex_manifold(
+        f, n, h1, h2, closed_consistent=closed and not same.any()))
     orientable = consistent = False
     n_components = 0
     folds = 0
@@ -179,7 +204,7 @@ def validate(vertices, faces, *, fold_scale="auto") -> ValidationReport:
             orientable = True  # a consistent orientation is one
         else:
             try:
-                orient_faces(f)
+                orient_faces(f, edges=e)
                 orientable = True
             except (NonOrientableError, NonManifoldError):
                 orientable = False
