@@ -28,7 +28,7 @@ from __future__ import annotations
 import time
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -40,7 +40,7 @@ from .denoise import fold_positions
 from .errors import (InputError, NonManifoldError, NotATorusError, ParameterizationFoldError,
                      TorusMeshError)
 from .attempts import (K_CANDIDATES, MIN_ATTEMPTS, MIN_ATTEMPTS_THIN, Attempt, candidates,
-                       run_attempts, subsample_floor, thin_loop_first)
+                       run_attempts, subsample_floor, thin_loop_first, with_tube_winding)
 from .graph import (auto_scale, check_points, knn_graph, merge_duplicates, merge_near_duplicates,
                     neighbour_table, scale_points, tangent_planes)
 from .homology import (POINTS_AROUND_NEEDED, check_surface_dimension, hole_likeness,
@@ -48,11 +48,14 @@ from .homology import (POINTS_AROUND_NEEDED, check_surface_dimension, hole_liken
                        not_a_torus_after_tries, thin_loop_estimate, under_sampled_error)
 from .one_forms import (coclosed_representative, harmonic_one_forms, mean_value_weights,
                         spanning_tree, symmetric_edge_weights)
-from .orientation import orient_faces
+from .orientation import orientation_flips
 from .parameterization import integrate_one_forms, local_affine_smoothing, wrapped_differences
 from .refinement import HARMONIC_ROUNDS, CloudGraph, FlatTorusMesh, refine
 from .result import TorusMesh
+from .topology import mesh_edges
 from .triangulation import flat_torus_areas
+from .tube_winding import (frame_neighbours, tube_angles, tube_basis, tube_chart_fold_test,
+                           tube_chart_offsets, tube_frames, product_frames)
 from .validation import ValidationReport, validate
 
 __all__ = ["DEFAULT_K", "MAX_K", "TRIANGULATIONS", "CYCLE_MODES", "EXACT_MAX_POINTS",
@@ -227,6 +230,9 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
         tried.append(setting)
         # a setting without a subsample runs on every point: the default exact path
         # ("cells") unless the user asked for the paper's "exact"
+        if setting.tube_winding:
+            return _mesh_attempt(x, fold_x, setting, "tube", triangulation, seed, stage, tree,
+                                 points_around=getattr(thin_loop(), "points_around", None))
         return _mesh_attempt(x, fold_x, setting, "exact" if mode == "exact" else "cells",
                              triangulation, seed, stage, tree)
 
@@ -247,8 +253,11 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
         under-sampled one needs fewer attempts before the time budget may stop them."""
         thin = thin_loop()
         around = np.inf if thin is None else thin.points_around / POINTS_AROUND_NEEDED
-        return (thin_loop_first(rest) if around < REORDER_FRACTION else rest,
-                MIN_ATTEMPTS_THIN if around < 1.0 else MIN_ATTEMPTS)
+        rest = thin_loop_first(rest) if around < REORDER_FRACTION else rest
+        # a random thin tube: the thin loop's copies among the short cycles, told by winding
+        rest = with_tube_winding(rest, getattr(thin, "points_around", None), n,
+                                 product_like=thin is None and product_frames(x) is not None)
+        return rest, MIN_ATTEMPTS_THIN if around < 1.0 else MIN_ATTEMPTS
 
     try:
         # far below the need no other k helps: refuse after the first attempt
@@ -285,32 +294,43 @@ class AttemptResult:
 
 
 def _mesh_attempt(x, fold_x, setting, exact_mode, triangulation, seed, stage,
-                  tree=None) -> AttemptResult:
+                  tree=None, points_around=None) -> AttemptResult:
     """Steps 1-7 on the scaled, distinct points x (n, D) with the neighbourhood size and graph
     of ``setting`` (:class:`torus_core.attempts.Attempt`): the fast path when it has a
-    subsample size, else ``exact_mode`` ("cells" or "exact") on every point; folds judged on
-    ``fold_x`` (n, D); ``tree`` an optional cKDTree of x."""
+    subsample size, else ``exact_mode`` ("cells", "exact" or "tube": the tube winding, for
+    a cloud with about ``points_around`` points around its thin loop, None: product-like)
+    on every point; folds judged on ``fold_x`` (n, D); ``tree`` an optional cKDTree of x."""
     k = setting.k
     diag = {}
     fast = bool(setting.subsample)
     if fast:
-        # the subsample's exact run needs nothing from the full graph: run it alongside
-        sub = subsample(len(x), size=setting.subsample, seed=seed, points=x)
+        # the subsample's choice and exact run need nothing from the full graph: run them
+        # alongside (the farthest-point choice is a sequential loop, 0.1 s at 10^5 points)
         pool = ThreadPoolExecutor(1)
-        coarse_run = pool.submit(_subsample_attempt, x[sub], fold_x[sub], k, triangulation,
-                                 seed)
+        coarse_run = pool.submit(_subsample_run, x, fold_x, setting.subsample, k,
+                                 triangulation, seed)
         pool.shutdown(wait=False)
     # 1. the neighbour graph and the co-closedness weights
     graph, edge_weights = _neighbour_graph(x, k, stage, diag, fold_x, setting.graph, tree)
     # 2. - 7. cycles, one-forms, (u, v), mesh, sidedness, validation
     if fast:
-        meshed, loops = _mesh_fast(graph, edge_weights, sub, coarse_run.result, triangulation,
-                                   seed, stage, diag)
+        meshed, loops = _mesh_fast(graph, edge_weights, coarse_run.result, triangulation, seed,
+                                   stage, diag)
+    elif exact_mode == "tube":
+        meshed, loops = _mesh_tube(graph, edge_weights, triangulation, seed, stage, diag,
+                                   points_around)
     else:
         done = _mesh_cells(graph, edge_weights, triangulation, seed, stage, diag) \
             if exact_mode == "cells" else None
         meshed, loops = done or _mesh_exact(graph, edge_weights, triangulation, seed, stage, diag)
     return AttemptResult(k, meshed, loops, graph.edges, diag)
+
+
+def _subsample_run(x, fold_x, size, k, triangulation, seed):
+    """The fast path's subsample (size,) int64 of the points x (n, D) and its
+    :func:`_subsample_attempt`."""
+    sub = subsample(len(x), size=size, seed=seed, points=x)
+    return sub, _subsample_attempt(x[sub], fold_x[sub], k, triangulation, seed)
 
 
 def _subsample_attempt(x, fold_x, k, triangulation, seed) -> AttemptResult:
@@ -360,12 +380,13 @@ def _neighbour_graph(x, k, stage, diag, fold_x=None, kind="knn", search_tree=Non
     return graph, edge_weights
 
 
-def _mesh_fast(graph, edge_weights, sub, coarse_result, triangulation, seed, stage, diag):
+def _mesh_fast(graph, edge_weights, coarse_result, triangulation, seed, stage, diag):
     """Steps 2-7 on the fast path: the class of the subsample's (u, v) (``coarse_result()``
-    its :class:`AttemptResult`) extended to all points, its co-closed representative, the mesh."""
+    returns the subsample and its :class:`AttemptResult`, :func:`_subsample_run`) extended to
+    all points, its co-closed representative, the mesh."""
     x, edges = graph.points, graph.edges
     with stage("cycles"):
-        coarse = coarse_result()
+        sub, coarse = coarse_result()
         uv0, nearest = extend_parameterization(x, sub, coarse.meshed.faces, coarse.meshed.uv)
         omega0 = wrapped_differences(uv0, edges)
         loop_vertices = [graph_loop(x, edges, graph.lengths, sub[c],
@@ -461,25 +482,78 @@ def _mesh_exact(graph, edge_weights, triangulation, seed, stage, diag):
     raise not_a_torus_after_tries(cw, reasons)
 
 
-def _mesh_from_forms(graph, omega, triangulation, seed, stage) -> MeshedForms:
+def _mesh_tube(graph, edge_weights, triangulation, seed, stage, diag, points_around):
+    """Steps 2-7 with the minimum cycle basis whose short cycles keep their winding around a
+    thin tube (:mod:`torus_core.tube_winding`): a random thin torus's kNN graph has holes as
+    long as the thin loop, and several of its short basis cycles go around the loop."""
+    n, edges = len(graph.points), graph.edges
+    with stage("cycles"):
+        basis = minimum_cycle_basis(n, edges, graph.lengths)
+        if points_around is None:
+            frames = product_frames(graph.points)
+            if frames is None:
+                raise NotATorusError("tube winding: the cloud is neither a thin tube nor "
+                                     "product-like")
+        else:
+            frames = tube_frames(graph.points, graph.tree, frame_neighbours(points_around))
+        tube = tube_basis(basis, cycle_incidence(basis, len(edges)),
+                          tube_angles(frames, graph.points, edges))
+        # the local steps (weights, affine smoothing) in the unrolled tube
+        offsets2d = tube_chart_offsets(frames, graph.points, graph.neighbours)
+        graph = replace(graph, tangent_offsets=offsets2d)
+        edge_weights = symmetric_edge_weights(graph.edge_id,
+                                              mean_value_weights(offsets2d, graph.neighbours),
+                                              len(edges))
+    with stage("one_forms"):
+        omega, residuals = harmonic_one_forms(n, edges, edge_weights, tube.constraints,
+                                              tube.loops, tree=graph.tree)
+    # folds judged in the unrolled tube: a correct mesh of a tube this coarse has faces that
+    # bend by more than the dihedral test allows
+    meshed = _mesh_from_forms(graph, omega, triangulation, seed, stage,
+                              fold_test=tube_chart_fold_test(frames, graph.points))
+    tor, pol = basis[tube.toroidal], basis[tube.poloidal]
+    cw = np.array([c.weight for c in basis])
+    diag.update(cycles="tube winding", n_cycles=len(basis), residuals=residuals,
+                tube_winding={"frames": "product" if points_around is None else
+                              f"tube, {frame_neighbours(points_around)} neighbours",
+                              "winding_short_cycles": tube.n_winding,
+                              "worst_fraction": round(tube.worst_fraction, 4)},
+                cycle_gap_ratio=float(tor.weight / np.delete(cw, tube.toroidal).max()),
+                longest_local_cycle_length=float(np.sort(cw)[-2]),
+                cycle_length_histogram=np.bincount([len(c.vertices) for c in basis]).tolist())
+    diag.update(meshed.diagnostics)
+    diag.update(loop_pairs_tried=1, toroidal_cycle_length=float(tor.weight),
+                poloidal_cycle_length=float(pol.weight))
+    return meshed, Loops(tor.vertices, pol.vertices, float(tor.weight), float(pol.weight))
+
+
+def _mesh_from_forms(graph, omega, triangulation, seed, stage, fold_test=None) -> MeshedForms:
     """Steps 4-7 from the one-forms (E, 2): (u, v) -> mesh -> sidedness -> validation.
-    Raises ParameterizationFoldError / NotATorusError if the result is not a valid torus."""
+    ``fold_test``: an edge-local fold test (faces, h1, h2) -> bool replacing the dihedral test
+    in R^D (:func:`torus_core.tube_winding.tube_chart_fold_test`), for the refinement and the
+    validation. Raises ParameterizationFoldError / NotATorusError if the result is not a valid
+    torus."""
     diag = {}
     with stage("parameterization"):
         parent, _, tree_edge = graph.tree
         uv = np.mod(integrate_one_forms(parent, tree_edge, graph.edges, omega), 1.0)
         uv, smoothed = local_affine_smoothing(uv, graph.neighbours, graph.tangent_offsets)
     diag["local_smoothing_max_shift"] = smoothed
-    refined = refine(graph, uv, triangulation, seed, stage)
+    refined = refine(graph, uv, triangulation, seed, stage, fold_test=fold_test)
     mesh = refined.mesh
     diag.update(harmonic_map_solver=refined.harmonic_solver,
                 fold_repair_vertices_moved=refined.fold_repair_vertices_moved,
                 parameter_metric=mesh.metric.tolist(), lattice=mesh.lattice.tolist(),
                 ambient_flips=int(mesh.ambient_flips))
     with stage("orientation"):
-        faces, diag["parameter_folds_after_flips"] = _sidedness(mesh)
+        faces, diag["parameter_folds_after_flips"], edges = _sidedness(mesh)
     with stage("validation"):
-        report = validate(graph.fold_metric_points(), faces, fold_scale=None)
+        report = validate(graph.fold_metric_points(), faces, fold_scale=None, edges=edges)
+        if fold_test is not None:
+            edges = mesh_edges(faces) if edges is None else edges
+            ambient = report.folded_edges
+            report = replace(report, folded_edges=int(fold_test(faces, edges.h1, edges.h2).sum()))
+            diag["dihedral_folded_edges"] = int(ambient)
     diag["validation"] = report.as_dict()
     _require_torus(report)
     return MeshedForms(faces=faces, uv=refined.uv, diagnostics=diag)
@@ -488,12 +562,19 @@ def _mesh_from_forms(graph, omega, triangulation, seed, stage) -> MeshedForms:
 def _sidedness(mesh: FlatTorusMesh):
     """Step 6: the paper's sidedness propagation, then one deterministic global sign
     (counter-clockwise in the parameter plane). Returns (faces (F, 3) int64, number of faces
-    whose flat-torus orientation disagrees with the majority)."""
-    faces, _, _ = orient_faces(mesh.faces)
+    whose flat-torus orientation disagrees with the majority, the
+    :func:`torus_core.topology.mesh_edges` of the returned faces when no face was reversed,
+    else None)."""
+    edges = mesh_edges(mesh.faces)
+    flipped = orientation_flips(mesh.faces, edges)
+    faces = mesh.faces.copy()
+    faces[flipped] = faces[flipped][:, ::-1]
     area = flat_torus_areas(mesh.q, mesh.lattice, faces)
     if np.sum(area < 0) > np.sum(area > 0):
         faces = faces[:, ::-1].copy()
-    return faces, int(min(np.sum(area < 0), np.sum(area > 0)))
+        flipped[:] = True
+    return (faces, int(min(np.sum(area < 0), np.sum(area > 0))),
+            None if flipped.any() else edges)
 
 
 def _require_torus(report: ValidationReport):
