@@ -146,3 +146,33 @@ def test_tube_winding_comes_only_after_a_refusal_and_in_its_range():
     assert with_tube_winding(rest, None, 500, product_like=True)[0].tube_winding
     assert with_tube_winding(rest, 30.0, 500, product_like=True) == rest  # a tube decides
     assert Attempt(10, tube_winding=True).label() == "k=10 tube winding"
+
+
+def test_check_and_validate_judge_a_tube_mesh_as_it_was_made(tmp_path, capsys):
+    # the standard-map torus at 500 points: a correct mesh (no folds against the true angles)
+    # whose faces bend by more than the dihedral test's 90 degrees across dozens of edges
+    from torus_core.cli import main
+    from torus_core.io import write_mesh
+    from torus_core.validation import as_judged_when_meshed
+
+    cell = next(c for c in robustness_grid("full")
+                if c.name == "sparse shape=standard-map amplitudes=0 n=500")
+    c = make_cloud(cell, 0)
+    mesh = mesh_torus(c.points)
+    dihedral = validate(mesh.vertices, mesh.faces)
+    assert dihedral.folded_edges > 5 and not dihedral.is_torus  # measured 38
+    assert count_parameter_folds(mesh.faces, c.angles[mesh.input_index]) == 0
+    assert mesh.validate().is_torus and mesh.validate().folded_edges == 0
+    # another mesh's diagnostics do not excuse folds
+    assert as_judged_when_meshed(dihedral, {"cycles": "cells"}) == (dihedral, None)
+    path = tmp_path / "sm.npz"
+    write_mesh(path, mesh)
+    capsys.readouterr()
+    assert main(["check", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert f"folded edges (dihedral side test): {dihedral.folded_edges}" in out
+    assert "judged in the unrolled tube" in out
+    # a damaged mesh is not excused by the diagnostics it carries
+    bad = mesh.faces.copy()
+    bad[0] = bad[0, ::-1]
+    assert not as_judged_when_meshed(validate(mesh.vertices, bad), mesh.diagnostics)[0].is_torus

@@ -85,7 +85,9 @@ class TorusMesh:
         return evaluate(self, uv, model=model, phases=phases)
 
     def validate(self):
-        """:func:`torus_core.validate` of this mesh."""
-        from .validation import validate
+        """:func:`torus_core.validate` of this mesh, with the fold judgement the pipeline used
+        (:func:`torus_core.validation.as_judged_when_meshed`: a coarse thin tube is judged in
+        its unrolled chart, not by the dihedral test)."""
+        from .validation import as_judged_when_meshed, validate
 
-        return validate(self.vertices, self.faces)
+        return as_judged_when_meshed(validate(self.vertices, self.faces), self.diagnostics)[0]

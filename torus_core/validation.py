@@ -8,7 +8,7 @@ the surface is folded over itself (:func:`torus_core.topology.folded_edges`).
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -19,7 +19,7 @@ from .orientation import orient_faces
 from .parameterization import wrap
 from .topology import MeshEdges, check_faces, folded_across, mesh_edges
 
-__all__ = ["ValidationReport", "validate", "count_parameter_folds"]
+__all__ = ["ValidationReport", "validate", "count_parameter_folds", "as_judged_when_meshed"]
 
 
 @dataclass(frozen=True)
@@ -79,6 +79,29 @@ class ValidationReport:
             f"closed genus-1 torus on all vertices: {yes(self.is_torus)}",
         ]
         return "\n".join(lines)
+
+
+def as_judged_when_meshed(report: ValidationReport, diagnostics: dict):
+    """The report with the fold judgement the pipeline used, and a note saying so (or None).
+
+    A mesh made by the tube winding (:mod:`torus_core.tube_winding`: a coarse thin tube, about
+    9-17 points around its thin loop) was judged for folds in the tube unrolled into a flat
+    chart, because a correct mesh of so coarse a tube has faces that bend by more than the
+    dihedral test's 90 degrees. When ``diagnostics`` (the mesh's own) say so, and the dihedral
+    folds are the only thing the report finds, the report's ``folded_edges`` becomes the
+    chart's count (0) and the note names the dihedral count. Any other report is returned as
+    it is, with None.
+    """
+    judged = diagnostics.get("validation") if isinstance(diagnostics, dict) else None
+    if (not report.folded_edges or diagnostics.get("cycles") != "tube winding"
+            or not isinstance(judged, dict) or judged.get("folded_edges") != 0):
+        return report, None
+    chart = replace(report, folded_edges=0)
+    if not chart.is_torus:
+        return report, None
+    return chart, (f"note: the {report.folded_edges} dihedral fold(s) are sharp bends of a coarse "
+                   "thin tube: this mesh was made by the tube winding and judged in the unrolled "
+                   "tube, where it has no folds (docs/robustness.md)")
 
 
 def count_parameter_folds(faces, angles, period=2 * np.pi) -> int:

@@ -214,14 +214,27 @@ def describe(mesh, meta: dict):
 
 def cmd_check(args):
     from ..io import read_mesh
-    from ..validation import validate
+    from dataclasses import replace
+
+    from ..validation import as_judged_when_meshed, validate
 
     mesh = read_mesh(args.mesh)
-    report = validate(mesh.vertices, mesh.faces)
+    dihedral = validate(mesh.vertices, mesh.faces)
+    report, note = as_judged_when_meshed(dihedral, mesh.diagnostics)
     if args.json:
-        print(json.dumps(report.as_dict(), indent=2))
+        d = report.as_dict()
+        if note:
+            d["dihedral_folded_edges"] = dihedral.folded_edges
+        print(json.dumps(d, indent=2))
     else:
-        print(report.summary())
+        lines = dihedral.summary().splitlines()
+        if note:  # the dihedral count as found, then the judgement the mesh was made with
+            lines[-1:] = [note, report.summary().splitlines()[-1]]
+        elif dihedral.folded_edges and replace(dihedral, folded_edges=0).is_torus:
+            lines.append("hint: a mesh of a coarse thin tube made by torus-mesh may bend by more "
+                         "than the dihedral test allows; check its .npz, which records how its "
+                         "folds were judged")
+        print("\n".join(lines))
     return 0 if report.is_torus else 1
 
 
