@@ -1,6 +1,7 @@
 """The building blocks the fast path relies on at 10^5..10^6 points (issue 7): each checked
 against an independent computation, on small inputs."""
 import numpy as np
+import pytest
 from scipy.spatial import cKDTree
 
 from torus_core.graph import knn_graph, neighbour_table, tangent_planes
@@ -252,3 +253,36 @@ def test_flip_and_fold_passes_after_mending_only_need_the_mended_faces():
     h_want = folded_pairs(pts, FlatTorusMesh(got[0], fresh, q2, BASIS, np.eye(2), 0))[0]
     assert set((h_got // 3).tolist()) == set((h_want // 3).tolist())
     assert len(carried.pending("ambient")) < len(fresh.pending("ambient")) / 10
+
+
+def test_pardiso_orderings_give_the_same_mesh_laplacian_solution(monkeypatch):
+    """harmonic_on_mesh's minimum degree ordering and METIS's nested dissection solve the
+    cotangent Laplacian of a torus mesh to the same values as SuperLU (rounding only)."""
+    from torus_core import one_forms
+    from torus_core.one_forms import cotangent_weights, solve_graph_laplacian, spd_lu
+
+    pytest.importorskip("pypardiso", reason="the 'fast' extra")
+    if one_forms.pardiso_solver() is None:
+        pytest.skip("pypardiso is installed but MKL cannot be loaded")
+    m = 60  # a 60 x 60 grid on the Clifford torus, each square cut in two triangles
+    i, j = np.divmod(np.arange(m * m), m)
+    a = 2 * np.pi * np.c_[i, j] / m
+    rng = np.random.default_rng(3)
+    a += 0.3 * (2 * np.pi / m) * rng.random(a.shape)
+    pts = np.c_[np.cos(a[:, 0]), np.sin(a[:, 0]), np.cos(a[:, 1]), np.sin(a[:, 1])]
+    v00, v10 = i * m + j, ((i + 1) % m) * m + j
+    v01, v11 = i * m + (j + 1) % m, ((i + 1) % m) * m + (j + 1) % m
+    faces = np.r_[np.c_[v00, v10, v11], np.c_[v00, v11, v01]]
+    edges, w = cotangent_weights(pts, faces)
+    assert len(edges) == 3 * m * m  # closed torus mesh: E = 3V
+    rhs = rng.normal(size=(m * m, 2))
+    rhs -= rhs.mean(axis=0)
+    lap = one_forms.graph_laplacian(m * m, edges, w)
+    want = np.zeros_like(rhs)
+    want[1:] = spd_lu(lap[1:, 1:]).solve(rhs[1:])
+    monkeypatch.setattr(one_forms, "PARDISO_MIN_UNKNOWNS", 1000)
+    for ordering in one_forms.PARDISO_ORDERINGS:
+        got = solve_graph_laplacian(m * m, edges, w, rhs, ordering=ordering)
+        assert got.solver == "pardiso"
+        assert np.all(got.values[0] == 0)
+        assert np.abs(got.values - want).max() < 1e-10 * np.abs(want).max()

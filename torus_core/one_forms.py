@@ -47,7 +47,7 @@ from .topology import mesh_edges
 
 __all__ = ["mean_value_weights", "spanning_tree", "graph_laplacian", "PARDISO_MIN_UNKNOWNS",
            "MULTIGRID_MIN_UNKNOWNS", "LaplacianSolution", "solve_laplacian",
-           "solve_graph_laplacian", "spd_lu", "pardiso_solver",
+           "solve_graph_laplacian", "PARDISO_ORDERINGS", "spd_lu", "pardiso_solver",
            "closed_form_with_periods", "symmetric_edge_weights", "coclosed_representative",
            "harmonic_one_forms", "cotangent_weights", "harmonic_on_mesh"]
 
@@ -180,9 +180,14 @@ def solve_laplacian(lap, rhs) -> LaplacianSolution:
     return _solve_without_pardiso(lap, rhs, error)
 
 
-def solve_graph_laplacian(n, edges, weights, rhs) -> LaplacianSolution:
+def solve_graph_laplacian(n, edges, weights, rhs, ordering="nested dissection"
+                          ) -> LaplacianSolution:
     """``solve_laplacian(graph_laplacian(n, edges, weights), rhs)``: edges (E, 2) int64,
     weights (E,) float64, rhs (n, k) float64; returns :class:`LaplacianSolution`.
+
+    ``ordering`` is PARDISO's fill-reducing ordering, a key of :data:`PARDISO_ORDERINGS`:
+    "nested dissection" (METIS, the least fill) or "minimum degree" (3x faster to compute,
+    10-20% more fill; cheaper overall for a mesh's Laplacian, see docs/speed.md).
 
     When PARDISO solves and the edges are sorted and distinct with a < b (a kNN graph's or a
     mesh's edge list), the upper triangle it factorizes is written straight from the edge list:
@@ -195,7 +200,7 @@ def solve_graph_laplacian(n, edges, weights, rhs) -> LaplacianSolution:
     solver = pardiso_solver() if n > PARDISO_MIN_UNKNOWNS else None
     if solver is None or not _sorted_distinct(n, e):
         return solve_laplacian(graph_laplacian(n, e, weights), rhs)
-    f, error = _pardiso_values(solver, _upper_laplacian(n, e, weights), rhs)
+    f, error = _pardiso_values(solver, _upper_laplacian(n, e, weights), rhs, ordering)
     if f is not None:
         return LaplacianSolution(f, "pardiso")
     return _solve_without_pardiso(graph_laplacian(n, e, weights), rhs, error)
@@ -230,7 +235,7 @@ def _upper_laplacian(n, edges, weights):
                          shape=(n - 1, n - 1))
 
 
-def _pardiso_values(solver, upper, rhs):
+def _pardiso_values(solver, upper, rhs, ordering="nested dissection"):
     """(f (n, k) float64 with f[0] = 0, None) from PARDISO on the pinned system's upper
     triangle, or (None, why it failed)."""
     from pypardiso.pardiso_wrapper import PyPardisoError
@@ -238,7 +243,7 @@ def _pardiso_values(solver, upper, rhs):
     n = upper.shape[0] + 1
     f = np.zeros((n, rhs.shape[1]))
     try:
-        f[1:] = _pardiso_solve(solver, upper, rhs[1:]).reshape(n - 1, -1)
+        f[1:] = _pardiso_solve(solver, upper, rhs[1:], ordering).reshape(n - 1, -1)
     except PyPardisoError as e:
         return None, str(e).splitlines()[0] if str(e) else type(e).__name__
     if np.isfinite(f).all():
@@ -284,6 +289,10 @@ _PARDISO = []
 #: triangle, about 20% faster than pypardiso's default LU), with the OpenMP nested dissection
 #: ordering (iparm 2 = 3) and two-level parallel factorization (iparm 24 = 1): another 20%.
 _PARDISO_IPARM = {1: 1, 2: 3, 10: 8, 18: -1, 21: 1, 24: 1}
+#: PARDISO's settings per fill-reducing ordering (iparm 2): nested dissection as above, or
+#: minimum degree (iparm 2 = 0), which needs the one-level factorization (iparm 24 = 0).
+PARDISO_ORDERINGS = {"nested dissection": _PARDISO_IPARM,
+                     "minimum degree": {**_PARDISO_IPARM, 2: 0, 24: 0}}
 
 
 def pardiso_solver():
@@ -307,11 +316,11 @@ def pardiso_solver():
     return _PARDISO[0]
 
 
-def _pardiso_solve(solver, upper, rhs):
+def _pardiso_solve(solver, upper, rhs, ordering="nested dissection"):
     """Solve with the shared solver set up for SPD systems, restoring its settings after."""
     saved = solver.mtype, solver.iparm.copy()
     solver.set_matrix_type(2)
-    for i, v in _PARDISO_IPARM.items():
+    for i, v in PARDISO_ORDERINGS[ordering].items():
         solver.set_iparm(i, v)
     try:
         return solver.solve(upper, np.asfortranarray(rhs))
@@ -483,6 +492,9 @@ def harmonic_on_mesh(points, faces, uv):
     n = len(points)
     edges, w = cotangent_weights(points, faces)
     du = wrapped_differences(uv, edges)
-    solution = solve_graph_laplacian(n, edges, w, _divergence(n, edges, w, du))
+    # a mesh's Laplacian (about 7 entries a row, planar) factorizes with 10-20% more fill under
+    # minimum degree than under METIS, whose ordering costs more than that (docs/speed.md)
+    solution = solve_graph_laplacian(n, edges, w, _divergence(n, edges, w, du),
+                                     ordering="minimum degree")
     g = solution.values
     return np.mod(uv + g, 1.0), g, solution.description
