@@ -47,7 +47,8 @@ from .topology import mesh_edges
 
 __all__ = ["mean_value_weights", "spanning_tree", "graph_laplacian", "PARDISO_MIN_UNKNOWNS",
            "MULTIGRID_MIN_UNKNOWNS", "LaplacianSolution", "solve_laplacian",
-           "solve_graph_laplacian", "PARDISO_ORDERINGS", "spd_lu", "pardiso_solver",
+           "solve_graph_laplacian", "PARDISO_ORDERINGS", "MINIMUM_DEGREE_MAX_UNKNOWNS",
+           "pardiso_ordering", "spd_lu", "pardiso_solver",
            "closed_form_with_periods", "symmetric_edge_weights", "coclosed_representative",
            "harmonic_one_forms", "cotangent_weights", "harmonic_on_mesh"]
 
@@ -180,14 +181,12 @@ def solve_laplacian(lap, rhs) -> LaplacianSolution:
     return _solve_without_pardiso(lap, rhs, error)
 
 
-def solve_graph_laplacian(n, edges, weights, rhs, ordering="nested dissection"
-                          ) -> LaplacianSolution:
+def solve_graph_laplacian(n, edges, weights, rhs, ordering=None) -> LaplacianSolution:
     """``solve_laplacian(graph_laplacian(n, edges, weights), rhs)``: edges (E, 2) int64,
     weights (E,) float64, rhs (n, k) float64; returns :class:`LaplacianSolution`.
 
-    ``ordering`` is PARDISO's fill-reducing ordering, a key of :data:`PARDISO_ORDERINGS`:
-    "nested dissection" (METIS, the least fill) or "minimum degree" (3x faster to compute,
-    10-20% more fill; cheaper overall for a mesh's Laplacian, see docs/speed.md).
+    ``ordering``: PARDISO's fill-reducing ordering, a key of :data:`PARDISO_ORDERINGS`, or None
+    for :func:`pardiso_ordering`'s choice by size.
 
     When PARDISO solves and the edges are sorted and distinct with a < b (a kNN graph's or a
     mesh's edge list), the upper triangle it factorizes is written straight from the edge list:
@@ -235,7 +234,7 @@ def _upper_laplacian(n, edges, weights):
                          shape=(n - 1, n - 1))
 
 
-def _pardiso_values(solver, upper, rhs, ordering="nested dissection"):
+def _pardiso_values(solver, upper, rhs, ordering=None):
     """(f (n, k) float64 with f[0] = 0, None) from PARDISO on the pinned system's upper
     triangle, or (None, why it failed)."""
     from pypardiso.pardiso_wrapper import PyPardisoError
@@ -293,6 +292,15 @@ _PARDISO_IPARM = {1: 1, 2: 3, 10: 8, 18: -1, 21: 1, 24: 1}
 #: minimum degree (iparm 2 = 0), which needs the one-level factorization (iparm 24 = 0).
 PARDISO_ORDERINGS = {"nested dissection": _PARDISO_IPARM,
                      "minimum degree": {**_PARDISO_IPARM, 2: 0, 24: 0}}
+#: Up to this many unknowns PARDISO orders by minimum degree: 2.5x faster to compute than
+#: METIS's ordering, which is most of a solve at 10^5 unknowns, for 12-18% more fill. At 10^6
+#: the fill (+25%) and the one-level factorization cost more than METIS (docs/speed.md).
+MINIMUM_DEGREE_MAX_UNKNOWNS = 400_000
+
+
+def pardiso_ordering(n):
+    """The key of :data:`PARDISO_ORDERINGS` used for a system of n unknowns."""
+    return "minimum degree" if n <= MINIMUM_DEGREE_MAX_UNKNOWNS else "nested dissection"
 
 
 def pardiso_solver():
@@ -316,11 +324,12 @@ def pardiso_solver():
     return _PARDISO[0]
 
 
-def _pardiso_solve(solver, upper, rhs, ordering="nested dissection"):
-    """Solve with the shared solver set up for SPD systems, restoring its settings after."""
+def _pardiso_solve(solver, upper, rhs, ordering=None):
+    """Solve with the shared solver set up for SPD systems, restoring its settings after;
+    ``ordering`` None: :func:`pardiso_ordering`'s choice."""
     saved = solver.mtype, solver.iparm.copy()
     solver.set_matrix_type(2)
-    for i, v in PARDISO_ORDERINGS[ordering].items():
+    for i, v in PARDISO_ORDERINGS[ordering or pardiso_ordering(upper.shape[0])].items():
         solver.set_iparm(i, v)
     try:
         return solver.solve(upper, np.asfortranarray(rhs))
@@ -492,9 +501,6 @@ def harmonic_on_mesh(points, faces, uv):
     n = len(points)
     edges, w = cotangent_weights(points, faces)
     du = wrapped_differences(uv, edges)
-    # a mesh's Laplacian (about 7 entries a row, planar) factorizes with 10-20% more fill under
-    # minimum degree than under METIS, whose ordering costs more than that (docs/speed.md)
-    solution = solve_graph_laplacian(n, edges, w, _divergence(n, edges, w, du),
-                                     ordering="minimum degree")
+    solution = solve_graph_laplacian(n, edges, w, _divergence(n, edges, w, du))
     g = solution.values
     return np.mod(uv + g, 1.0), g, solution.description
