@@ -256,7 +256,7 @@ def test_flip_and_fold_passes_after_mending_only_need_the_mended_faces():
 
 
 def test_pardiso_orderings_give_the_same_mesh_laplacian_solution(monkeypatch):
-    """Both PARDISO orderings (minimum degree up to 400,000 unknowns, METIS above) solve the
+    """Both PARDISO orderings (minimum degree up to 200,000 unknowns, METIS above) solve the
     cotangent Laplacian of a torus mesh to the same values as SuperLU (rounding only)."""
     from torus_core import one_forms
     from torus_core.one_forms import cotangent_weights, solve_graph_laplacian, spd_lu

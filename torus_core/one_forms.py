@@ -293,9 +293,10 @@ _PARDISO_IPARM = {1: 1, 2: 3, 10: 8, 18: -1, 21: 1, 24: 1}
 PARDISO_ORDERINGS = {"nested dissection": _PARDISO_IPARM,
                      "minimum degree": {**_PARDISO_IPARM, 2: 0, 24: 0}}
 #: Up to this many unknowns PARDISO orders by minimum degree: 2.5x faster to compute than
-#: METIS's ordering, which is most of a solve at 10^5 unknowns, for 12-18% more fill. At 10^6
-#: the fill (+25%) and the one-level factorization cost more than METIS (docs/speed.md).
-MINIMUM_DEGREE_MAX_UNKNOWNS = 400_000
+#: METIS's ordering, which is most of a solve at 10^5 unknowns, for 12% more fill. At 3x10^5
+#: the two are even, at 10^6 the fill (+25%) and the one-level factorization make minimum
+#: degree 1.5-1.8x slower than METIS (docs/speed.md).
+MINIMUM_DEGREE_MAX_UNKNOWNS = 200_000
 
 
 def pardiso_ordering(n):
