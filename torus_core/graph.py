@@ -387,7 +387,7 @@ def tangent_planes(points, nbr):
         vals, vecs = np.linalg.eigh(cov)
         basis[rows] = vecs[:, :, ::-1][:, :, :2]
         eig[rows] = vals[:, ::-1][:, :eig.shape[1]]
-        off[rows] = np.matmul(x, basis[rows])
+        np.matmul(x, basis[rows], out=off[rows])  # no (r, m, 2) temporary
 
     for_row_chunks(work, n)
     return basis, eig, off
