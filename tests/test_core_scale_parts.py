@@ -3,7 +3,7 @@ against an independent computation, on small inputs."""
 import numpy as np
 from scipy.spatial import cKDTree
 
-from torus_core.graph import knn_graph, neighbour_table, tangent_planes
+from torus_core.graph import knn_graph, neighbour_offsets, neighbour_table, tangent_planes
 from torus_core.one_forms import spanning_tree
 from torus_core.parameterization import parameter_metric
 from torus_core.triangulation import (embedded_orientation, periodic_delaunay,
@@ -252,3 +252,19 @@ def test_flip_and_fold_passes_after_mending_only_need_the_mended_faces():
     h_want = folded_pairs(pts, FlatTorusMesh(got[0], fresh, q2, BASIS, np.eye(2), 0))[0]
     assert set((h_got // 3).tolist()) == set((h_want // 3).tolist())
     assert len(carried.pending("ambient")) < len(fresh.pending("ambient")) / 10
+
+
+def test_neighbour_offsets_are_the_neighbour_differences_and_zero_at_padding():
+    rng = np.random.default_rng(7)
+    p = rng.normal(size=(300, 4))
+    edges, _ = knn_graph(p, 6)
+    nbr, _, _ = neighbour_table(len(p), edges)
+    assert (nbr < 0).any()  # the table is padded
+    for rows in (slice(None), slice(40, 170), slice(3, 290, 7)):
+        x = neighbour_offsets(p, nbr, rows)
+        idx = np.arange(len(p))[rows]
+        assert x.shape == (len(idx), nbr.shape[1], 4)
+        for r, i in enumerate(idx):
+            for j in range(nbr.shape[1]):
+                want = p[nbr[i, j]] - p[i] if nbr[i, j] >= 0 else np.zeros(4)
+                assert np.array_equal(x[r, j], want)

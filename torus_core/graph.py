@@ -20,7 +20,8 @@ from .errors import DisconnectedGraphError, InputError
 __all__ = ["MIN_POINTS", "MAX_COORDINATE", "DUPLICATE_TOLERANCE", "UNIT_GAP", "NUMERICAL_SPREAD",
            "check_points", "merge_duplicates", "merge_near_duplicates", "ScaleChoice", "auto_scale",
            "scale_points",
-           "knn_graph", "graph_components", "neighbour_table", "tangent_planes", "nn_spacing"]
+           "knn_graph", "graph_components", "neighbour_table", "neighbour_offsets", "tangent_planes",
+           "nn_spacing"]
 
 #: Largest coordinate magnitude accepted (and 1 / it the smallest extent of the cloud).
 MAX_COORDINATE = 1e150
