@@ -197,11 +197,11 @@ def refine(graph: CloudGraph, uv, method="periodic", seed=0, stage=None,
         with stage("triangulation"):
             mesh = triangulate(graph, uv, method, seed, previous=mesh)
             h1, h2 = folded_pairs(fx, mesh, fold_test)
-            if not len(h1) or fold_test is not None:
+            if not len(h1):
+                break
+            if fold_test is not None:
                 # a custom fold test (an unrolled tube): the repair's tangent planes in R^D
                 # would not hold the surroundings either; the harmonic rounds alone decide
-                if not len(h1):
-                    break
                 continue
             # swapped close pairs: re-place them by their surroundings; if that leaves folds,
             # smooth again (next round)
