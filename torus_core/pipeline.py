@@ -216,11 +216,16 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
             thin_memo.append(thin_loop_estimate(x, seed=seed))
         return thin_memo[0]
 
+    def points_around():
+        """Points around the thin loop by the estimate; None when the cloud has no thin loop."""
+        thin = thin_loop()
+        return None if thin is None else thin.points_around
+
     floor = None
     if mode == "fast" and cycles == "auto":
         # a thin torus: the estimate sizes the subsample so that it keeps the thin loop, or
         # picks the exact path on every point when no subsample much smaller than the cloud does
-        floor = subsample_floor(getattr(thin_loop(), "points_around", None), n)
+        floor = subsample_floor(points_around(), n)
     settings = candidates(k, mode == "fast", min_subsample=floor, n_points=n)
     tried = []
 
@@ -232,7 +237,7 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
         # ("cells") unless the user asked for the paper's "exact"
         if setting.tube_winding:
             return _mesh_attempt(x, fold_x, setting, "tube", triangulation, seed, stage, tree,
-                                 points_around=getattr(thin_loop(), "points_around", None))
+                                 points_around=points_around())
         return _mesh_attempt(x, fold_x, setting, "exact" if mode == "exact" else "cells",
                              triangulation, seed, stage, tree)
 
@@ -255,7 +260,7 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
         around = np.inf if thin is None else thin.points_around / POINTS_AROUND_NEEDED
         rest = thin_loop_first(rest) if around < REORDER_FRACTION else rest
         # a random thin tube: the thin loop's copies among the short cycles, told by winding
-        rest = with_tube_winding(rest, getattr(thin, "points_around", None), n,
+        rest = with_tube_winding(rest, points_around(), n,
                                  product_like=thin is None and product_frames(x) is not None)
         return rest, MIN_ATTEMPTS_THIN if around < 1.0 else MIN_ATTEMPTS
 
