@@ -28,7 +28,8 @@ from scipy.spatial import cKDTree
 from ._chunks import for_row_chunks
 
 __all__ = ["NOISE_RESIDUAL", "NOISE_GROWTH", "NOISE_GROWTH_MIN", "FIT_NEIGHBOURS", "NoiseEstimate",
-           "estimate_noise", "denoised_points", "fold_positions"]
+           "WIDE_NEIGHBOURS", "WIDE_DEGREE", "estimate_noise", "denoised_points", "unrolled_chart",
+           "fold_positions"]
 
 #: A cloud is noisy when the median residual (per normal direction) of its points off the
 #: quadric of their 12 nearest neighbours is above this fraction of the median
@@ -47,12 +48,36 @@ NOISE_GROWTH_MIN = 0.7
 #: Neighbours of the quadric fits (the small and large neighbourhood of the noise test; the
 #: projection uses the large one, whose fit averages the noise out best).
 FIT_NEIGHBOURS = (12, 24)
-#: Rounds of fitting (see :func:`denoised_points`).
-DENOISE_ROUNDS = 2
+#: Rounds of quadric fitting (see :func:`denoised_points`): 2 when they were the last step
+#: (the second fitted to the first's feet: normal error 0.030 -> 0.019 on the noise cells);
+#: before the wide fit one is enough (its chart only needs feet near the surface: 0.0130
+#: after one round, 0.0131 after two).
+DENOISE_ROUNDS = 1
 #: Gauss-Newton steps from a point to its foot on the quadric.
 FOOT_STEPS = 2
 #: The noise test looks at this many points at most (a random sample).
 NOISE_SAMPLE = 500
+#: Neighbours of the wide fit that places each point along the surface (step 2 of
+#: :func:`denoised_points`). Standard torus, 2,000 points, noise 0.3 x spacing, seeds 0-19:
+#: the error of the fitted normal (tangential error of a foot / its offset from the
+#: surface), median 0.019 with the quadrics alone, 0.011 with 200 neighbours at degree 4
+#: (120: 0.014; 300: 0.016, the chart reaches too far around the tube; degree 2 or 3: worse,
+#: an odd degree's top terms and the even ones' bias).
+WIDE_NEIGHBOURS = 200
+#: Degree of the wide fit's polynomials (15 coefficients per coordinate).
+WIDE_DEGREE = 4
+#: The wide fits are centred at every this-many-th point (each serves the points nearest it).
+WIDE_STRIDE = 8
+#: A wide fit uses the neighbours less than this far around their circle (radians, see
+#: :func:`unrolled_chart`): on a tube a few spacings thin the others reach around or across it.
+WIDE_MAX_TURN = 2.5
+#: ... and it is used only where at least this fraction of its neighbours is that close.
+WIDE_MIN_FRACTION = 0.5
+#: A wide foot further than this many times (the point's distance to its quadric foot + the
+#: median of those) from the quadric foot is a bad fit: the quadric foot stays.
+WIDE_STRAY = 3.0
+#: Rows (centres) per chunk of the wide fits.
+WIDE_CHUNK_ROWS = 512
 
 
 @dataclass(frozen=True)
@@ -140,27 +165,171 @@ def estimate_noise(points, seed=0, tree=None) -> NoiseEstimate:
     return NoiseEstimate(r[0], growth, bool(noisy))
 
 
-def denoised_points(points, rounds=DENOISE_ROUNDS, k=None) -> np.ndarray:
-    """(N, D) float64: every point of ``points`` (N, D) float64 moved to its foot on the
-    quadric of its k (default ``FIT_NEIGHBOURS[1]``) nearest other points.
+def _monomials(degree):
+    """Exponent pairs (a, b), a + b <= degree, of the 2D polynomial basis."""
+    return [(a, d - a) for d in range(degree + 1) for a in range(d, -1, -1)]
 
-    From the second of ``rounds`` on, the quadrics are fitted to the neighbours' denoised
-    positions of the round before (less noise, better normals), but it is always the input
-    point that is projected: its foot approximates its closest point on the surface."""
+
+def _powers(x, degree):
+    """[x^0, x^1, ..., x^degree] by products (``**`` on float arrays is many times slower)."""
+    out = [np.ones_like(x), x]
+    for _ in range(degree - 1):
+        out.append(out[-1] * x)
+    return out
+
+
+def _poly_design(w, degree):
+    """(..., m) monomials of the 2D points ``w`` (..., 2), m = (degree + 1)(degree + 2) / 2."""
+    p0, p1 = _powers(w[..., 0], degree), _powers(w[..., 1], degree)
+    return np.stack([p0[a] * p1[b] for a, b in _monomials(degree)], axis=-1)
+
+
+def _poly_gradient(w, degree):
+    """(..., m, 2) derivatives of :func:`_poly_design` with respect to w[..., 0] and w[..., 1]."""
+    p0, p1 = _powers(w[..., 0], degree), _powers(w[..., 1], degree)
+    zero = np.zeros_like(w[..., 0])
+    g = [np.stack([a * p0[a - 1] * p1[b] if a else zero,
+                   b * p0[a] * p1[b - 1] if b else zero], -1) for a, b in _monomials(degree)]
+    return np.stack(g, axis=-2)
+
+
+def unrolled_chart(centres, tangents, points):
+    """Chart coordinates (r, k, 2) float64 of ``points`` (r, k, D) around ``centres`` (r, D)
+    with tangent planes ``tangents`` (r, D, 2) (orthonormal columns): each point's direction
+    in the tangent plane and, as its distance, the arc length along the circle that touches
+    the plane at the centre and passes through the point; and (r, k) float64 the angle of
+    that arc (radians: how far around its circle the point is).
+
+    The tangent-plane projection (a graph chart) compresses a curved surface (a tube of
+    radius r is at sin(s / r) at arc length s) until it folds at a quarter turn; the arc
+    length does not, so a polynomial in this chart fits neighbourhoods that reach around a
+    good part of a thin tube. ``points`` should already be close to the surface (the
+    quadrics' feet), so that the chart itself is not noisy."""
+    off = points - centres[:, None, :]
+    t = np.matmul(off, tangents)  # (r, k, 2) tangent-plane coordinates
+    tl = np.sqrt(np.einsum("rka,rka->rk", t, t))
+    h = np.sqrt(np.maximum(np.einsum("rkd,rkd->rk", off, off) - tl * tl, 0.0))  # normal part
+    # the circle through the point, tangent to the plane at the centre: radius (t^2 + h^2) /
+    # 2h, the point at the angle atan2(t, radius - h) around its centre
+    with np.errstate(divide="ignore", invalid="ignore"):
+        radius = (tl * tl + h * h) / (2 * h)
+        turn = np.where(h > 1e-9 * tl, np.arctan2(tl, radius - h), 0.0)
+        arc = np.where(h > 1e-9 * tl, radius * turn, tl)
+        stretch = np.where(tl > 0, arc / tl, 1.0)
+    return t * stretch[..., None], turn
+
+
+def _wide_fits(points, feet, centres, nbr, degree=WIDE_DEGREE):
+    """The polynomials X(w) (degree ``degree`` in the :func:`unrolled_chart` of ``feet``
+    around each centre, every coordinate) fitted by least squares to ``points[nbr]`` ((r, k)
+    neighbours of the centres (r,) int64), on the neighbours less than
+    :data:`WIDE_MAX_TURN` around their circle. Returns (tangents (r, D, 2), coefficients
+    (r, m, D), chart scales (r,), usable (r,) bool: enough neighbours within that turn):
+    X(w) = design(w / scale) @ coefficients."""
+    f = feet[nbr]  # (r, k, D)
+    spread = f - f.mean(axis=1)[:, None, :]
+    _, vecs = np.linalg.eigh(np.matmul(spread.transpose(0, 2, 1), spread))
+    tangents = np.ascontiguousarray(vecs[:, :, -1:-3:-1])
+    chart, turn = unrolled_chart(feet[centres], tangents, f)
+    # a neighbour far around a thin tube (or across it) is no part of a disc in this chart
+    keep = turn <= WIDE_MAX_TURN
+    scale = np.sqrt(np.sum(np.where(keep, np.einsum("rka,rka->rk", chart, chart), 0.0), axis=1)
+                    / np.maximum(keep.sum(axis=1), 1))
+    scale = np.maximum(scale, 1e-300)
+    a = _poly_design(chart / scale[:, None, None], degree) * keep[..., None]  # (r, k, m)
+    ata = np.matmul(a.transpose(0, 2, 1), a)
+    m = a.shape[-1]
+    # (+ a tiny absolute ridge: a centre with no neighbour kept has ata = 0; it is not usable)
+    ridge = (1e-10 * np.trace(ata, axis1=1, axis2=2)[:, None, None] + 1e-300) * np.eye(m)
+    coef = np.linalg.solve(ata + ridge, np.matmul(a.transpose(0, 2, 1), points[nbr]))
+    return tangents, coef, scale, keep.sum(axis=1) >= WIDE_MIN_FRACTION * nbr.shape[1]
+
+
+def _parametric_feet(targets, w, coef, degree=WIDE_DEGREE, steps=FOOT_STEPS + 1):
+    """(r, D) float64 feet of ``targets`` (r, D) on the polynomials X(w) = design(w) @ coef
+    (coef (r, m, D)): Gauss-Newton on |X(w) - target|^2 from ``w`` (r, 2)."""
+    for _ in range(steps):
+        x = np.matmul(_poly_design(w, degree)[:, None, :], coef)[:, 0]  # (r, D)
+        jac = np.matmul(coef.transpose(0, 2, 1), _poly_gradient(w, degree))  # (r, D, 2)
+        lhs = np.matmul(jac.transpose(0, 2, 1), jac)
+        lhs += (1e-12 * np.trace(lhs, axis1=1, axis2=2)[:, None, None] + 1e-300) * np.eye(2)
+        rhs = np.matmul(jac.transpose(0, 2, 1), (targets - x)[..., None])
+        w = w + np.linalg.solve(lhs, rhs)[..., 0]
+    return np.matmul(_poly_design(w, degree)[:, None, :], coef)[:, 0]
+
+
+def denoised_points(points, rounds=DENOISE_ROUNDS, k=None, wide=WIDE_NEIGHBOURS) -> np.ndarray:
+    """(N, D) float64: every point of ``points`` (N, D) float64 moved to its foot on a
+    smooth fit of its neighbourhood.
+
+    1. ``rounds`` rounds of quadrics of its k (default ``FIT_NEIGHBOURS[1]``) nearest other
+       points; from the second round on, the quadrics are fitted to the neighbours' feet of
+       the round before (less noise, better normals), but it is always the input point that
+       is projected: its foot approximates its closest point on the surface.
+    2. (``wide`` > k) around every :data:`WIDE_STRIDE`-th point (a centre), a
+       degree-:data:`WIDE_DEGREE` polynomial X(w) fitted to its ``wide`` nearest input points
+       in the :func:`unrolled_chart` of their step-1 feet; every point is moved to its foot
+       on the polynomial of the centre nearest to its step-1 foot. The *tangential* error
+       of a foot is the point's offset from the surface times the error of the fitted
+       normal; a fold against the closest-point angles needs two points closer along the
+       surface than that, so the normal is what must be accurate, and the wide, high-degree
+       fit nearly halves its error (:data:`WIDE_NEIGHBOURS`). A centre's fit serves the
+       points around it as well as itself (they are a few spacings from it, the fit reaches
+       about 15), and two points that almost coincide along the surface are then mostly
+       on one polynomial (per-point fits put them on two whose heights differ by a hair:
+       between points 0.002 spacings apart that hair made the dihedral fold test fire).
+       Where the wide fit is not usable (fewer than :data:`WIDE_MIN_FRACTION` of its
+       neighbours within :data:`WIDE_MAX_TURN`: a thin tube) or strays, the step-1 foot
+       stays.
+    """
     n = len(points)
     k = FIT_NEIGHBOURS[1] if k is None else k
-    _, nb = cKDTree(points).query(points, k + 1, workers=min(2, os.cpu_count() or 1))
-    nb = nb[:, 1:]
+    wide = min(int(wide), n - 1)
+    workers = min(2, os.cpu_count() or 1)
+    tree = cKDTree(points)
+    _, nb = tree.query(points, k + 1, workers=workers)
     fitted = points
     for _ in range(rounds):
         out = np.empty_like(points)
 
         def work(rows, fitted=fitted, out=out):
-            out[rows] = _quadric_fit(fitted, points[rows], nb[rows])[0]
+            out[rows] = _quadric_fit(fitted, points[rows], nb[rows, 1:k + 1])[0]
 
         for_row_chunks(work, n)
         fitted = out
-    return fitted
+    if wide <= k:
+        return fitted
+    centres = np.arange(0, n, WIDE_STRIDE)
+    _, wide_nb = tree.query(points[centres], wide + 1, workers=workers)
+    _, own = cKDTree(fitted[centres]).query(fitted, workers=workers)  # each point's centre
+    tangents = np.empty((len(centres), points.shape[1], 2))
+    coef = np.empty((len(centres), len(_monomials(WIDE_DEGREE)), points.shape[1]))
+    scale = np.empty(len(centres))
+    usable = np.empty(len(centres), bool)
+
+    def fit_work(rows):
+        tangents[rows], coef[rows], scale[rows], usable[rows] = _wide_fits(
+            points, fitted, centres[rows], wide_nb[rows])
+
+    for_row_chunks(fit_work, len(centres), rows=WIDE_CHUNK_ROWS)
+    feet = np.empty_like(points)
+    offset = np.linalg.norm(points - fitted, axis=1)  # how far each point is off the surface
+    bound = WIDE_STRAY * (offset + np.median(offset))
+
+    def foot_work(rows):
+        c = own[rows]
+        w = unrolled_chart(fitted[centres[c]], tangents[c], fitted[rows][:, None, :])[0][:, 0]
+        wide_feet = _parametric_feet(points[rows], w / scale[c][:, None], coef[c])
+        # where the wide fit is not usable (a thin tube) or its foot strays from the
+        # quadrics' (a bad fit: further off than the point itself is from the surface), the
+        # quadrics' foot stays
+        ok = usable[c] & np.all(np.isfinite(wide_feet), axis=1)
+        ok &= np.linalg.norm(np.where(ok[:, None], wide_feet - fitted[rows], 0.0),
+                             axis=1) <= bound[rows]
+        feet[rows] = np.where(ok[:, None], wide_feet, fitted[rows])
+
+    for_row_chunks(foot_work, n)
+    return feet
 
 
 def fold_positions(points, seed=0, tree=None):
