@@ -48,11 +48,11 @@ NOISE_GROWTH_MIN = 0.7
 #: Neighbours of the quadric fits (the small and large neighbourhood of the noise test; the
 #: projection uses the large one, whose fit averages the noise out best).
 FIT_NEIGHBOURS = (12, 24)
-#: Rounds of quadric fitting (see :func:`denoised_points`): 2 when they were the last step
-#: (the second fitted to the first's feet: normal error 0.030 -> 0.019 on the noise cells);
-#: before the wide fit one is enough (its chart only needs feet near the surface: 0.0130
-#: after one round, 0.0131 after two).
-DENOISE_ROUNDS = 1
+#: Rounds of quadric fitting (see :func:`denoised_points`; the second fitted to the first's
+#: feet: normal error 0.030 -> 0.019 on the noise cells). They give the wide fit's chart
+#: (one round would do for that: 0.0130 after one, 0.0131 after two) and the positions
+#: wherever the wide fit is not usable, which must be as good as before.
+DENOISE_ROUNDS = 2
 #: Gauss-Newton steps from a point to its foot on the quadric.
 FOOT_STEPS = 2
 #: The noise test looks at this many points at most (a random sample).
@@ -68,13 +68,14 @@ WIDE_NEIGHBOURS = 200
 WIDE_DEGREE = 4
 #: The wide fits are centred at every this-many-th point (each serves the points nearest it).
 WIDE_STRIDE = 8
-#: A wide fit uses the neighbours less than this far around their circle (radians, see
-#: :func:`unrolled_chart`): on a tube a few spacings thin the others reach around or across it.
-WIDE_MAX_TURN = 2.5
-#: ... and it is used only where at least this fraction of its neighbours is that close.
-WIDE_MIN_FRACTION = 0.5
+#: A wide fit is used only where all its neighbours are less than this far around their
+#: circle (radians, see :func:`unrolled_chart`). Standard torus (R = 2, r = 1, 2,000
+#: points): at most 1.6-2.25 per centre; noisy thin tori (aspect 0.1, 0.2), CR3BP tori and
+#: 1,500-point 4D tori: 2.6-3.1 at most centres (the neighbourhood reaches around the tube),
+#: where the wide fit made the pipeline refuse clouds that the quadrics' feet mesh.
+WIDE_MAX_TURN = 2.4
 #: A wide foot further than this many times (the point's distance to its quadric foot + the
-#: median of those) from the quadric foot is a bad fit: the quadric foot stays.
+#: median of those) from the quadric foot is a bad fit (noise cells: at most 2.1 times).
 WIDE_STRAY = 3.0
 #: Rows (centres) per chunk of the wide fits.
 WIDE_CHUNK_ROWS = 512
@@ -219,30 +220,26 @@ def unrolled_chart(centres, tangents, points):
     return t * stretch[..., None], turn
 
 
-def _wide_fits(points, feet, centres, nbr, degree=WIDE_DEGREE):
-    """The polynomials X(w) (degree ``degree`` in the :func:`unrolled_chart` of ``feet``
-    around each centre, every coordinate) fitted by least squares to ``points[nbr]`` ((r, k)
-    neighbours of the centres (r,) int64), on the neighbours less than
-    :data:`WIDE_MAX_TURN` around their circle. Returns (tangents (r, D, 2), coefficients
-    (r, m, D), chart scales (r,), usable (r,) bool: enough neighbours within that turn):
-    X(w) = design(w / scale) @ coefficients."""
+def _wide_charts(feet, centres, nbr):
+    """The :func:`unrolled_chart` of ``feet[nbr]`` ((r, k) neighbours of the centres (r,)
+    int64) around each centre, in the tangent plane of the neighbours (PCA). Returns
+    (tangents (r, D, 2), chart (r, k, 2), turn (r, k))."""
     f = feet[nbr]  # (r, k, D)
     spread = f - f.mean(axis=1)[:, None, :]
     _, vecs = np.linalg.eigh(np.matmul(spread.transpose(0, 2, 1), spread))
     tangents = np.ascontiguousarray(vecs[:, :, -1:-3:-1])
-    chart, turn = unrolled_chart(feet[centres], tangents, f)
-    # a neighbour far around a thin tube (or across it) is no part of a disc in this chart
-    keep = turn <= WIDE_MAX_TURN
-    scale = np.sqrt(np.sum(np.where(keep, np.einsum("rka,rka->rk", chart, chart), 0.0), axis=1)
-                    / np.maximum(keep.sum(axis=1), 1))
-    scale = np.maximum(scale, 1e-300)
-    a = _poly_design(chart / scale[:, None, None], degree) * keep[..., None]  # (r, k, m)
+    return (tangents,) + unrolled_chart(feet[centres], tangents, f)
+
+
+def _wide_fit(points, chart, nbr, degree=WIDE_DEGREE):
+    """The polynomials X(w) (degree ``degree``, every coordinate) fitted by least squares to
+    ``points[nbr]`` ((r, k)) at their chart coordinates ``chart`` (r, k, 2). Returns
+    (coefficients (r, m, D), chart scales (r,)): X(w) = design(w / scale) @ coefficients."""
+    scale = np.maximum(np.sqrt(np.mean(np.einsum("rka,rka->rk", chart, chart), axis=1)), 1e-300)
+    a = _poly_design(chart / scale[:, None, None], degree)  # (r, k, m)
     ata = np.matmul(a.transpose(0, 2, 1), a)
-    m = a.shape[-1]
-    # (+ a tiny absolute ridge: a centre with no neighbour kept has ata = 0; it is not usable)
-    ridge = (1e-10 * np.trace(ata, axis1=1, axis2=2)[:, None, None] + 1e-300) * np.eye(m)
-    coef = np.linalg.solve(ata + ridge, np.matmul(a.transpose(0, 2, 1), points[nbr]))
-    return tangents, coef, scale, keep.sum(axis=1) >= WIDE_MIN_FRACTION * nbr.shape[1]
+    ridge = 1e-10 * np.trace(ata, axis1=1, axis2=2)[:, None, None] * np.eye(a.shape[-1])
+    return np.linalg.solve(ata + ridge, np.matmul(a.transpose(0, 2, 1), points[nbr])), scale
 
 
 def _parametric_feet(targets, w, coef, degree=WIDE_DEGREE, steps=FOOT_STEPS + 1):
@@ -278,9 +275,10 @@ def denoised_points(points, rounds=DENOISE_ROUNDS, k=None, wide=WIDE_NEIGHBOURS)
        about 15), and two points that almost coincide along the surface are then mostly
        on one polynomial (per-point fits put them on two whose heights differ by a hair:
        between points 0.002 spacings apart that hair made the dihedral fold test fire).
-       Where the wide fit is not usable (fewer than :data:`WIDE_MIN_FRACTION` of its
-       neighbours within :data:`WIDE_MAX_TURN`: a thin tube) or strays, the step-1 foot
-       stays.
+       When any centre's neighbourhood is no disc (a neighbour beyond
+       :data:`WIDE_MAX_TURN`: a thin tube, a CR3BP torus at this sampling) or any wide
+       foot strays (:data:`WIDE_STRAY`), every point keeps its step-1 foot (a mix would put
+       some points a fraction of the noise off their neighbours).
     """
     n = len(points)
     k = FIT_NEIGHBOURS[1] if k is None else k
@@ -301,34 +299,43 @@ def denoised_points(points, rounds=DENOISE_ROUNDS, k=None, wide=WIDE_NEIGHBOURS)
         return fitted
     centres = np.arange(0, n, WIDE_STRIDE)
     _, wide_nb = tree.query(points[centres], wide + 1, workers=workers)
-    _, own = cKDTree(fitted[centres]).query(fitted, workers=workers)  # each point's centre
     tangents = np.empty((len(centres), points.shape[1], 2))
+    reach = np.empty(len(centres))
+
+    def chart_work(rows):
+        tangents[rows], _, turn = _wide_charts(fitted, centres[rows], wide_nb[rows])
+        reach[rows] = turn.max(axis=1)
+
+    for_row_chunks(chart_work, len(centres), rows=WIDE_CHUNK_ROWS)
+    if reach.max() > WIDE_MAX_TURN:
+        # a neighbourhood that reaches far around the surface (a thin tube, a tightly curved
+        # part) is no disc in the chart. All or nothing: a wide foot among quadric feet sits
+        # a fraction of the noise off its neighbours (2 % of a noisy CR3BP cloud's points so
+        # placed made it unmeshable)
+        return fitted
     coef = np.empty((len(centres), len(_monomials(WIDE_DEGREE)), points.shape[1]))
     scale = np.empty(len(centres))
-    usable = np.empty(len(centres), bool)
 
     def fit_work(rows):
-        tangents[rows], coef[rows], scale[rows], usable[rows] = _wide_fits(
-            points, fitted, centres[rows], wide_nb[rows])
+        chart = unrolled_chart(fitted[centres[rows]], tangents[rows], fitted[wide_nb[rows]])[0]
+        coef[rows], scale[rows] = _wide_fit(points, chart, wide_nb[rows])
 
     for_row_chunks(fit_work, len(centres), rows=WIDE_CHUNK_ROWS)
+    _, own = cKDTree(fitted[centres]).query(fitted, workers=workers)  # each point's centre
     feet = np.empty_like(points)
-    offset = np.linalg.norm(points - fitted, axis=1)  # how far each point is off the surface
-    bound = WIDE_STRAY * (offset + np.median(offset))
 
     def foot_work(rows):
         c = own[rows]
         w = unrolled_chart(fitted[centres[c]], tangents[c], fitted[rows][:, None, :])[0][:, 0]
-        wide_feet = _parametric_feet(points[rows], w / scale[c][:, None], coef[c])
-        # where the wide fit is not usable (a thin tube) or its foot strays from the
-        # quadrics' (a bad fit: further off than the point itself is from the surface), the
-        # quadrics' foot stays
-        ok = usable[c] & np.all(np.isfinite(wide_feet), axis=1)
-        ok &= np.linalg.norm(np.where(ok[:, None], wide_feet - fitted[rows], 0.0),
-                             axis=1) <= bound[rows]
-        feet[rows] = np.where(ok[:, None], wide_feet, fitted[rows])
+        feet[rows] = _parametric_feet(points[rows], w / scale[c][:, None], coef[c])
 
     for_row_chunks(foot_work, n)
+    # a wide foot further from the quadrics' than the point itself is from the surface is a
+    # bad fit (none on the noise cells); all or nothing again
+    offset = np.linalg.norm(points - fitted, axis=1)
+    stray = np.linalg.norm(feet - fitted, axis=1) > WIDE_STRAY * (offset + np.median(offset))
+    if not np.all(np.isfinite(feet)) or stray.any():
+        return fitted
     return feet
 
 
