@@ -5,7 +5,9 @@ the surface by a fraction of the spacing makes a spike, and the fold test (the d
 test in R^D, :func:`torus_core.topology.fold_test`) flags the spike's edges although the
 triangulation is right in the surface's own parameterization. Folds (and the ambient
 Delaunay flips) are therefore judged on *denoised* positions: each point moved to its foot on
-a least-squares quadric fitted to its neighbours (in their PCA frame). On a noisy cloud the
+a least-squares quadric fitted to its neighbours (in their PCA frame), then, where the
+surface allows, on a wide degree-4 fit whose normals are accurate enough to order points
+that nearly coincide along the surface (:func:`denoised_points`). On a noisy cloud the
 pipeline runs every step on those positions (graph, tangent planes, harmonic map, flips, fold
 test: :func:`torus_core.pipeline.mesh_torus`); the mesh's vertices stay the input points.
 
@@ -278,7 +280,13 @@ def denoised_points(points, rounds=DENOISE_ROUNDS, k=None, wide=WIDE_NEIGHBOURS)
        When any centre's neighbourhood is no disc (a neighbour beyond
        :data:`WIDE_MAX_TURN`: a thin tube, a CR3BP torus at this sampling) or any wide
        foot strays (:data:`WIDE_STRAY`), every point keeps its step-1 foot (a mix would put
-       some points a fraction of the noise off their neighbours).
+       some points a fraction of the noise off their neighbours) and step 3 is skipped.
+    3. (after step 2) every foot moved to its foot on the quadric of its own and its k
+       nearest others' feet: two feet that almost coincide along the surface but sit on two
+       centres' polynomials then lie on one quadric (the polynomials' heights differ by a
+       hair, and between points 0.002 spacings apart along the surface that hair made the
+       dihedral fold test fire: a 10,000-point noise-0.3 torus was refused without this
+       step). It moves the feet along the normal: their tangential error stays.
     """
     n = len(points)
     k = FIT_NEIGHBOURS[1] if k is None else k
@@ -336,7 +344,13 @@ def denoised_points(points, rounds=DENOISE_ROUNDS, k=None, wide=WIDE_NEIGHBOURS)
     stray = np.linalg.norm(feet - fitted, axis=1) > WIDE_STRAY * (offset + np.median(offset))
     if not np.all(np.isfinite(feet)) or stray.any():
         return fitted
-    return feet
+    out = np.empty_like(points)
+
+    def shared_work(rows):
+        out[rows] = _quadric_fit(feet, feet[rows], nb[rows])[0]
+
+    for_row_chunks(shared_work, n)
+    return out
 
 
 def fold_positions(points, seed=0, tree=None):
