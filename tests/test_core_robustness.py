@@ -208,10 +208,9 @@ def test_noisy_standard_torus_meshes_on_the_noisy_points(sigma, seed):
     assert r.unreferenced_vertices == 0 and r.n_components == 1
     # validate() (and so 'torus-mesh check') judges the spikes as the pipeline did: no folds
     assert r.folded_edges == 0 and r.is_torus
-    # zero folds against the closest-point angles; at 0.3 x spacing one triangle in ~4,000
-    # can still fold at a pair closer than 0.03 spacings (its order is below the resolution
-    # of any local surface fit: seed 2)
-    assert count_parameter_folds(mesh.faces, closest[mesh.input_index]) <= (sigma == 0.3)
+    # zero folds against the closest-point angles (at 0.3 x spacing seed 2 folded one
+    # triangle, at a pair 0.026 spacings apart, before the wide fits of torus_core.denoise)
+    assert count_parameter_folds(mesh.faces, closest[mesh.input_index]) == 0
 
 
 @pytest.mark.parametrize("seed", SEEDS)
