@@ -1,22 +1,28 @@
-"""How well does the pipeline place noisy points along the surface? (issue 11, noise cells)
+"""How accurately are noisy points placed along the surface? (issue 11, the noise cells)
 
-For the robustness grid's noise cells (standard torus R = 2, r = 1, 2,000 points, Gaussian
-noise of sigma x the median nearest-neighbour spacing), the truth of a noisy point is the
-closest point on the true torus. A fold against those angles needs two points whose
-*tangential* order we get wrong, so this script measures the tangential error, in spacings:
+The robustness grid's noise cells: a standard torus (R = 2, r = 1, 2,000 points) plus
+Gaussian noise of sigma x the median nearest-neighbour spacing; the truth of a noisy point is
+its closest point on the torus. A triangle folds against those angles when two points closer
+along the surface than our *tangential* error swap order, so this script measures that error
+(in spacings) for the denoised positions (``torus_core.denoise.denoised_points``), on which
+the pipeline computes everything (on noisy clouds the harmonic (u, v) orders close pairs as
+their denoised positions do; its own residual against the truth, 0.013 spacings median, is
+the same on clean clouds and folds nothing):
 
-* ``denoised``: the error of the denoised positions (``torus_core.denoise``) along the
-  surface: the closest-point angles of the denoised point against those of the noisy point,
-  as surface lengths, minus the quadratic trend of its 20 nearest neighbours (a smooth shift or
-  stretch folds nothing);
-* ``uv``: the final (u, v) of ``mesh_torus``: per vertex, the residual of the vertex under the
-  quadratic map from (u, v) to the true angles (as surface lengths) fitted on its 20 nearest
-  neighbours (itself excluded);
-* ``folds``: triangles folded against the true angles (``count_parameter_folds``), or the
+* ``normal error``: per point more than 0.15 spacings off the surface, the tangential error
+  of its denoised position (closest-point angles of the foot against the noisy point's, as
+  surface lengths) over that offset: the error of the normal it was projected along;
+* ``pairs``: over the pairs closer than 0.25 spacings in the true angles, the error of their
+  difference |e_i - e_j| and how many have it above 0.5 / 1 times their distance (their
+  order is then at risk), with the worst ratio per seed;
+* ``folds``: triangles of ``mesh_torus(points)`` folded against the true angles, or the
   refusal.
 
-Usage: ``python benchmarks/noise_accuracy.py --sigma 0.3 --seeds 0-5 [--no-mesh]``.
-Prints one line per seed and the medians / 99.9th percentiles over all of them.
+``--quadrics-only`` measures the quadric fits alone (``denoised_points(..., wide=0)``, the
+code before the wide fits) for the denoised positions and the mesh.
+
+Usage: ``python benchmarks/noise_accuracy.py --sigma 0.3 --seeds 0-19 [--quadrics-only]
+[--no-mesh]``.
 """
 from __future__ import annotations
 
@@ -27,90 +33,42 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 R_MAJOR, R_MINOR = 2.0, 1.0
-#: pairs closer than this many spacings (in the true angles) are "close"
+#: pairs closer than this many spacings along the surface are "close"
 CLOSE_PAIR = 0.25
+#: points closer than this many spacings to the surface have no measurable normal error
+MIN_OFFSET = 0.15
 
 
-def _angles(p):
+def closest_angles(p):
     """(N, 2) closest-point angles (phi, theta) on the standard torus of points p (N, 3)."""
     return np.column_stack([np.arctan2(p[:, 1], p[:, 0]),
                             np.arctan2(p[:, 2], np.hypot(p[:, 0], p[:, 1]) - R_MAJOR)])
 
 
-def _surface_offsets(angles, rows, cols):
-    """(r, k, 2) surface-length offsets of angles[cols] from angles[rows] (local isometry)."""
-    d = angles[cols] - angles[rows][:, None, :]
+def surface_offsets(angles, a, b):
+    """(P, 2) surface-length offsets of angles[b] from angles[a] (a local isometry)."""
+    d = angles[b] - angles[a]
     d = d - 2 * np.pi * np.round(d / (2 * np.pi))
-    theta = angles[rows][:, None, 1]
-    return np.stack([(R_MAJOR + R_MINOR * np.cos(theta)) * d[..., 0], R_MINOR * d[..., 1]], -1)
-
-
-def affine_residual(source, truth_angles, nb, period):
-    """(N,) residual of each vertex under the affine map from our offsets to the true surface
-    offsets, fitted on its neighbours nb (N, k) (itself excluded). ``period`` 1: ``source``
-    is our (u, v) (N, 2); None: ``source`` (N, 2) are per-point errors along the surface
-    (our offsets are the true ones plus e_j - e_i)."""
-    n = len(truth_angles)
-    t = _surface_offsets(truth_angles, np.arange(n), nb)  # (N, k, 2) true offsets
-    if period is None:
-        w = t + source[nb] - source[:, None, :]
-    else:
-        w = source[nb] - source[:, None, :]
-        w = w - period * np.round(w / period)
-    # quadratic, not affine: the harmonic (u, v) of a torus of revolution is a conformal
-    # coordinate whose scale changes by ~20 % across 20 neighbours (a smooth change folds
-    # nothing, but an affine fit would count it as error)
-    scale = np.sqrt(np.mean(np.sum(w * w, axis=-1), axis=1))[:, None, None]
-    w = w / scale
-    a = np.concatenate([np.ones(w.shape[:-1] + (1,)), w, w[..., :1] ** 2, w[..., :1] * w[..., 1:],
-                        w[..., 1:] ** 2], axis=-1)  # (N, k, 6)
-    coef = np.linalg.solve(np.einsum("nka,nkb->nab", a, a), np.einsum("nka,nkc->nac", a, t))
-    # the vertex's own offset is 0 in both frames: its residual is the fit's intercept
-    return np.linalg.norm(coef[:, 0], axis=1), coef[:, 1:3] / scale
-
-
-def pair_turn(source, truth_angles, pairs, period, jac=None):
-    """(P,) angle (radians) between the true surface offset of each close pair (P, 2) and
-    ours (mapped by the local linear map ``jac`` (N, 2, 2) of its first point for (u, v))."""
-    i, j = pairs[:, 0], pairs[:, 1]
-    t = _surface_offsets(truth_angles, i, j[:, None])[:, 0]
-    if period is None:
-        w = t + source[j] - source[i]
-    else:
-        w = source[j] - source[i]
-        w = np.einsum("pa,pac->pc", w - period * np.round(w / period), jac[i])
-    cos = np.sum(t * w, axis=1) / np.maximum(np.linalg.norm(t, axis=1) * np.linalg.norm(w, axis=1),
-                                              1e-300)
-    return np.arccos(np.clip(cos, -1.0, 1.0))
-
-
-def surface_error(denoised, angles):
-    """(N, 2) error along the surface (surface lengths at the truth) of the closest-point
-    angles of ``denoised`` (N, 3) against the true ``angles`` (N, 2)."""
-    d = _angles(denoised) - angles
-    d = d - 2 * np.pi * np.round(d / (2 * np.pi))
-    return np.column_stack([(R_MAJOR + R_MINOR * np.cos(angles[:, 1])) * d[:, 0],
+    return np.column_stack([(R_MAJOR + R_MINOR * np.cos(angles[a, 1])) * d[:, 0],
                             R_MINOR * d[:, 1]])
 
 
-def measure(points, angles, spacing, uv=None, denoised=None, k=20):
-    """Dict of (N,) tangential errors in spacings (module docstring)."""
-    nb = cKDTree(points).query(points, k + 1)[1][:, 1:]
-    # the close pairs in the true angles: the ones whose order a tangential error can swap
-    surf = np.column_stack([R_MAJOR * angles[:, 0], R_MINOR * angles[:, 1]])
-    pairs = cKDTree(surf).query_pairs(CLOSE_PAIR * spacing * R_MINOR / R_MINOR, output_type="ndarray")
-    t = np.linalg.norm(_surface_offsets(angles, pairs[:, 0], pairs[:, 1][:, None])[:, 0], axis=1)
-    pairs = pairs[t < CLOSE_PAIR * spacing]
-    out, turns = {}, {}
-    if denoised is not None:
-        e = surface_error(denoised, angles)
-        out["denoised"] = affine_residual(e, angles, nb, None)[0] / spacing
-        turns["denoised"] = pair_turn(e, angles, pairs, None)
-    if uv is not None:
-        res, jac = affine_residual(uv, angles, nb, 1.0)
-        out["uv"] = res / spacing
-        turns["uv"] = pair_turn(uv, angles, pairs, 1.0, jac)
-    return out, turns
+def measure(points, angles, denoised, spacing):
+    """Per seed: (normal errors (M,), pair errors (P,), pair error / distance (P,))."""
+    idx = np.arange(len(points))
+    # the tangential error of each denoised point, in spacings
+    e = surface_offsets(np.r_[angles, closest_angles(denoised)], idx, idx + len(idx)) / spacing
+    ring = np.hypot(np.hypot(points[:, 0], points[:, 1]) - R_MAJOR, points[:, 2])
+    offset = np.abs(ring - R_MINOR) / spacing
+    far = offset > MIN_OFFSET
+    normal = np.linalg.norm(e[far], axis=1) / offset[far]
+    flat = np.column_stack([R_MAJOR * angles[:, 0], R_MINOR * angles[:, 1]])
+    pairs = cKDTree(flat).query_pairs(1.5 * CLOSE_PAIR * spacing, output_type="ndarray")
+    dist = np.linalg.norm(surface_offsets(angles, pairs[:, 0], pairs[:, 1]), axis=1) / spacing
+    close = dist < CLOSE_PAIR
+    pairs, dist = pairs[close], dist[close]
+    err = np.linalg.norm(e[pairs[:, 1]] - e[pairs[:, 0]], axis=1)
+    return normal, err, err / dist
 
 
 def _parse_seeds(text):
@@ -123,7 +81,9 @@ def _parse_seeds(text):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sigma", type=float, default=0.3)
-    ap.add_argument("--seeds", default="0-5")
+    ap.add_argument("--seeds", default="0-5", help="e.g. 0-19 or 2,11")
+    ap.add_argument("--quadrics-only", action="store_true",
+                    help="the quadric fits alone (the code before the wide fits)")
     ap.add_argument("--no-mesh", action="store_true", help="only the denoised positions")
     args = ap.parse_args(argv)
 
@@ -133,9 +93,12 @@ def main(argv=None):
     from torus_core.errors import TorusMeshError
     from torus_core.validation import count_parameter_folds
 
+    if args.quadrics_only:  # the pipeline and validate() call it through the module
+        full = denoise.denoised_points
+        denoise.denoised_points = lambda p, **kw: full(p, **dict(kw, wide=0))
     cell = next(c for c in robustness_grid("full")
                 if c.family == "noise" and abs(c.p["sigma"] - args.sigma) < 1e-9)
-    pooled = {}
+    normals, errs, at_risk = [], [], []
     for seed in _parse_seeds(args.seeds):
         cloud = make_cloud(cell, seed)
         pts, ang = cloud.points, cloud.angles
@@ -143,39 +106,30 @@ def main(argv=None):
         t0 = time.perf_counter()
         den = denoise.denoised_points(pts)
         t_den = time.perf_counter() - t0
-        uv, folds, secs = None, "-", 0.0
+        normal, err, ratio = measure(pts, ang, den, spacing)
+        normals.append(normal)
+        errs.append(err)
+        at_risk.append(ratio)
+        folds, secs = "-", 0.0
         if not args.no_mesh:
             t0 = time.perf_counter()
             try:
                 mesh = torus_core.mesh_torus(pts)
-                uv = np.empty((len(pts), 2))
-                uv[mesh.input_index] = mesh.uv
-                folds = str(count_parameter_folds(mesh.faces, ang[mesh.input_index]))
-                attempts = len(mesh.diagnostics["attempts"])
-                folds += f" ({attempts} att.)"
+                folds = (f"{count_parameter_folds(mesh.faces, ang[mesh.input_index])} "
+                         f"({len(mesh.diagnostics['attempts'])} attempt(s))")
             except TorusMeshError as e:
-                folds = f"refused: {str(e)[:60]}"
+                folds = f"refused ({type(e).__name__})"
             secs = time.perf_counter() - t0
-        m, turns = measure(pts, ang, spacing, uv=uv, denoised=den)
-        line = [f"seed {seed:2d}"]
-        for key, v in m.items():
-            pooled.setdefault(key, []).append(v)
-            tu = np.degrees(turns[key])
-            pooled.setdefault("turn " + key, []).append(tu)
-            line.append(f"{key} med {np.median(v):.4f} p99.9 {np.quantile(v, 0.999):.4f} "
-                        f"max {v.max():.4f} turn max {tu.max():.0f} sum {tu.sum() / 90:.2f}")
-        line.append(f"denoise {t_den:.2f}s mesh {secs:.1f}s folds {folds}")
-        print(" | ".join(line), flush=True)
-    for key, vs in pooled.items():
-        if key.startswith("turn"):
-            # the expected folds are about the sum of turn / 90 degrees over the close pairs
-            print(f"ALL {key} (degrees, {sum(map(len, vs))} close pairs): max "
-                  f"{max(v.max() for v in vs):.1f}  sum/90 per seed "
-                  f"{sum(v.sum() for v in vs) / 90 / len(vs):.3f}")
-            continue
-        v = np.concatenate(vs)
-        print(f"ALL {key}: median {np.median(v):.4f}  p99 {np.quantile(v, 0.99):.4f}  "
-              f"p99.9 {np.quantile(v, 0.999):.4f}  max {v.max():.4f}")
+        print(f"seed {seed:2d} | normal error median {np.median(normal):.4f} p99 "
+              f"{np.quantile(normal, 0.99):.4f} | {len(err)} close pairs, error/distance "
+              f"max {ratio.max():.2f} | denoise {t_den:.2f} s, mesh {secs:.2f} s, folds {folds}",
+              flush=True)
+    normal, err, ratio = (np.concatenate(v) for v in (normals, errs, at_risk))
+    print(f"ALL normal error: median {np.median(normal):.4f}  p90 {np.quantile(normal, 0.9):.4f}"
+          f"  p99 {np.quantile(normal, 0.99):.4f}")
+    print(f"ALL close-pair error (spacings): median {np.median(err):.4f}  p99 "
+          f"{np.quantile(err, 0.99):.4f}; pairs with error/distance > 0.5: "
+          f"{int((ratio > 0.5).sum())}, > 1: {int((ratio > 1).sum())} (of {len(ratio)})")
 
 
 if __name__ == "__main__":
