@@ -1,6 +1,8 @@
 """Random samples of thin tori at 9.5-10 points around the thin loop (issue 11): the short
 cycles that wind around the tube (torus_core.tube_winding), measured against the generators'
 true angles; several seeds per family."""
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -16,8 +18,8 @@ from torus_core.homology import thin_loop_estimate
 from torus_core.one_forms import spanning_tree
 from torus_core.parameterization import wrap
 from torus_core.topology import mesh_edges
-from torus_core.tube_winding import (frame_neighbours, product_frames, tube_angles,
-                                     tube_basis, tube_chart_fold_test, tube_frames)
+from torus_core.tube_winding import (chart_folded_edges, frame_neighbours, product_frames,
+                                     tube_angles, tube_basis, tube_chart_fold_test, tube_frames)
 from torus_core.validation import count_parameter_folds
 
 GRID_CELL = "thin rho=0.05 n=2000"  # 10 points around; refused before the tube winding
@@ -81,6 +83,8 @@ def test_thin_random_tori_mesh_with_defaults(family, seed):
     assert report.unreferenced_vertices == 0 and mesh.n_vertices == len(p)
     assert d["validation"]["folded_edges"] == 0  # in the unrolled tube
     assert count_parameter_folds(mesh.faces, ang[mesh.input_index]) == 0
+    # judged again from the vertices alone (dihedral folds or not), as torus-mesh check does
+    assert mesh.validate().is_torus
 
 
 def test_chart_fold_test_finds_swapped_vertices():
@@ -97,7 +101,13 @@ def test_chart_fold_test_finds_swapped_vertices():
     q[[a, b]], truth[[a, b]] = p[[b, a]], ang[[b, a]]
     frames = tube_frames(q, spanning_tree(len(q), edges), 100)
     assert count_parameter_folds(mesh.faces, truth) > 0
-    assert tube_chart_fold_test(frames, q)(mesh.faces, e.h1, e.h2).sum() > 0
+    folded = tube_chart_fold_test(frames, q)(mesh.faces, e.h1, e.h2)
+    assert folded.sum() > 0
+    # the verdict does not depend on the frames' orientations: without the tree's propagation
+    # (what torus-mesh check recomputes from a mesh alone) it is the same, edge by edge
+    unoriented = tube_chart_fold_test(tube_frames(q, None, 100), q)(mesh.faces, e.h1, e.h2)
+    assert np.array_equal(folded, unoriented)
+    assert chart_folded_edges(q, mesh.faces, 100) == folded.sum()
 
 
 @pytest.mark.parametrize("seed", (0, 1, 2))
@@ -164,7 +174,8 @@ def test_check_and_validate_judge_a_tube_mesh_as_it_was_made(tmp_path, capsys):
     assert count_parameter_folds(mesh.faces, c.angles[mesh.input_index]) == 0
     assert mesh.validate().is_torus and mesh.validate().folded_edges == 0
     # another mesh's diagnostics do not excuse folds
-    assert as_judged_when_meshed(dihedral, {"cycles": "cells"}) == (dihedral, None)
+    assert as_judged_when_meshed(dihedral, {"cycles": "cells"}, mesh.vertices,
+                                 mesh.faces) == (dihedral, None)
     path = tmp_path / "sm.npz"
     write_mesh(path, mesh)
     capsys.readouterr()
@@ -175,4 +186,19 @@ def test_check_and_validate_judge_a_tube_mesh_as_it_was_made(tmp_path, capsys):
     # a damaged mesh is not excused by the diagnostics it carries
     bad = mesh.faces.copy()
     bad[0] = bad[0, ::-1]
-    assert not as_judged_when_meshed(validate(mesh.vertices, bad), mesh.diagnostics)[0].is_torus
+    assert not as_judged_when_meshed(validate(mesh.vertices, bad), mesh.diagnostics,
+                                     mesh.vertices, bad)[0].is_torus
+    # nor are moved vertices: the chart's fold test is run again on the vertices as they are
+    # (the stored diagnostics still say 0 folds)
+    moved = mesh.vertices.copy()
+    far = int(np.argmax(np.linalg.norm(moved - moved[0], axis=1)))
+    moved[[0, far]] = moved[[far, 0]]
+    judged, note = as_judged_when_meshed(validate(moved, mesh.faces), mesh.diagnostics, moved,
+                                         mesh.faces)
+    assert mesh.diagnostics["validation"]["folded_edges"] == 0
+    assert judged.folded_edges > 0 and not judged.is_torus and "edge(s) fold" in note
+    moved_mesh = replace(mesh, vertices=moved)
+    assert not moved_mesh.validate().is_torus
+    write_mesh(tmp_path / "moved.npz", moved_mesh)
+    capsys.readouterr()
+    assert main(["check", str(tmp_path / "moved.npz")]) == 1

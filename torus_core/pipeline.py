@@ -521,6 +521,8 @@ def _mesh_tube(graph, edge_weights, triangulation, seed, stage, diag, points_aro
     diag.update(cycles="tube winding", n_cycles=len(basis), residuals=residuals,
                 tube_winding={"frames": "product" if points_around is None else
                               f"tube, {frame_neighbours(points_around)} neighbours",
+                              "frame_neighbours": None if points_around is None else
+                              frame_neighbours(points_around),
                               "winding_short_cycles": tube.n_winding,
                               "worst_fraction": round(tube.worst_fraction, 4)},
                 cycle_gap_ratio=float(tor.weight / np.delete(cw, tube.toroidal).max()),

@@ -90,4 +90,5 @@ class TorusMesh:
         its unrolled chart, not by the dihedral test)."""
         from .validation import as_judged_when_meshed, validate
 
-        return as_judged_when_meshed(validate(self.vertices, self.faces), self.diagnostics)[0]
+        return as_judged_when_meshed(validate(self.vertices, self.faces), self.diagnostics,
+                                     self.vertices, self.faces)[0]

@@ -47,7 +47,7 @@ from ._tree import path_to_root_reduce
 from .errors import NotATorusError
 
 __all__ = ["FRAME_NEIGHBOURS_MIN", "FRAME_NEIGHBOURS_MAX", "INTEGER_TOLERANCE", "CHART_REACH",
-           "LONG_LOOP_RATIO", "PRODUCT_ANNULUS", "TubeFrames", "TubeBasis", "frame_neighbours",
+           "chart_folded_edges", "LONG_LOOP_RATIO", "PRODUCT_ANNULUS", "TubeFrames", "TubeBasis", "frame_neighbours",
            "tube_frames", "product_frames",
            "tube_angles", "tube_chart_offsets", "tube_chart_fold_test", "tube_basis"]
 
@@ -127,7 +127,8 @@ def tube_frames(points, tree, n_neighbours) -> TubeFrames:
     :func:`torus_core.one_forms.spanning_tree` on the cloud's graph. The plane is spanned by
     the 2nd and 3rd principal directions (the 1st runs along the tube); its orientation is
     propagated from the root: a plane whose overlap with its tree parent's has a negative
-    determinant is flipped.
+    determinant is flipped. ``tree`` None: planes and axes as the eigen-solver returns them
+    (enough for :func:`tube_chart_fold_test`, whose verdict does not depend on their signs).
     """
     x = np.asarray(points, dtype=np.float64)
     n = len(x)
@@ -144,6 +145,8 @@ def tube_frames(points, tree, n_neighbours) -> TubeFrames:
         centres[lo:lo + 1024] = c
         axes[lo:lo + 1024] = vec[:, :, -1]
         planes[lo:lo + 1024] = vec[:, :, ::-1][:, :, 1:3]
+    if tree is None:  # the chart fold test alone: it does not depend on the orientations
+        return TubeFrames(centres, axes, planes, radii)
     parent = np.asarray(tree[0], dtype=np.int64)
     root = parent == np.arange(n)
     overlap = np.matmul(planes[parent].transpose(0, 2, 1), planes)
@@ -247,6 +250,27 @@ def tube_chart_fold_test(frames: TubeFrames, points):
         return (side_c * side_d > 0) | (reach > CHART_REACH)
 
     return test
+
+
+def chart_folded_edges(points, faces, frame_neighbours_used):
+    """Folded edges of a tube-winding mesh by :func:`tube_chart_fold_test`, recomputed from
+    the mesh alone (what ``torus-mesh check`` and :meth:`torus_core.TorusMesh.validate` use
+    instead of trusting the mesh's stored diagnostics).
+
+    points : (N, D) float64 in the metric folds are judged in
+    (:func:`torus_core.topology.fold_metric`); faces : (F, 3) int64, consistently oriented,
+    edge-manifold; frame_neighbours_used : int, the neighbours per frame the mesh was made
+    with, or None for a product-like cloud (:func:`product_frames`). Returns int, or None when
+    the frames cannot be built (not product-like)."""
+    from .topology import mesh_edges
+
+    x = np.asarray(points, dtype=np.float64)
+    frames = product_frames(x) if frame_neighbours_used is None else \
+        tube_frames(x, None, int(frame_neighbours_used))
+    if frames is None:
+        return None
+    e = mesh_edges(faces)
+    return int(np.sum(tube_chart_fold_test(frames, x)(np.asarray(faces, np.int64), e.h1, e.h2)))
 
 
 def tube_basis(basis, incidence, turns) -> TubeBasis:

@@ -81,27 +81,36 @@ class ValidationReport:
         return "\n".join(lines)
 
 
-def as_judged_when_meshed(report: ValidationReport, diagnostics: dict):
+def as_judged_when_meshed(report: ValidationReport, diagnostics: dict, vertices, faces):
     """The report with the fold judgement the pipeline used, and a note saying so (or None).
 
     A mesh made by the tube winding (:mod:`torus_core.tube_winding`: a coarse thin tube, about
     9-17 points around its thin loop) was judged for folds in the tube unrolled into a flat
     chart, because a correct mesh of so coarse a tube has faces that bend by more than the
-    dihedral test's 90 degrees. When ``diagnostics`` (the mesh's own) say so, and the dihedral
-    folds are the only thing the report finds, the report's ``folded_edges`` becomes the
-    chart's count (0) and the note names the dihedral count. Any other report is returned as
-    it is, with None.
+    dihedral test's 90 degrees. When ``diagnostics`` (the mesh's own) say it was made so, and
+    the dihedral folds are the only thing the report finds, the chart's fold test is run again
+    on ``vertices`` (N, D) and ``faces`` (F, 3) (:func:`torus_core.tube_winding.
+    chart_folded_edges`, in the metric of :func:`torus_core.topology.fold_metric`): the
+    report's ``folded_edges`` becomes the chart's count and the note names the dihedral count.
+    Any other report is returned as it is, with None.
     """
-    judged = diagnostics.get("validation") if isinstance(diagnostics, dict) else None
+    from .topology import fold_metric
+    from .tube_winding import chart_folded_edges
+
+    made = diagnostics.get("tube_winding") if isinstance(diagnostics, dict) else None
     if (not report.folded_edges or diagnostics.get("cycles") != "tube winding"
-            or not isinstance(judged, dict) or judged.get("folded_edges") != 0):
+            or not isinstance(made, dict) or "frame_neighbours" not in made
+            or not replace(report, folded_edges=0).is_torus):
         return report, None
-    chart = replace(report, folded_edges=0)
-    if not chart.is_torus:
+    folds = chart_folded_edges(fold_metric(np.asarray(vertices, dtype=np.float64)), faces,
+                               made["frame_neighbours"])
+    if folds is None:
         return report, None
-    return chart, (f"note: the {report.folded_edges} dihedral fold(s) are sharp bends of a coarse "
-                   "thin tube: this mesh was made by the tube winding and judged in the unrolled "
-                   "tube, where it has no folds (docs/robustness.md)")
+    there = "where it has no folds" if folds == 0 else f"where {folds} edge(s) fold"
+    return replace(report, folded_edges=folds), (
+        f"note: the {report.folded_edges} dihedral fold(s) are sharp bends of a coarse thin "
+        f"tube: this mesh was made by the tube winding and is judged in the unrolled tube, "
+        f"{there} (docs/robustness.md)")
 
 
 def count_parameter_folds(faces, angles, period=2 * np.pi) -> int:

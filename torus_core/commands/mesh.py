@@ -220,7 +220,7 @@ def cmd_check(args):
 
     mesh = read_mesh(args.mesh)
     dihedral = validate(mesh.vertices, mesh.faces)
-    report, note = as_judged_when_meshed(dihedral, mesh.diagnostics)
+    report, note = as_judged_when_meshed(dihedral, mesh.diagnostics, mesh.vertices, mesh.faces)
     if args.json:
         d = report.as_dict()
         if note:
