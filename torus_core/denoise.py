@@ -50,10 +50,9 @@ NOISE_GROWTH_MIN = 0.7
 #: Neighbours of the quadric fits (the small and large neighbourhood of the noise test; the
 #: projection uses the large one, whose fit averages the noise out best).
 FIT_NEIGHBOURS = (12, 24)
-#: Rounds of quadric fitting (see :func:`denoised_points`; the second fitted to the first's
-#: feet: normal error 0.030 -> 0.019 on the noise cells). They give the wide fit's chart
-#: (one round would do for that: 0.0130 after one, 0.0131 after two) and the positions
-#: wherever the wide fit is not usable, which must be as good as before.
+#: Rounds of quadric fitting where the wide fit is not used (see :func:`denoised_points`;
+#: the second fitted to the first's feet: normal error 0.030 -> 0.019 on the noise cells).
+#: The wide fit's chart needs only the first (normal error 0.0130 after one, 0.0131 after two).
 DENOISE_ROUNDS = 2
 #: Gauss-Newton steps from a point to its foot on the quadric.
 FOOT_STEPS = 2
@@ -70,12 +69,17 @@ WIDE_NEIGHBOURS = 200
 WIDE_DEGREE = 4
 #: The wide fits are centred at every this-many-th point (each serves the points nearest it).
 WIDE_STRIDE = 8
-#: A wide fit is used only where all its neighbours are less than this far around their
-#: circle (radians, see :func:`unrolled_chart`). Standard torus (R = 2, r = 1, 2,000
-#: points): at most 1.6-2.25 per centre; noisy thin tori (aspect 0.1, 0.2), CR3BP tori and
-#: 1,500-point 4D tori: 2.6-3.1 at most centres (the neighbourhood reaches around the tube),
-#: where the wide fit made the pipeline refuse clouds that the quadrics' feet mesh.
-WIDE_MAX_TURN = 2.4
+#: The wide fits are used only where 90 % of every centre's neighbours are less than this
+#: far around their circle (radians, see :func:`unrolled_chart`). Noisy clouds, the 90th
+#: percentile of a centre's turns, largest over the centres: standard torus (R = 2, r = 1,
+#: 2,000 points, noise 0.1-0.3, 20 seeds) 1.45-1.63, a flat torus of aspect 0.5 1.41; flat
+#: tori of aspect 0.1-0.2, CR3BP tori (2,000-3,000 points) and a 1,500-point 4D torus of
+#: revolution 2.23-2.59 (the neighbourhood reaches around the tube; there the wide fit made
+#: the pipeline refuse clouds that the quadrics' feet mesh). The largest turn is no measure:
+#: one stray quadric foot makes it 2.7-3.0 on the standard torus.
+WIDE_MAX_TURN = 1.9
+#: Neighbours of the last, shared quadric step (on feet already smooth: fewer suffice).
+SHARED_NEIGHBOURS = 24
 #: A wide foot further than this many times (the point's distance to its quadric foot + the
 #: median of those) from the quadric foot is a bad fit (noise cells: at most 2.1 times).
 WIDE_STRAY = 3.0
@@ -261,10 +265,8 @@ def denoised_points(points, rounds=DENOISE_ROUNDS, k=None, wide=WIDE_NEIGHBOURS)
     """(N, D) float64: every point of ``points`` (N, D) float64 moved to its foot on a
     smooth fit of its neighbourhood.
 
-    1. ``rounds`` rounds of quadrics of its k (default ``FIT_NEIGHBOURS[1]``) nearest other
-       points; from the second round on, the quadrics are fitted to the neighbours' feet of
-       the round before (less noise, better normals), but it is always the input point that
-       is projected: its foot approximates its closest point on the surface.
+    1. Its foot on the quadric of its k (default ``FIT_NEIGHBOURS[1]``) nearest other
+       points (:func:`_quadric_fit`).
     2. (``wide`` > k) around every :data:`WIDE_STRIDE`-th point (a centre), a
        degree-:data:`WIDE_DEGREE` polynomial X(w) fitted to its ``wide`` nearest input points
        in the :func:`unrolled_chart` of their step-1 feet; every point is moved to its foot
@@ -272,21 +274,23 @@ def denoised_points(points, rounds=DENOISE_ROUNDS, k=None, wide=WIDE_NEIGHBOURS)
        of a foot is the point's offset from the surface times the error of the fitted
        normal; a fold against the closest-point angles needs two points closer along the
        surface than that, so the normal is what must be accurate, and the wide, high-degree
-       fit nearly halves its error (:data:`WIDE_NEIGHBOURS`). A centre's fit serves the
+       fit cuts its error by a third (:data:`WIDE_NEIGHBOURS`). A centre's fit serves the
        points around it as well as itself (they are a few spacings from it, the fit reaches
-       about 15), and two points that almost coincide along the surface are then mostly
-       on one polynomial (per-point fits put them on two whose heights differ by a hair:
-       between points 0.002 spacings apart that hair made the dihedral fold test fire).
-       When any centre's neighbourhood is no disc (a neighbour beyond
-       :data:`WIDE_MAX_TURN`: a thin tube, a CR3BP torus at this sampling) or any wide
-       foot strays (:data:`WIDE_STRAY`), every point keeps its step-1 foot (a mix would put
-       some points a fraction of the noise off their neighbours) and step 3 is skipped.
-    3. (after step 2) every foot moved to its foot on the quadric of its own and its k
-       nearest others' feet: two feet that almost coincide along the surface but sit on two
-       centres' polynomials then lie on one quadric (the polynomials' heights differ by a
-       hair, and between points 0.002 spacings apart along the surface that hair made the
-       dihedral fold test fire: a 10,000-point noise-0.3 torus was refused without this
-       step). It moves the feet along the normal: their tangential error stays.
+       about 15).
+    3. (after step 2) every foot moved to its foot on the quadric of its own and its
+       :data:`SHARED_NEIGHBOURS` nearest others' feet: two feet that almost coincide along
+       the surface but sit on two polynomials then lie on one quadric (the polynomials'
+       heights differ by a hair, and between points 0.002 spacings apart along the surface
+       that hair made the dihedral fold test fire: a 10,000-point noise-0.3 torus was
+       refused without this step). It moves the feet along the normal only.
+
+    When any centre's neighbourhood is no disc (over 10 % of it beyond :data:`WIDE_MAX_TURN`:
+    a thin tube, a CR3BP torus at this sampling) or any wide foot strays
+    (:data:`WIDE_STRAY`), or ``wide`` <= k, steps 2 and 3 give way to ``rounds`` - 1 more
+    quadric rounds as before the wide fits, each fitted to the neighbours' feet of the round
+    before (less noise, better normals) but always projecting the input point: its foot
+    approximates its closest point on the surface. No mix: a wide foot among quadric feet
+    sits a fraction of the noise off its neighbours.
     """
     n = len(points)
     k = FIT_NEIGHBOURS[1] if k is None else k
@@ -294,17 +298,37 @@ def denoised_points(points, rounds=DENOISE_ROUNDS, k=None, wide=WIDE_NEIGHBOURS)
     workers = min(2, os.cpu_count() or 1)
     tree = cKDTree(points)
     _, nb = tree.query(points, k + 1, workers=workers)
-    fitted = points
-    for _ in range(rounds):
+
+    def quadric_round(fitted):
         out = np.empty_like(points)
 
-        def work(rows, fitted=fitted, out=out):
+        def work(rows):
             out[rows] = _quadric_fit(fitted, points[rows], nb[rows, 1:k + 1])[0]
 
         for_row_chunks(work, n)
-        fitted = out
-    if wide <= k:
+        return out
+
+    fitted = quadric_round(points)
+    feet = _wide_feet(points, fitted, tree, wide, workers) if wide > k else None
+    if feet is None:
+        for _ in range(rounds - 1):
+            fitted = quadric_round(fitted)
         return fitted
+    out = np.empty_like(points)
+
+    def shared_work(rows):
+        out[rows] = _quadric_fit(feet, feet[rows], nb[rows, :SHARED_NEIGHBOURS + 1])[0]
+
+    for_row_chunks(shared_work, n)
+    return out
+
+
+def _wide_feet(points, fitted, tree, wide, workers):
+    """Step 2 of :func:`denoised_points`: (N, D) float64 feet of ``points`` on the wide fits
+    in the chart of their quadric feet ``fitted`` (N, D); None where the surface does not
+    allow them (a neighbourhood that is no disc, or a stray foot). ``tree``: a cKDTree of
+    ``points``."""
+    n = len(points)
     centres = np.arange(0, n, WIDE_STRIDE)
     _, wide_nb = tree.query(points[centres], wide + 1, workers=workers)
     tangents = np.empty((len(centres), points.shape[1], 2))
@@ -312,7 +336,7 @@ def denoised_points(points, rounds=DENOISE_ROUNDS, k=None, wide=WIDE_NEIGHBOURS)
 
     def chart_work(rows):
         tangents[rows], _, turn = _wide_charts(fitted, centres[rows], wide_nb[rows])
-        reach[rows] = turn.max(axis=1)
+        reach[rows] = np.quantile(turn, 0.9, axis=1)  # not the max: one stray foot
 
     for_row_chunks(chart_work, len(centres), rows=WIDE_CHUNK_ROWS)
     if reach.max() > WIDE_MAX_TURN:
@@ -320,7 +344,7 @@ def denoised_points(points, rounds=DENOISE_ROUNDS, k=None, wide=WIDE_NEIGHBOURS)
         # part) is no disc in the chart. All or nothing: a wide foot among quadric feet sits
         # a fraction of the noise off its neighbours (2 % of a noisy CR3BP cloud's points so
         # placed made it unmeshable)
-        return fitted
+        return None
     coef = np.empty((len(centres), len(_monomials(WIDE_DEGREE)), points.shape[1]))
     scale = np.empty(len(centres))
 
@@ -338,19 +362,13 @@ def denoised_points(points, rounds=DENOISE_ROUNDS, k=None, wide=WIDE_NEIGHBOURS)
         feet[rows] = _parametric_feet(points[rows], w / scale[c][:, None], coef[c])
 
     for_row_chunks(foot_work, n)
-    # a wide foot further from the quadrics' than the point itself is from the surface is a
+    # a wide foot further from the quadric's than the point itself is from the surface is a
     # bad fit (none on the noise cells); all or nothing again
     offset = np.linalg.norm(points - fitted, axis=1)
     stray = np.linalg.norm(feet - fitted, axis=1) > WIDE_STRAY * (offset + np.median(offset))
     if not np.all(np.isfinite(feet)) or stray.any():
-        return fitted
-    out = np.empty_like(points)
-
-    def shared_work(rows):
-        out[rows] = _quadric_fit(feet, feet[rows], nb[rows])[0]
-
-    for_row_chunks(shared_work, n)
-    return out
+        return None
+    return feet
 
 
 def fold_positions(points, seed=0, tree=None):
