@@ -242,10 +242,16 @@ def _wide_fit(points, chart, nbr, degree=WIDE_DEGREE):
     ``points[nbr]`` ((r, k)) at their chart coordinates ``chart`` (r, k, 2). Returns
     (coefficients (r, m, D), chart scales (r,)): X(w) = design(w / scale) @ coefficients."""
     scale = np.maximum(np.sqrt(np.mean(np.einsum("rka,rka->rk", chart, chart), axis=1)), 1e-300)
-    a = _poly_design(chart / scale[:, None, None], degree)  # (r, k, m)
-    ata = np.matmul(a.transpose(0, 2, 1), a)
-    ridge = 1e-10 * np.trace(ata, axis1=1, axis2=2)[:, None, None] * np.eye(a.shape[-1])
-    return np.linalg.solve(ata + ridge, np.matmul(a.transpose(0, 2, 1), points[nbr])), scale
+    w = chart / scale[:, None, None]
+    p0, p1 = _powers(w[..., 0], degree), _powers(w[..., 1], degree)
+    terms = _monomials(degree)
+    # the design transposed, (r, m, k), written term by term: no (r, k, m) stack to copy
+    at = np.empty((len(w), len(terms), w.shape[1]))
+    for i, (a, b) in enumerate(terms):
+        np.multiply(p0[a], p1[b], out=at[:, i])
+    ata = np.matmul(at, at.transpose(0, 2, 1))
+    ridge = 1e-10 * np.trace(ata, axis1=1, axis2=2)[:, None, None] * np.eye(len(terms))
+    return np.linalg.solve(ata + ridge, np.matmul(at, points[nbr])), scale
 
 
 def _parametric_feet(targets, w, coef, degree=WIDE_DEGREE, steps=FOOT_STEPS + 1):
@@ -254,10 +260,15 @@ def _parametric_feet(targets, w, coef, degree=WIDE_DEGREE, steps=FOOT_STEPS + 1)
     for _ in range(steps):
         x = np.matmul(_poly_design(w, degree)[:, None, :], coef)[:, 0]  # (r, D)
         jac = np.matmul(coef.transpose(0, 2, 1), _poly_gradient(w, degree))  # (r, D, 2)
-        lhs = np.matmul(jac.transpose(0, 2, 1), jac)
-        lhs += (1e-12 * np.trace(lhs, axis1=1, axis2=2)[:, None, None] + 1e-300) * np.eye(2)
-        rhs = np.matmul(jac.transpose(0, 2, 1), (targets - x)[..., None])
-        w = w + np.linalg.solve(lhs, rhs)[..., 0]
+        a = np.einsum("rd,rd->r", jac[..., 0], jac[..., 0])
+        b = np.einsum("rd,rd->r", jac[..., 0], jac[..., 1])
+        c = np.einsum("rd,rd->r", jac[..., 1], jac[..., 1])
+        r0 = np.einsum("rd,rd->r", jac[..., 0], targets - x)
+        r1 = np.einsum("rd,rd->r", jac[..., 1], targets - x)
+        # the 2 x 2 normal equations in closed form (+ a relative ridge)
+        a, c = a + 1e-12 * (a + c) + 1e-300, c + 1e-12 * (a + c) + 1e-300
+        det = a * c - b * b
+        w = w + np.column_stack([c * r0 - b * r1, a * r1 - b * r0]) / det[:, None]
     return np.matmul(_poly_design(w, degree)[:, None, :], coef)[:, 0]
 
 
@@ -333,26 +344,21 @@ def _wide_feet(points, fitted, tree, wide, workers):
     _, wide_nb = tree.query(points[centres], wide + 1, workers=workers)
     tangents = np.empty((len(centres), points.shape[1], 2))
     reach = np.empty(len(centres))
+    coef = np.empty((len(centres), len(_monomials(WIDE_DEGREE)), points.shape[1]))
+    scale = np.empty(len(centres))
 
-    def chart_work(rows):
-        tangents[rows], _, turn = _wide_charts(fitted, centres[rows], wide_nb[rows])
+    def fit_work(rows):
+        tangents[rows], chart, turn = _wide_charts(fitted, centres[rows], wide_nb[rows])
         reach[rows] = np.quantile(turn, 0.9, axis=1)  # not the max: one stray foot
+        coef[rows], scale[rows] = _wide_fit(points, chart, wide_nb[rows])
 
-    for_row_chunks(chart_work, len(centres), rows=WIDE_CHUNK_ROWS)
+    for_row_chunks(fit_work, len(centres), rows=WIDE_CHUNK_ROWS)
     if reach.max() > WIDE_MAX_TURN:
         # a neighbourhood that reaches far around the surface (a thin tube, a tightly curved
         # part) is no disc in the chart. All or nothing: a wide foot among quadric feet sits
         # a fraction of the noise off its neighbours (2 % of a noisy CR3BP cloud's points so
         # placed made it unmeshable)
         return None
-    coef = np.empty((len(centres), len(_monomials(WIDE_DEGREE)), points.shape[1]))
-    scale = np.empty(len(centres))
-
-    def fit_work(rows):
-        chart = unrolled_chart(fitted[centres[rows]], tangents[rows], fitted[wide_nb[rows]])[0]
-        coef[rows], scale[rows] = _wide_fit(points, chart, wide_nb[rows])
-
-    for_row_chunks(fit_work, len(centres), rows=WIDE_CHUNK_ROWS)
     _, own = cKDTree(fitted[centres]).query(fitted, workers=workers)  # each point's centre
     feet = np.empty_like(points)
 
