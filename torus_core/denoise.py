@@ -59,11 +59,13 @@ FOOT_STEPS = 2
 #: The noise test looks at this many points at most (a random sample).
 NOISE_SAMPLE = 500
 #: Neighbours of the wide fit that places each point along the surface (step 2 of
-#: :func:`denoised_points`). Standard torus, 2,000 points, noise 0.3 x spacing, seeds 0-19:
-#: the error of the fitted normal (tangential error of a foot / its offset from the
-#: surface), median 0.019 with the quadrics alone, 0.011 with 200 neighbours at degree 4
-#: (120: 0.014; 300: 0.016, the chart reaches too far around the tube; degree 2 or 3: worse,
-#: an odd degree's top terms and the even ones' bias).
+#: :func:`denoised_points`; a cloud of at most this many points keeps the quadric feet).
+#: Standard torus, 2,000 points, noise 0.3 x spacing, seeds 0-19: the error of the fitted
+#: normal (tangential error of a foot / its offset from the surface), median 0.019 with the
+#: quadrics alone, 0.013 with 200 neighbours at degree 4 around every 8th point (0.012
+#: around every point; per-point fits of 120 neighbours 0.014, of 300 0.016: the chart
+#: reaches too far around the tube; degree 2 on 60 neighbours 0.020; cubic graph fits of
+#: 48-80 neighbours 0.016-0.021).
 WIDE_NEIGHBOURS = 200
 #: Degree of the wide fit's polynomials (15 coefficients per coordinate).
 WIDE_DEGREE = 4
@@ -297,15 +299,16 @@ def denoised_points(points, rounds=DENOISE_ROUNDS, k=None, wide=WIDE_NEIGHBOURS)
 
     When any centre's neighbourhood is no disc (over 10 % of it beyond :data:`WIDE_MAX_TURN`:
     a thin tube, a CR3BP torus at this sampling) or any wide foot strays
-    (:data:`WIDE_STRAY`), or ``wide`` <= k, steps 2 and 3 give way to ``rounds`` - 1 more
-    quadric rounds as before the wide fits, each fitted to the neighbours' feet of the round
-    before (less noise, better normals) but always projecting the input point: its foot
-    approximates its closest point on the surface. No mix: a wide foot among quadric feet
-    sits a fraction of the noise off its neighbours.
+    (:data:`WIDE_STRAY`), or ``wide`` <= k, or the cloud has at most ``wide`` points, steps
+    2 and 3 give way to ``rounds`` - 1 more quadric rounds as before the wide fits, each
+    fitted to the neighbours' feet of the round before (less noise, better normals) but
+    always projecting the input point: its foot approximates its closest point on the
+    surface. No mix: a wide foot among quadric feet sits a fraction of the noise off its
+    neighbours.
     """
     n = len(points)
     k = FIT_NEIGHBOURS[1] if k is None else k
-    wide = min(int(wide), n - 1)
+    wide = int(wide) if n > wide else 0
     workers = min(2, os.cpu_count() or 1)
     tree = cKDTree(points)
     _, nb = tree.query(points, k + 1, workers=workers)
