@@ -20,7 +20,7 @@ from .errors import DisconnectedGraphError, InputError
 __all__ = ["MIN_POINTS", "MAX_COORDINATE", "DUPLICATE_TOLERANCE", "UNIT_GAP", "NUMERICAL_SPREAD",
            "check_points", "merge_duplicates", "merge_near_duplicates", "ScaleChoice", "auto_scale",
            "scale_points",
-           "knn_graph", "graph_components", "neighbour_table", "neighbour_offsets", "tangent_planes",
+           "knn_graph", "graph_components", "neighbour_table", "sorted_distinct_edges", "neighbour_offsets", "tangent_planes",
            "nn_spacing"]
 
 #: Largest coordinate magnitude accepted (and 1 / it the smallest extent of the cloud).
@@ -342,6 +342,8 @@ def neighbour_table(n, edges):
     ``sign`` is +1 when the edge is stored as (i, nbr), -1 when as (nbr, i).
     """
     e = np.asarray(edges, dtype=np.int64)
+    if sorted_distinct_edges(n, e):
+        return _sorted_neighbour_table(n, e)
     ne = len(e)
     # CSR conversion is a counting sort (linear), unlike a comparison sort of all half-edges
     ids = np.arange(1, ne + 1, dtype=np.int64)
@@ -359,6 +361,54 @@ def neighbour_table(n, edges):
     edge_id[src, col] = np.abs(g.data) - 1
     sign[src, col] = np.sign(g.data)
     return nbr, edge_id, sign
+
+
+def sorted_distinct_edges(n, edges) -> bool:
+    """Whether (E, 2) int64 edges have a < b and are sorted and distinct (as row-major keys),
+    as :func:`knn_graph` and :func:`torus_core.topology.mesh_edges` return them."""
+    if not len(edges):
+        return False
+    a, b = edges[:, 0], edges[:, 1]
+    return bool(np.all(a < b) and np.all((a[1:] > a[:-1]) | ((a[1:] == a[:-1]) & (b[1:] > b[:-1]))))
+
+
+def _sorted_neighbour_table(n, edges):
+    """:func:`neighbour_table` of sorted, distinct edges a < b, without a sort: vertex i's
+    neighbours below it are the a of its edges (a, i), increasing in edge order (a stable
+    counting sort by b), those above it the b of its own edges (i, b), a contiguous run."""
+    ne = len(edges)
+    a, b = edges[:, 0], edges[:, 1]
+    below = _below_lists(n, edges)
+    n_below = np.diff(below.indptr)
+    n_above = np.bincount(a, minlength=n)
+    m = max(int((n_below + n_above).max()), 1)
+    nbr = np.full((n, m), -1, np.int64)
+    edge_id = np.full((n, m), -1, np.int64)
+    sign = np.zeros((n, m), np.int8)
+    flat_nbr, flat_id, flat_sign = nbr.reshape(-1), edge_id.reshape(-1), sign.reshape(-1)
+    # below: row b, columns 0 .. n_below - 1
+    row = np.repeat(np.arange(n, dtype=np.int64), n_below)
+    at = row * m + (np.arange(ne) - below.indptr[row])
+    flat_nbr[at] = below.indices
+    flat_id[at] = below.data
+    flat_sign[at] = -1
+    # above: edge j is entry j - first[a] of row a's run, after a's n_below
+    first = np.zeros(n + 1, np.int64)
+    np.cumsum(n_above, out=first[1:])
+    at = a * m + n_below[a] + (np.arange(ne) - first[a])
+    flat_nbr[at] = b
+    flat_id[at] = np.arange(ne)
+    flat_sign[at] = 1
+    return nbr, edge_id, sign
+
+
+def _below_lists(n, edges):
+    """CSR (n, n) of sorted, distinct edges a < b by their larger end: row b lists the a of
+    its edges (a, b) in increasing order (coo -> csr is a stable counting sort, and the edges
+    come sorted by a), data the edge ids."""
+    ids = np.arange(len(edges), dtype=np.int64)
+    g = sp.csr_matrix((ids, (edges[:, 1], edges[:, 0])), shape=(n, n))
+    return g
 
 
 def tangent_planes(points, nbr):
@@ -413,17 +463,22 @@ def graph_components(n, edges) -> tuple[int, np.ndarray]:
     return connected_components(g, directed=False)
 
 
-def _knn_edges(tree, points, k):
+def _knn_edges(tree, points, k, with_graph=False):
+    """Sorted, distinct edges (E, 2) int64 a < b of the symmetric kNN graph; with
+    ``with_graph`` also its CSR (n, n) (each edge once, in row a)."""
     _, idx = tree.query(points, k=k + 1, workers=min(2, os.cpu_count() or 1))
     n = len(points)
-    rows = np.repeat(np.arange(n), k)
-    cols = idx[:, 1:].reshape(-1)
+    # int32 as scipy stores the indices (no conversion copies of the 2 x nk entries)
+    index = np.int32 if n < 2 ** 31 else np.int64
+    rows = np.repeat(np.arange(n, dtype=index), k)
+    cols = idx[:, 1:].astype(index).reshape(-1)
     # symmetrise and deduplicate through a CSR matrix (counting sort, linear in n)
     g = sp.csr_matrix((np.ones(len(rows), np.int8), (np.minimum(rows, cols),
                                                      np.maximum(rows, cols))), shape=(n, n))
     g.sum_duplicates()
     src = np.repeat(np.arange(n, dtype=np.int64), np.diff(g.indptr))
-    return np.stack([src, g.indices.astype(np.int64)], axis=1)
+    edges = np.stack([src, g.indices.astype(np.int64)], axis=1)
+    return (edges, g) if with_graph else edges
 
 
 #: Sector graph: candidates per point (times k), and the angular sectors of the tangent plane.
@@ -489,8 +544,13 @@ def knn_graph(points, k, kind="knn", tree=None) -> tuple[np.ndarray, np.ndarray]
         raise InputError(f"k = {k} neighbours is not usable for {n} points; use 3 <= k < N "
                          "(typical: 8 to 14)")
     tree = cKDTree(points) if tree is None else tree
-    edges = _knn_edges(tree, points, k) if kind == "knn" else _sector_edges(tree, points, k)
-    ncomp, labels = graph_components(n, edges)
+    if kind == "knn":
+        edges, g = _knn_edges(tree, points, k, with_graph=True)
+        ncomp, labels = connected_components(g, directed=False)
+        del g
+    else:
+        edges = _sector_edges(tree, points, k)
+        ncomp, labels = graph_components(n, edges)
     if ncomp > 1:
         sizes = np.sort(np.bincount(labels))[::-1]
         suggestion = None
@@ -507,5 +567,6 @@ def knn_graph(points, k, kind="knn", tree=None) -> tuple[np.ndarray, np.ndarray]
         raise DisconnectedGraphError(
             f"{head}, and stays apart up to k = {min(4 * k, n - 1)}: the cloud holds separate "
             "objects (e.g. two disjoint tori); mesh each one separately")
-    d = points[edges[:, 0]] - points[edges[:, 1]]
+    d = np.take(points, edges[:, 0], axis=0)  # np.take: whole rows, 2-5x fancy indexing
+    d -= np.take(points, edges[:, 1], axis=0)
     return edges, np.sqrt(np.einsum("ij,ij->i", d, d))

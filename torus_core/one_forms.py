@@ -32,6 +32,7 @@ which removes the noise a random kNN graph leaves at the scale of the point spac
 """
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,7 +48,8 @@ from .topology import mesh_edges
 
 __all__ = ["mean_value_weights", "spanning_tree", "graph_laplacian", "PARDISO_MIN_UNKNOWNS",
            "MULTIGRID_MIN_UNKNOWNS", "LaplacianSolution", "solve_laplacian",
-           "solve_graph_laplacian", "PARDISO_ORDERINGS", "MINIMUM_DEGREE_MAX_UNKNOWNS",
+           "solve_graph_laplacian", "LaplacianAnalysis", "analyse_graph_laplacian",
+           "PARDISO_ORDERINGS", "MINIMUM_DEGREE_MAX_UNKNOWNS",
            "pardiso_ordering", "spd_lu", "pardiso_solver",
            "closed_form_with_periods", "symmetric_edge_weights", "coclosed_representative",
            "harmonic_one_forms", "cotangent_weights", "harmonic_on_mesh"]
@@ -181,12 +183,15 @@ def solve_laplacian(lap, rhs) -> LaplacianSolution:
     return _solve_without_pardiso(lap, rhs, error)
 
 
-def solve_graph_laplacian(n, edges, weights, rhs, ordering=None) -> LaplacianSolution:
+def solve_graph_laplacian(n, edges, weights, rhs, ordering=None,
+                          analysis=None) -> LaplacianSolution:
     """``solve_laplacian(graph_laplacian(n, edges, weights), rhs)``: edges (E, 2) int64,
     weights (E,) float64, rhs (n, k) float64; returns :class:`LaplacianSolution`.
 
     ``ordering``: PARDISO's fill-reducing ordering, a key of :data:`PARDISO_ORDERINGS`, or None
-    for :func:`pardiso_ordering`'s choice by size.
+    for :func:`pardiso_ordering`'s choice by size. ``analysis``: the
+    :func:`analyse_graph_laplacian` of these n and edges, started earlier (it is used up and
+    closed here; ``ordering`` is then the analysis's).
 
     When PARDISO solves and the edges are sorted and distinct with a < b (a kNN graph's or a
     mesh's edge list), the upper triangle it factorizes is written straight from the edge list:
@@ -196,6 +201,11 @@ def solve_graph_laplacian(n, edges, weights, rhs, ordering=None) -> LaplacianSol
     fails and another solver runs.
     """
     e = np.asarray(edges, dtype=np.int64)
+    if analysis is not None:
+        f, error = analysis.solve(weights, rhs)
+        if f is not None:
+            return LaplacianSolution(f, "pardiso")
+        return _solve_without_pardiso(graph_laplacian(n, e, weights), rhs, error)
     solver = pardiso_solver() if n > PARDISO_MIN_UNKNOWNS else None
     if solver is None or not _sorted_distinct(n, e):
         return solve_laplacian(graph_laplacian(n, e, weights), rhs)
@@ -216,22 +226,127 @@ def _sorted_distinct(n, edges):
 def _upper_laplacian(n, edges, weights):
     """Upper triangle (CSR, sorted) of ``graph_laplacian(n, edges, weights)[1:, 1:]`` for sorted,
     distinct edges a < b: row a holds its diagonal, then -w of its edges (a, b) in order."""
-    w = np.asarray(weights, dtype=np.float64)
-    deg = np.bincount(edges[:, 0], w, minlength=n) + np.bincount(edges[:, 1], w, minlength=n)
-    count = np.bincount(edges[:, 0], minlength=n)
-    indptr = np.zeros(n + 1, np.int64)
-    np.cumsum(count + 1, out=indptr[1:])
-    data = np.empty(indptr[-1])
-    indices = np.empty(indptr[-1], np.int64)
-    data[indptr[:-1]] = deg
-    indices[indptr[:-1]] = np.arange(n)
-    at = np.arange(len(edges)) + edges[:, 0] + 1  # edge j of row a: after a's diagonal
-    data[at] = -w
-    indices[at] = edges[:, 1]
-    # pin vertex 0: drop its row (its column appears in no other row of the upper triangle)
-    start = indptr[1]
-    return sp.csr_matrix((data[start:], indices[start:] - 1, indptr[1:] - start),
-                         shape=(n - 1, n - 1))
+    return _UpperPattern(n, edges).matrix(weights)
+
+
+class _UpperPattern:
+    """The sparsity pattern of :func:`_upper_laplacian` (it depends on the edges only), and
+    where the diagonal and the edges' entries go in its data array."""
+
+    def __init__(self, n, edges):
+        self.n, self.edges = n, edges
+        count = np.bincount(edges[:, 0], minlength=n)
+        indptr = np.zeros(n + 1, np.int64)
+        np.cumsum(count + 1, out=indptr[1:])
+        self.diagonal_at = indptr[:-1]
+        self.edge_at = np.arange(len(edges)) + edges[:, 0] + 1  # after row a's diagonal
+        indices = np.empty(indptr[-1], np.int64)
+        indices[self.diagonal_at] = np.arange(n)
+        indices[self.edge_at] = edges[:, 1]
+        # pin vertex 0: drop its row (its column appears in no other row of the upper triangle)
+        self.start = int(indptr[1])
+        self.indices = indices[self.start:] - 1
+        self.indptr = indptr[1:] - self.start
+
+    def matrix(self, weights):
+        """The upper triangle (n - 1, n - 1) CSR with the edge weights (E,) float64."""
+        n, edges = self.n, self.edges
+        w = np.asarray(weights, dtype=np.float64)
+        deg = np.bincount(edges[:, 0], w, minlength=n) + np.bincount(edges[:, 1], w, minlength=n)
+        data = np.empty(len(self.indices) + self.start)
+        data[self.diagonal_at] = deg
+        data[self.edge_at] = -w
+        return sp.csr_matrix((data[self.start:], self.indices, self.indptr),
+                             shape=(n - 1, n - 1))
+
+
+def analyse_graph_laplacian(n, edges, ordering=None):
+    """Start PARDISO's analysis of the Laplacian of a graph on n vertices with edges (E, 2)
+    int64 on a thread, or None when :func:`solve_graph_laplacian` would not use PARDISO on
+    them (fewer than :data:`PARDISO_MIN_UNKNOWNS` unknowns, no PARDISO, edges not sorted and
+    distinct with a < b). Returns a :class:`LaplacianAnalysis` to hand to
+    :func:`solve_graph_laplacian` (or to :meth:`~LaplacianAnalysis.close` if it never
+    solves)."""
+    e = np.asarray(edges, dtype=np.int64)
+    solver = pardiso_solver() if n > PARDISO_MIN_UNKNOWNS else None
+    if solver is None or not _sorted_distinct(n, e):
+        return None
+    return LaplacianAnalysis(type(solver), n, e, ordering or pardiso_ordering(n - 1))
+
+
+class LaplacianAnalysis:
+    """PARDISO's analysis phase (phase 11: the fill-reducing ordering and the symbolic
+    factorization) of a graph Laplacian's pinned upper triangle, run on a thread of its own.
+
+    The analysis reads the sparsity pattern only, which the edges fix before any weight is
+    known; it is most of a solve (METIS's ordering of a kNN Laplacian: 3.3 s of 4.1 s at
+    3x10^5 unknowns) and mostly serial, so started as soon as the edges exist it runs on the
+    core the stages in between leave idle. :meth:`solve` then factorizes and solves
+    (phase 23). Its own PARDISO instance (not the shared :func:`pardiso_solver`), with the
+    settings of ``ordering`` (a key of :data:`PARDISO_ORDERINGS`) and MKL's default threads:
+    the same ordering, so the same solution bits, as one call of :func:`solve_graph_laplacian`.
+    """
+
+    def __init__(self, solver_type, n, edges, ordering):
+        self.n = n
+        self._pool = ThreadPoolExecutor(1)
+        self._analysed = self._pool.submit(self._analyse, solver_type, n, edges, ordering)
+        self._pool.shutdown(wait=False)
+        self._closed = False
+
+    @staticmethod
+    def _analyse(solver_type, n, edges, ordering):
+        pattern = _UpperPattern(n, edges)
+        solver = solver_type(mtype=2)
+        for i, v in PARDISO_ORDERINGS[ordering].items():
+            solver.set_iparm(i, v)
+        solver.set_phase(11)
+        # pypardiso's solve() always runs phases 13 / 33: the phases are called one by one.
+        # Phase 11 reads the pattern only (no scaling or matching for an SPD matrix type).
+        solver._call_pardiso(pattern.matrix(np.ones(len(edges))), np.zeros((n - 1, 1)))
+        return pattern, solver
+
+    def solve(self, weights, rhs):
+        """(f (n, k) float64 with f[0] = 0, None) for the Laplacian with edge weights (E,)
+        float64 and right-hand side rhs (n, k) float64, or (None, why PARDISO failed). Closes
+        the analysis."""
+        from pypardiso.pardiso_wrapper import PyPardisoError
+
+        try:
+            pattern, solver = self._analysed.result()
+        except PyPardisoError as e:
+            self._closed = True
+            return None, _pardiso_message(e)
+        f = np.zeros((self.n, rhs.shape[1]))
+        solver.set_phase(23)
+        try:
+            f[1:] = solver._call_pardiso(pattern.matrix(weights),
+                                         np.asfortranarray(rhs[1:])).reshape(self.n - 1, -1)
+        except PyPardisoError as e:
+            return None, _pardiso_message(e)
+        finally:
+            self.close()
+        if np.isfinite(f).all():
+            return f, None
+        return None, "non-finite solution"
+
+    def close(self):
+        """Release PARDISO's memory (after waiting for the analysis, if it still runs)."""
+        if self._closed:
+            return
+        self._closed = True
+        from pypardiso.pardiso_wrapper import PyPardisoError
+
+        try:
+            _, solver = self._analysed.result()
+        except PyPardisoError:
+            return
+        solver.free_memory(everything=True)
+
+
+def _pardiso_message(error):
+    """One line for a PyPardisoError."""
+    return str(error).splitlines()[0] if str(error) else type(error).__name__
 
 
 def _pardiso_values(solver, upper, rhs, ordering=None):
@@ -244,7 +359,7 @@ def _pardiso_values(solver, upper, rhs, ordering=None):
     try:
         f[1:] = _pardiso_solve(solver, upper, rhs[1:], ordering).reshape(n - 1, -1)
     except PyPardisoError as e:
-        return None, str(e).splitlines()[0] if str(e) else type(e).__name__
+        return None, _pardiso_message(e)
     if np.isfinite(f).all():
         return f, None
     return None, "non-finite solution"
@@ -397,8 +512,9 @@ def _divergence(n, edges, edge_weights, omega):
     return out
 
 
-def coclosed_representative(n, edges, edge_weights, omega0):
-    """The co-closed form ``omega0 + d f`` in the class of a closed form ``omega0``.
+def coclosed_representative(n, edges, edge_weights, omega0, analysis=None):
+    """The co-closed form ``omega0 + d f`` in the class of a closed form ``omega0``
+    (``analysis``: an :func:`analyse_graph_laplacian` of n and edges started earlier).
 
     At every vertex i, ``sum_j s_ij (f_j - f_i + omega0(i->j)) = 0``: ``L f = r0`` with the
     weighted graph Laplacian (symmetric positive semi-definite; consistent, so this is the
@@ -410,7 +526,8 @@ def coclosed_representative(n, edges, edge_weights, omega0):
     ``info["linear_solver"]`` which solver ran (:attr:`LaplacianSolution.description`).
     """
     e = np.asarray(edges, dtype=np.int64)
-    solution = solve_graph_laplacian(n, e, edge_weights, _divergence(n, e, edge_weights, omega0))
+    solution = solve_graph_laplacian(n, e, edge_weights, _divergence(n, e, edge_weights, omega0),
+                                     analysis=analysis)
     f = solution.values
     omega = omega0 + (f[e[:, 1]] - f[e[:, 0]])
     div = _divergence(n, e, edge_weights, omega)
@@ -451,15 +568,16 @@ def harmonic_one_forms(n, edges, edge_weights, constraint_cycles, nontrivial_cyc
                    **info}
 
 
-def cotangent_weights(points, faces):
-    """Cotangent weights ``(cot a + cot b) / 2`` of the edges of a closed triangle mesh in R^D.
+def cotangent_weights(points, faces, mesh=None):
+    """Cotangent weights ``(cot a + cot b) / 2`` of the edges of a closed triangle mesh in R^D
+    (``mesh``: its :func:`torus_core.topology.mesh_edges`, when the caller has it).
 
     Returns (edges (E, 2) int64 with a < b, weights (E,) float64). Angles are measured on the
     D-dimensional triangles; weights are clipped at a small positive value (after the ambient
     Delaunay flips hardly any are negative).
     """
     f = np.asarray(faces, dtype=np.int64)
-    mesh = mesh_edges(f)
+    mesh = mesh_edges(f) if mesh is None else mesh
     edges = mesh.edges
     e_of_h = mesh.edge_of_halfedge.reshape(-1, 3)
     half_cot = np.empty(f.shape)
@@ -500,8 +618,17 @@ def harmonic_on_mesh(points, faces, uv):
     (:attr:`LaplacianSolution.description`)).
     """
     n = len(points)
-    edges, w = cotangent_weights(points, faces)
-    du = wrapped_differences(uv, edges)
-    solution = solve_graph_laplacian(n, edges, w, _divergence(n, edges, w, du))
+    mesh = mesh_edges(np.asarray(faces, dtype=np.int64))
+    # PARDISO's ordering of the mesh Laplacian (most of its solve) needs the edges only: it
+    # runs while the weights and the right-hand side are computed
+    analysis = analyse_graph_laplacian(n, mesh.edges)
+    try:
+        edges, w = cotangent_weights(points, faces, mesh)
+        rhs = _divergence(n, edges, w, wrapped_differences(uv, edges))
+    except BaseException:
+        if analysis is not None:
+            analysis.close()
+        raise
+    solution = solve_graph_laplacian(n, edges, w, rhs, analysis=analysis)
     g = solution.values
     return np.mod(uv + g, 1.0), g, solution.description

@@ -46,8 +46,8 @@ from .graph import (auto_scale, check_points, knn_graph, merge_duplicates, merge
 from .homology import (POINTS_AROUND_NEEDED, check_surface_dimension, hole_likeness,
                        loop_candidates,
                        not_a_torus_after_tries, thin_loop_estimate, under_sampled_error)
-from .one_forms import (coclosed_representative, harmonic_one_forms, mean_value_weights,
-                        spanning_tree, symmetric_edge_weights)
+from .one_forms import (analyse_graph_laplacian, coclosed_representative, harmonic_one_forms,
+                        mean_value_weights, spanning_tree, symmetric_edge_weights)
 from .orientation import orientation_flips
 from .parameterization import integrate_one_forms, local_affine_smoothing, wrapped_differences
 from .refinement import HARMONIC_ROUNDS, CloudGraph, FlatTorusMesh, refine
@@ -316,11 +316,16 @@ def _mesh_attempt(x, fold_x, setting, exact_mode, triangulation, seed, stage,
                                  triangulation, seed)
         pool.shutdown(wait=False)
     # 1. the neighbour graph and the co-closedness weights
-    graph, edge_weights = _neighbour_graph(x, k, stage, diag, fold_x, setting.graph, tree)
+    graph, edge_weights, analysis = _neighbour_graph(x, k, stage, diag, fold_x, setting.graph,
+                                                     tree, analyse=fast)
     # 2. - 7. cycles, one-forms, (u, v), mesh, sidedness, validation
     if fast:
-        meshed, loops = _mesh_fast(graph, edge_weights, coarse_run.result, triangulation, seed,
-                                   stage, diag)
+        try:
+            meshed, loops = _mesh_fast(graph, edge_weights, coarse_run.result, triangulation,
+                                       seed, stage, diag, analysis)
+        finally:
+            if analysis is not None:
+                analysis.close()
     elif exact_mode == "tube":
         meshed, loops = _mesh_tube(graph, edge_weights, triangulation, seed, stage, diag,
                                    points_around)
@@ -367,28 +372,40 @@ def _check_options(k, triangulation, cycles, seed):
         raise InputError(f"cycles must be one of {', '.join(CYCLE_MODES)}, not {cycles!r}")
 
 
-def _neighbour_graph(x, k, stage, diag, fold_x=None, kind="knn", search_tree=None):
+def _neighbour_graph(x, k, stage, diag, fold_x=None, kind="knn", search_tree=None,
+                     analyse=False):
     """Step 1: kNN graph, spanning tree, tangent planes and symmetric mean value weights
-    (``search_tree`` an optional cKDTree of x). Returns (CloudGraph, edge weights (E,) float64)."""
+    (``search_tree`` an optional cKDTree of x). Returns (CloudGraph, edge weights (E,) float64,
+    the graph Laplacian's :func:`~torus_core.one_forms.analyse_graph_laplacian` when
+    ``analyse`` (it runs beside the tangent planes; None without PARDISO))."""
     with stage("graph"):
         edges, lengths = knn_graph(x, k, kind, tree=search_tree)
         nbr, eid, sgn = neighbour_table(len(x), edges)
         tree = spanning_tree(len(x), edges)
-    with stage("tangent_planes"):
-        _, eig, offsets2d = tangent_planes(x, nbr)
-        aspect = check_surface_dimension(eig)
-        edge_weights = symmetric_edge_weights(eid, mean_value_weights(offsets2d, nbr), len(edges))
+    analysis = analyse_graph_laplacian(len(x), edges) if analyse else None
+    try:
+        with stage("tangent_planes"):
+            _, eig, offsets2d = tangent_planes(x, nbr)
+            aspect = check_surface_dimension(eig)
+            edge_weights = symmetric_edge_weights(eid, mean_value_weights(offsets2d, nbr),
+                                                  len(edges))
+    except BaseException:
+        if analysis is not None:
+            analysis.close()
+        raise
     diag.update(n_edges=int(len(edges)), median_edge_length=float(np.median(lengths)),
                 local_aspect=aspect)
     graph = CloudGraph(points=x, edges=edges, lengths=lengths, neighbours=nbr, edge_id=eid,
                        edge_sign=sgn, tangent_offsets=offsets2d, tree=tree, fold_points=fold_x)
-    return graph, edge_weights
+    return graph, edge_weights, analysis
 
 
-def _mesh_fast(graph, edge_weights, coarse_result, triangulation, seed, stage, diag):
+def _mesh_fast(graph, edge_weights, coarse_result, triangulation, seed, stage, diag,
+               analysis=None):
     """Steps 2-7 on the fast path: the class of the subsample's (u, v) (``coarse_result()``
     returns the subsample and its :class:`AttemptResult`, :func:`_subsample_run`) extended to
-    all points, its co-closed representative, the mesh."""
+    all points, its co-closed representative, the mesh. ``analysis``: the graph Laplacian's
+    :func:`~torus_core.one_forms.analyse_graph_laplacian`, started beside the tangent planes."""
     x, edges = graph.points, graph.edges
     with stage("cycles"):
         sub, coarse = coarse_result()
@@ -400,7 +417,8 @@ def _mesh_fast(graph, edge_weights, coarse_result, triangulation, seed, stage, d
     diag.update(subsample_size=int(len(sub)),
                 subsample_stage_seconds=coarse.diagnostics["stage_seconds"])
     with stage("one_forms"):
-        omega, diag["residuals"] = coclosed_representative(len(x), edges, edge_weights, omega0)
+        omega, diag["residuals"] = coclosed_representative(len(x), edges, edge_weights, omega0,
+                                                           analysis)
     meshed = _mesh_from_forms(graph, omega, triangulation, seed, stage)
     diag.update(meshed.diagnostics)
     lens = [float(lengths_of_loop(x, c)) for c in loop_vertices]
