@@ -44,6 +44,22 @@ def test_neighbour_table_lists_every_edge_from_both_ends():
                 assert tuple(edges[e]) == ((i, j) if s > 0 else (j, i))
 
 
+def test_neighbour_table_of_sorted_edges_is_the_table_of_any_edge_order():
+    """The sort-free table of sorted edges (a kNN graph's, a mesh's) equals the general
+    construction from the same edges listed in another order, reversed (ids mapped back)."""
+    rng = np.random.default_rng(11)
+    for n, k in ((300, 5), (2000, 9)):
+        p = rng.normal(size=(n, 4))
+        edges, _ = knn_graph(p, k)
+        perm = rng.permutation(len(edges))
+        nbr, eid, sgn = neighbour_table(n, edges)
+        nbr2, eid2, sgn2 = neighbour_table(n, edges[perm][:, ::-1])
+        assert np.array_equal(nbr, nbr2)
+        assert np.array_equal(eid, np.where(eid2 >= 0, perm[eid2], -1))
+        assert np.array_equal(sgn, -sgn2)  # every edge was listed the other way round
+        assert (nbr >= 0).sum() == 2 * len(edges)
+
+
 def test_tangent_planes_span_the_plane_of_planar_neighbourhoods():
     rng = np.random.default_rng(2)
     # points on a tilted plane in R^5: every local tangent plane is that plane
@@ -302,3 +318,43 @@ def test_pardiso_orderings_give_the_same_mesh_laplacian_solution(monkeypatch):
         assert got.solver == "pardiso"
         assert np.all(got.values[0] == 0)
         assert np.abs(got.values - want).max() < 1e-10 * np.abs(want).max()
+
+
+def test_pardiso_analysis_started_early_gives_the_same_solution_bits(monkeypatch):
+    """PARDISO's analysis run on a thread before the weights exist
+    (:func:`analyse_graph_laplacian`), then factorized and solved, returns the same values bit
+    for bit as one solve, for both orderings; an analysis that never solves can be closed; no
+    analysis where PARDISO would not run."""
+    from torus_core import one_forms
+    from torus_core.one_forms import analyse_graph_laplacian, solve_graph_laplacian
+
+    pytest.importorskip("pypardiso", reason="the 'fast' extra")
+    if one_forms.pardiso_solver() is None:
+        pytest.skip("pypardiso is installed but MKL cannot be loaded")
+    rng = np.random.default_rng(12)
+    t = rng.random((3000, 2)) * 2 * np.pi
+    p = np.c_[np.cos(t), np.sin(t)]
+    edges, lengths = knn_graph(p, 8)
+    rhs = rng.normal(size=(len(p), 2))
+    rhs -= rhs.mean(axis=0)
+    assert analyse_graph_laplacian(len(p), edges) is None  # below PARDISO_MIN_UNKNOWNS
+    monkeypatch.setattr(one_forms, "PARDISO_MIN_UNKNOWNS", 1000)
+    assert analyse_graph_laplacian(len(p), edges[::-1]) is None  # not sorted
+    for ordering in one_forms.PARDISO_ORDERINGS:
+        want = solve_graph_laplacian(len(p), edges, 1.0 / lengths, rhs, ordering=ordering)
+        analysis = analyse_graph_laplacian(len(p), edges, ordering=ordering)
+        got = solve_graph_laplacian(len(p), edges, 1.0 / lengths, rhs, analysis=analysis)
+        assert want.solver == got.solver == "pardiso"
+        assert np.array_equal(got.values, want.values)
+        assert np.abs(graph_laplacian_residual(len(p), edges, 1.0 / lengths, got.values, rhs)) \
+            < 1e-9 * np.abs(rhs).max()
+    unused = analyse_graph_laplacian(len(p), edges)
+    unused.close()
+    unused.close()
+
+
+def graph_laplacian_residual(n, edges, weights, f, rhs):
+    """Largest |L f - rhs| off the pinned vertex 0."""
+    from torus_core.one_forms import graph_laplacian
+
+    return float(np.abs((graph_laplacian(n, edges, weights) @ f - rhs)[1:]).max())
