@@ -85,8 +85,10 @@ def extend_parameterization(points, sub_index, sub_faces, sub_uv):
     jac = np.linalg.solve(np.einsum("ski,skj->sij", t, t) + 1e-15 * np.eye(2),
                           np.einsum("ski,skj->sij", t, du))
     _, near = cKDTree(sp_pts).query(points, k=1, workers=2)
-    off = np.einsum("ni,nij->nj", points - sp_pts[near], frames[near])
-    uv = sub_uv[near] + np.einsum("ni,nij->nj", off, jac[near])
+    # np.take gathers whole rows 2-5x faster than fancy indexing (the same values)
+    off = np.einsum("ni,nij->nj", points - np.take(sp_pts, near, axis=0),
+                    np.take(frames, near, axis=0))
+    uv = np.take(sub_uv, near, axis=0) + np.einsum("ni,nij->nj", off, np.take(jac, near, axis=0))
     uv[sub_index] = sub_uv
     near[sub_index] = np.arange(len(sub_index))
     return np.mod(uv, 1.0), near.astype(np.int64)

@@ -496,10 +496,13 @@ def symmetric_edge_weights(edge_id, weights, n_edges):
     """Symmetrised co-closedness weights ``s_e = (w_ij + w_ji) / 2`` per edge (E,) float64.
 
     ``weights`` (n, m) and ``edge_id`` (n, m) are aligned with the neighbour table
-    (:func:`torus_core.graph.neighbour_table`), where every edge appears once from each end.
+    (:func:`torus_core.graph.neighbour_table`), where every edge appears once from each end;
+    ``weights`` is 0 at padding (as :func:`mean_value_weights` returns them).
     """
-    valid = edge_id >= 0
-    return 0.5 * np.bincount(edge_id[valid], weights[valid], minlength=n_edges)
+    # padding (edge id -1, weight 0) goes to an extra bin, dropped: no masked copies, and the
+    # valid entries are summed in the same order (the same bits)
+    return 0.5 * np.bincount((edge_id + 1).reshape(-1), weights.reshape(-1),
+                             minlength=n_edges + 1)[1:]
 
 
 def _divergence(n, edges, edge_weights, omega):
@@ -529,7 +532,7 @@ def coclosed_representative(n, edges, edge_weights, omega0, analysis=None):
     solution = solve_graph_laplacian(n, e, edge_weights, _divergence(n, e, edge_weights, omega0),
                                      analysis=analysis)
     f = solution.values
-    omega = omega0 + (f[e[:, 1]] - f[e[:, 0]])
+    omega = omega0 + (np.take(f, e[:, 1], axis=0) - np.take(f, e[:, 0], axis=0))
     div = _divergence(n, e, edge_weights, omega)
     flow = np.zeros_like(div)
     for c in range(omega.shape[1]):
@@ -585,8 +588,9 @@ def cotangent_weights(points, faces, mesh=None):
     def rows(r):  # row chunks of faces: in cache, and on both cores
         for c in range(3):  # the angle at corner c is opposite the half-edge (c+1 -> c+2)
             o, a, b = f[r, c], f[r, (c + 1) % 3], f[r, (c + 2) % 3]
-            u = points[a] - points[o]
-            v = points[b] - points[o]
+            po = np.take(points, o, axis=0)
+            u = np.take(points, a, axis=0) - po
+            v = np.take(points, b, axis=0) - po
             dot = np.einsum("ij,ij->i", u, v)
             cross = np.sqrt(np.maximum(np.einsum("ij,ij->i", u, u) * np.einsum("ij,ij->i", v, v)
                                        - dot ** 2, 1e-300))
