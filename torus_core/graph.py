@@ -16,11 +16,12 @@ from scipy.spatial import cKDTree
 
 from ._chunks import for_row_chunks
 from .errors import DisconnectedGraphError, InputError
+from .topology import sorted_distinct_edges
 
 __all__ = ["MIN_POINTS", "MAX_COORDINATE", "DUPLICATE_TOLERANCE", "UNIT_GAP", "NUMERICAL_SPREAD",
            "check_points", "merge_duplicates", "merge_near_duplicates", "ScaleChoice", "auto_scale",
            "scale_points",
-           "knn_graph", "graph_components", "neighbour_table", "sorted_distinct_edges", "neighbour_offsets", "tangent_planes",
+           "knn_graph", "graph_components", "neighbour_table", "neighbour_offsets", "tangent_planes",
            "nn_spacing"]
 
 #: Largest coordinate magnitude accepted (and 1 / it the smallest extent of the cloud).
@@ -361,15 +362,6 @@ def neighbour_table(n, edges):
     edge_id[src, col] = np.abs(g.data) - 1
     sign[src, col] = np.sign(g.data)
     return nbr, edge_id, sign
-
-
-def sorted_distinct_edges(n, edges) -> bool:
-    """Whether (E, 2) int64 edges have a < b and are sorted and distinct (as row-major keys),
-    as :func:`knn_graph` and :func:`torus_core.topology.mesh_edges` return them."""
-    if not len(edges):
-        return False
-    a, b = edges[:, 0], edges[:, 1]
-    return bool(np.all(a < b) and np.all((a[1:] > a[:-1]) | ((a[1:] == a[:-1]) & (b[1:] > b[:-1]))))
 
 
 def _sorted_neighbour_table(n, edges):

@@ -44,7 +44,7 @@ from ._chunks import for_row_chunks
 from .errors import NotATorusError, TorusMeshError
 from .multigrid import multigrid_solve
 from .parameterization import wrapped_differences
-from .topology import mesh_edges
+from .topology import mesh_edges, sorted_distinct_edges
 
 __all__ = ["mean_value_weights", "spanning_tree", "graph_laplacian", "PARDISO_MIN_UNKNOWNS",
            "MULTIGRID_MIN_UNKNOWNS", "LaplacianSolution", "solve_laplacian",
@@ -109,12 +109,15 @@ def spanning_tree(n, edges, root=0):
     parent = pred.astype(np.int64)
     parent[root] = root
     # edge id of (x, parent[x]) by binary search in the sorted undirected edge keys
-    key = np.minimum(e[:, 0], e[:, 1]) * n + np.maximum(e[:, 0], e[:, 1])
-    by_key = np.argsort(key, kind="stable")
     nz = np.arange(n) != root
     want = np.minimum(np.arange(n), parent) * n + np.maximum(np.arange(n), parent)
     tree_edge = np.full(n, -1, np.int64)
-    tree_edge[nz] = by_key[np.searchsorted(key[by_key], want[nz])]
+    if sorted_distinct_edges(n, e):  # a kNN graph's edges: the keys are sorted already
+        tree_edge[nz] = np.searchsorted(e[:, 0] * n + e[:, 1], want[nz])
+    else:
+        key = np.minimum(e[:, 0], e[:, 1]) * n + np.maximum(e[:, 0], e[:, 1])
+        by_key = np.argsort(key, kind="stable")
+        tree_edge[nz] = by_key[np.searchsorted(key[by_key], want[nz])]
     return parent, order.astype(np.int64), tree_edge
 
 
@@ -207,20 +210,12 @@ def solve_graph_laplacian(n, edges, weights, rhs, ordering=None,
             return LaplacianSolution(f, "pardiso")
         return _solve_without_pardiso(graph_laplacian(n, e, weights), rhs, error)
     solver = pardiso_solver() if n > PARDISO_MIN_UNKNOWNS else None
-    if solver is None or not _sorted_distinct(n, e):
+    if solver is None or not sorted_distinct_edges(n, e):
         return solve_laplacian(graph_laplacian(n, e, weights), rhs)
     f, error = _pardiso_values(solver, _upper_laplacian(n, e, weights), rhs, ordering)
     if f is not None:
         return LaplacianSolution(f, "pardiso")
     return _solve_without_pardiso(graph_laplacian(n, e, weights), rhs, error)
-
-
-def _sorted_distinct(n, edges):
-    """Whether (E, 2) int64 edges have a < b and are sorted and distinct (as row-major keys)."""
-    if not len(edges):
-        return False
-    key = edges[:, 0] * n + edges[:, 1]
-    return bool(np.all(edges[:, 0] < edges[:, 1]) and np.all(key[1:] > key[:-1]))
 
 
 def _upper_laplacian(n, edges, weights):
@@ -269,7 +264,7 @@ def analyse_graph_laplacian(n, edges, ordering=None):
     solves)."""
     e = np.asarray(edges, dtype=np.int64)
     solver = pardiso_solver() if n > PARDISO_MIN_UNKNOWNS else None
-    if solver is None or not _sorted_distinct(n, e):
+    if solver is None or not sorted_distinct_edges(n, e):
         return None
     return LaplacianAnalysis(type(solver), n, e, ordering or pardiso_ordering(n - 1))
 

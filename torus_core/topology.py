@@ -21,8 +21,9 @@ import numpy as np
 from ._chunks import for_row_chunks
 from .errors import InputError
 
-__all__ = ["check_faces", "MeshEdges", "mesh_edges", "half_edge_vertices", "Adjacency",
-           "fold_test", "fold_metric", "folded_across", "folded_edges"]
+__all__ = ["check_faces", "sorted_distinct_edges", "MeshEdges", "mesh_edges",
+           "half_edge_vertices", "Adjacency", "fold_test", "fold_metric", "folded_across",
+           "folded_edges"]
 
 
 def check_faces(faces) -> np.ndarray:
@@ -39,6 +40,16 @@ def check_faces(faces) -> np.ndarray:
     if f.size and f.min() < 0:
         raise InputError("faces hold a negative vertex index")
     return f
+
+
+def sorted_distinct_edges(n, edges) -> bool:
+    """Whether (E, 2) int64 edges on n vertices follow the module's convention for undirected
+    edges (a < b, sorted by the key ``a * n + b``, distinct), as :func:`mesh_edges` and
+    :func:`torus_core.graph.knn_graph` return them."""
+    if not len(edges):
+        return False
+    key = edges[:, 0] * n + edges[:, 1]
+    return bool(np.all(edges[:, 0] < edges[:, 1]) and np.all(key[1:] > key[:-1]))
 
 
 @dataclass(frozen=True)
