@@ -1,7 +1,7 @@
 """Scale benchmark of the fast path (issue 7): random flat tori in R^6, 10^4 .. 10^6 points.
 
 For each size, in a fresh process per run (peak RSS is that run's own): end-to-end time of
-``mesh_torus(points, cycles="fast")``, per-stage times, peak memory, folded triangles against
+``mesh_torus(points, cycles="fast")`` (wall, and CPU time of all its threads), per-stage times, peak memory, folded triangles against
 the true angles, and the bare building blocks measured in the same process on the same data:
 the cKDTree k-NN query alone, one sparse solve of the kNN graph Laplacian alone (by
 ``solve_laplacian``: PARDISO if installed, else multigrid CG from 10^5 unknowns, else SuperLU),
@@ -35,9 +35,9 @@ n, seed = int(sys.argv[1]), int(sys.argv[2])
 if sys.argv[3] == "no-pardiso":
     torus_core.one_forms._PARDISO[:] = [None]
 pts, angles, cols = flat_torus(n, dim=6, seed=seed)
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 mesh = mesh_torus(pts, columns=cols, cycles="fast", seed=seed)
-total = time.perf_counter() - t0
+total, cpu = time.perf_counter() - t0, time.process_time() - c0
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 folds = count_parameter_folds(mesh.faces, angles)
 rep = mesh.validate()
@@ -54,7 +54,7 @@ m = min(1.0, 8 * np.sqrt(abs(np.linalg.det(lattice)) / n) / (abs(np.linalg.det(l
 tiles = [q + [i, j] for i in (-1, 0, 1) for j in (-1, 0, 1)]
 tiled = np.concatenate([s[np.all((s >= -m) & (s < 1 + m), axis=1)] for s in tiles]) @ lattice
 t = time.perf_counter(); Delaunay(tiled); t_delaunay = time.perf_counter() - t
-print(json.dumps({"total": total, "stages": mesh.diagnostics["stage_seconds"], "peak_mib": peak,
+print(json.dumps({"total": total, "cpu": cpu, "stages": mesh.diagnostics["stage_seconds"], "peak_mib": peak,
                   "folds": folds, "is_torus": rep.is_torus, "knn": t_knn, "solve": t_solve,
                   "delaunay": t_delaunay, "n_tiled": int(len(tiled)), "solver": solver}))
 """
@@ -80,7 +80,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     solver_arg = "no-pardiso" if args.no_pardiso else "default"
     rows = []
-    print(f"{'n':>8} {'total s':>8} {'us/pt':>6} {'peak MiB':>9} {'folds':>5} torus | "
+    print(f"{'n':>8} {'total s':>8} {'cpu s':>7} {'us/pt':>6} {'peak MiB':>9} {'folds':>5} torus | "
           + " ".join(f"{h:>7}" for h in HEADS) + f" | {'kNN':>5} {'solve':>6} {'Delaun':>6} | "
           f"graph/kNN 1form/solve tri/Delaunay")
     for n in args.sizes:
@@ -97,9 +97,10 @@ def main(argv=None):
             continue
         st = {k: median([r["stages"].get(k, 0.0) for r in runs]) for k in STAGES}
         tot = median([r["total"] for r in runs])
+        cpu = median([r["cpu"] for r in runs])
         knn, solve, dela = (median([r[k] for r in runs]) for k in ("knn", "solve", "delaunay"))
         rows.append((n, tot))
-        print(f"{n:>8} {tot:>8.2f} {1e6 * tot / n:>6.1f} {max(r['peak_mib'] for r in runs):>9.0f} "
+        print(f"{n:>8} {tot:>8.2f} {cpu:>7.2f} {1e6 * tot / n:>6.1f} {max(r['peak_mib'] for r in runs):>9.0f} "
               f"{max(r['folds'] for r in runs):>5} {str(all(r['is_torus'] for r in runs)):>5} | "
               + " ".join(f"{st[k]:>7.2f}" for k in STAGES)
               + f" | {knn:>5.2f} {solve:>6.2f} {dela:>6.2f} | {st['graph'] / knn:>9.1f} "
