@@ -3,10 +3,11 @@
 For each size, in a fresh process per run (peak RSS is that run's own): end-to-end time of
 ``mesh_torus(points, cycles="fast")`` (wall, and CPU time of all its threads), per-stage
 times, peak memory, folded triangles against the true angles, and the bare building blocks
-measured in the same process on the same data: the cKDTree k-NN query alone, one sparse solve of the kNN graph Laplacian alone (by
-``solve_laplacian``: PARDISO if installed, else multigrid CG from 10^5 unknowns, else SuperLU),
-and scipy's Delaunay of the tiled parameter points alone. ``--no-pardiso`` hides PARDISO from
-both (the default install, without the ``fast`` extra).
+measured in the same process on the same data: the cKDTree k-NN query alone, one sparse
+solve of the kNN graph Laplacian alone (by ``solve_laplacian``: PARDISO if installed, else
+multigrid CG from 10^5 unknowns, else SuperLU), and scipy's Delaunay of the tiled parameter
+points alone. ``--no-pardiso`` hides PARDISO from both (the default install, without the
+``fast`` extra).
 
     python benchmarks/bench_scale.py                    # 10^4 and 10^5, median of 3
     python benchmarks/bench_scale.py 10000 100000 1000000 --repeat 3
