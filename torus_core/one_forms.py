@@ -266,7 +266,11 @@ def analyse_graph_laplacian(n, edges, ordering=None):
     solver = pardiso_solver() if n > PARDISO_MIN_UNKNOWNS else None
     if solver is None or not sorted_distinct_edges(n, e):
         return None
-    return LaplacianAnalysis(type(solver), n, e, ordering or pardiso_ordering(n - 1))
+    from pypardiso.pardiso_wrapper import PyPardisoSolver
+
+    if not isinstance(solver, PyPardisoSolver):  # the phases one by one need pypardiso's own
+        return None
+    return LaplacianAnalysis(n, e, ordering or pardiso_ordering(n - 1))
 
 
 class LaplacianAnalysis:
@@ -282,17 +286,19 @@ class LaplacianAnalysis:
     the same ordering, so the same solution bits, as one call of :func:`solve_graph_laplacian`.
     """
 
-    def __init__(self, solver_type, n, edges, ordering):
+    def __init__(self, n, edges, ordering):
         self.n = n
         self._pool = ThreadPoolExecutor(1)
-        self._analysed = self._pool.submit(self._analyse, solver_type, n, edges, ordering)
+        self._analysed = self._pool.submit(self._analyse, n, edges, ordering)
         self._pool.shutdown(wait=False)
         self._closed = False
 
     @staticmethod
-    def _analyse(solver_type, n, edges, ordering):
+    def _analyse(n, edges, ordering):
+        from pypardiso.pardiso_wrapper import PyPardisoSolver
+
         pattern = _UpperPattern(n, edges)
-        solver = solver_type(mtype=2)
+        solver = PyPardisoSolver(mtype=2)
         for i, v in PARDISO_ORDERINGS[ordering].items():
             solver.set_iparm(i, v)
         solver.set_phase(11)
