@@ -336,11 +336,9 @@ class LaplacianAnalysis:
         if self._closed:
             return
         self._closed = True
-        from pypardiso.pardiso_wrapper import PyPardisoError
-
         try:
             _, solver = self._analysed.result()
-        except PyPardisoError:
+        except Exception:  # the analysis failed: nothing to release (solve() reports why)
             return
         solver.free_memory(everything=True)
 
