@@ -337,8 +337,10 @@ def test_pardiso_analysis_started_early_gives_the_same_solution_bits(monkeypatch
     edges, lengths = knn_graph(p, 8)
     rhs = rng.normal(size=(len(p), 2))
     rhs -= rhs.mean(axis=0)
-    assert analyse_graph_laplacian(len(p), edges) is None  # below PARDISO_MIN_UNKNOWNS
+    assert analyse_graph_laplacian(len(p), edges) is None  # below the thresholds
     monkeypatch.setattr(one_forms, "PARDISO_MIN_UNKNOWNS", 1000)
+    assert analyse_graph_laplacian(len(p), edges) is None  # below EARLY_ANALYSIS_MIN_UNKNOWNS
+    monkeypatch.setattr(one_forms, "EARLY_ANALYSIS_MIN_UNKNOWNS", 1000)
     assert analyse_graph_laplacian(len(p), edges[::-1]) is None  # not sorted
     for ordering in one_forms.PARDISO_ORDERINGS:
         want = solve_graph_laplacian(len(p), edges, 1.0 / lengths, rhs, ordering=ordering)

@@ -49,6 +49,7 @@ from .topology import mesh_edges, sorted_distinct_edges
 __all__ = ["mean_value_weights", "spanning_tree", "graph_laplacian", "PARDISO_MIN_UNKNOWNS",
            "MULTIGRID_MIN_UNKNOWNS", "LaplacianSolution", "solve_laplacian",
            "solve_graph_laplacian", "LaplacianAnalysis", "analyse_graph_laplacian",
+           "EARLY_ANALYSIS_MIN_UNKNOWNS",
            "PARDISO_ORDERINGS", "MINIMUM_DEGREE_MAX_UNKNOWNS",
            "pardiso_ordering", "spd_lu", "pardiso_solver",
            "closed_form_with_periods", "symmetric_edge_weights", "coclosed_representative",
@@ -257,13 +258,14 @@ class _UpperPattern:
 
 def analyse_graph_laplacian(n, edges, ordering=None):
     """Start PARDISO's analysis of the Laplacian of a graph on n vertices with edges (E, 2)
-    int64 on a thread, or None when :func:`solve_graph_laplacian` would not use PARDISO on
-    them (fewer than :data:`PARDISO_MIN_UNKNOWNS` unknowns, no PARDISO, edges not sorted and
-    distinct with a < b). Returns a :class:`LaplacianAnalysis` to hand to
-    :func:`solve_graph_laplacian` (or to :meth:`~LaplacianAnalysis.close` if it never
-    solves)."""
+    int64 on a thread, or None when it would not pay (at most
+    :data:`EARLY_ANALYSIS_MIN_UNKNOWNS` unknowns) or :func:`solve_graph_laplacian` would not
+    use PARDISO on them (no PARDISO, edges not sorted and distinct with a < b). Returns a
+    :class:`LaplacianAnalysis` to hand to :func:`solve_graph_laplacian` (or to
+    :meth:`~LaplacianAnalysis.close` if it never solves)."""
     e = np.asarray(edges, dtype=np.int64)
-    solver = pardiso_solver() if n > PARDISO_MIN_UNKNOWNS else None
+    early = n > PARDISO_MIN_UNKNOWNS and n - 1 > EARLY_ANALYSIS_MIN_UNKNOWNS
+    solver = pardiso_solver() if early else None
     if solver is None or not sorted_distinct_edges(n, e):
         return None
     from pypardiso.pardiso_wrapper import PyPardisoSolver
@@ -411,6 +413,12 @@ PARDISO_ORDERINGS = {"nested dissection": _PARDISO_IPARM,
 #: the two are even, at 10^6 the fill (+25%) and the one-level factorization make minimum
 #: degree 1.5-1.8x slower than METIS (docs/speed.md).
 MINIMUM_DEGREE_MAX_UNKNOWNS = 200_000
+
+#: PARDISO's analysis runs ahead on a thread (:func:`analyse_graph_laplacian`) above this many
+#: unknowns, where METIS orders (seconds: 3.3 s at 3x10^5). Below, the minimum-degree
+#: analysis takes 0.3 s at 10^5 and running it beside the tangent planes measured slower on
+#: a loaded machine (docs/speed.md).
+EARLY_ANALYSIS_MIN_UNKNOWNS = MINIMUM_DEGREE_MAX_UNKNOWNS
 
 
 def pardiso_ordering(n):
