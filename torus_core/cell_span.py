@@ -90,8 +90,9 @@ __all__ = ["HOLE_SEARCHES", "MAX_GENERATORS", "MAX_FINAL_GENERATORS", "LOOP_SOUR
 #: The exact searches grow their limit: the last open class is often a light quadrilateral far
 #: from its generator (about 1.1 heaviest triangles), found at 1.6 in trees of a third of the
 #: volume; an exact search finds the same cycles as one with a larger limit up to its own.
-HOLE_SEARCHES = ((1.6, "generators"), (2.5, "open generators"), (1.6, "open classes"),
-                 (3.0, "open classes"), (4.0, "open classes"))
+HOLE_SEARCHES = ((1.6, "generators"), (2.5, "open generators"), (1.6, "open holes"),
+                 (3.0, "open holes"), (1.6, "open classes"), (3.0, "open classes"),
+                 (4.0, "open classes"))
 #: Sources per chunk of the hole search's truncated trees (the sources are in the graph's
 #: bandwidth order, so a chunk's balls overlap; its dense arrays are sources x their union).
 HOLE_CHUNK_SOURCES = 40
@@ -114,6 +115,9 @@ class CellSpan:
     n_triangles, n_holes, n_generators : int (generators of the elimination with the holes)
     cell_lengths : (C,) int64 edges per cell
     graph : the :class:`torus_core.cycles.CycleGraph` they live on
+    loop_trees : the full shortest-path trees of the loop search's sources
+        (:class:`torus_core.cycles.ShortestPathForests`) when the hole search built them, else
+        None
     """
 
     omega0: np.ndarray
@@ -124,6 +128,7 @@ class CellSpan:
     n_generators: int
     cell_lengths: np.ndarray
     graph: CycleGraph
+    loop_trees: ShortestPathForests | None = None
 
 
 @dataclass(frozen=True)
@@ -427,11 +432,19 @@ def _lightest_per_class(w, cls):
 def _open_edges(bits, echelon: GF2Echelon, ng):
     """(E,) bool: the edges whose label pairs to 1 with some GF(2) cocycle vanishing on the
     echelon's rows (:meth:`torus_core.cycles.GF2Echelon.cocycle_labels`)."""
+    out = np.zeros(len(bits), bool)
+    for rows, parity in _cocycle_parities(bits, echelon, ng):
+        out[rows] = np.any(parity, axis=1)
+    return out
+
+
+def _cocycle_parities(bits, echelon: GF2Echelon, ng):
+    """Chunks (edge ids (R,), values (R, n_open) bool) of the edges with a non-zero label: their
+    values under the cocycles of :meth:`torus_core.cycles.GF2Echelon.cocycle_labels`."""
     coord = echelon.cocycle_labels(ng)  # an r-bit int per generator
     n_open = ng - len(echelon.rows)
-    out = np.zeros(len(bits), bool)
     if n_open == 0:
-        return out
+        return
     # the cocycles' values on the generators as a (ng, n_open) 0/1 matrix; an edge's value is
     # the parity of its label's dot product with it: one float matmul (exact: sums <= ng)
     mask = np.array([[(c >> t) & 1 for t in range(n_open)] for c in coord], np.float32)
@@ -441,7 +454,91 @@ def _open_edges(bits, echelon: GF2Echelon, ng):
         r = rows[s0:s0 + per]
         unpacked = np.unpackbits(bits[r].view(np.uint8), axis=1, bitorder="little")[:, :ng]
         dots = unpacked.astype(np.float32) @ mask
-        out[r] = np.any(np.fmod(dots, 2.0) != 0, axis=1)
+        yield r, np.fmod(dots, 2.0) != 0
+
+
+def _loop_sources(g: CycleGraph):
+    """The loop search's sources (int64, spread along the graph's bandwidth order):
+    :data:`LOOP_SOURCES` on a k = 10 graph, fewer on denser graphs."""
+    n_sources = int(np.clip(LOOP_SOURCES * 6 * g.n / max(len(g.edges), 1), 4, LOOP_SOURCES))
+    return np.unique(g.order[np.linspace(0, len(g.order) - 1, n_sources).astype(np.int64)])
+
+
+def _open_values(bits, echelon: GF2Echelon, ng):
+    """(E,) uint64: every edge's class in the quotient of the generators by the echelon's rows,
+    as the bits of its values under the cocycles of
+    :meth:`torus_core.cycles.GF2Echelon.cocycle_labels` (0: no cocycle sees the edge), or None
+    with more than 64 open classes."""
+    n_open = ng - len(echelon.rows)
+    if n_open > 64:
+        return None
+    out = np.zeros(len(bits), np.uint64)
+    for rows, parity in _cocycle_parities(bits, echelon, ng):
+        packed = np.zeros((len(rows), 8), np.uint8)
+        packed[:, :-(-n_open // 8)] = np.packbits(parity, axis=1, bitorder="little")
+        out[rows] = packed.view("<u8")[:, 0]
+    return out
+
+
+def _open_hole_cover(g: CycleGraph, trees: ShortestPathForests, bits, echelon: GF2Echelon, ng):
+    """A vertex cover (int64) of the edges that carry a cocycle vanishing on two guessed loop
+    classes, or None (more than 64 open classes, or no guess).
+
+    The open classes are the holes' span H (codimension 2) and the loops'. For any two classes
+    a, b spanning a complement L of H, the cocycles vanishing on L see every class outside L,
+    so every cycle of a class in H uses one of their edges: a search from this cover is exact
+    for the hole classes, and it skips the loop classes' seams (most of the open edges). The
+    guess: the last two classes of the lightest basis of the open classes among the
+    fundamental cycles of the full ``trees`` (loops are long, a hole's cycle from the nearest
+    source short). A wrong guess only costs time: the exact passes without it follow.
+    """
+    values = _open_values(bits, echelon, ng)
+    if values is None:
+        return None
+    d = ng - len(echelon.rows)
+    i, j, e, w, cls = trees.labelled_candidates(g, values)
+    o = np.lexsort((w, cls))  # the lightest fundamental cycle of every class
+    first = np.ones(len(o), bool)
+    first[1:] = cls[o][1:] != cls[o][:-1]
+    o = o[first]
+    basis, picked = GF2Echelon(), []
+    for t in o[np.argsort(w[o], kind="stable")].tolist():
+        if basis.insert(int(cls[t])):
+            picked.append(cls[t])
+            if len(picked) == d:
+                break
+    if len(picked) != d or d < 3:
+        return None
+    # any complement of H serves; the one holding most open edges skips most seams: per
+    # loop part (a or b, in the basis `picked`), the most frequent value with that part
+    vals, counts = np.unique(values[values != 0], return_counts=True)
+    part = np.array([_coordinates(picked, int(v)) >> (d - 2) for v in vals.tolist()])
+    loop_span = [0]
+    for p in (1, 2):
+        mine = np.flatnonzero(part == p)
+        loop_span.append(int(vals[mine[np.argmax(counts[mine])]]) if len(mine) else
+                         int(picked[d - 3 + p]))
+    loop_span.append(loop_span[1] ^ loop_span[2])
+    seen = np.flatnonzero(~np.isin(values, np.array(loop_span, np.uint64)))
+    return vertex_cover(g, seen)
+
+
+def _coordinates(basis, value):
+    """The coordinates (bit k: basis[k]) of ``value`` in a GF(2) basis (ints as bit vectors;
+    ``value`` in their span)."""
+    rows = {}  # pivot -> (vector, combination)
+    for k, v in enumerate(int(b) for b in basis):
+        c = 1 << k
+        while v:
+            r = rows.get(v.bit_length())
+            if r is None:
+                rows[v.bit_length()] = (v, c)
+                break
+            v, c = v ^ r[0], c ^ r[1]
+    out = 0
+    while value:
+        v, c = rows[value.bit_length()]
+        value, out = value ^ v, out ^ c
     return out
 
 
@@ -546,17 +643,14 @@ def _lattice_basis(rows, tol=1e-7, max_denominator=10_000):
     return basis
 
 
-def _short_loops(g: CycleGraph, kappa, n_sources):
-    """Two short loops whose classes form a basis of Z^2, from the Horton candidates of a few
-    well spread sources (full Dijkstra each).
+def _short_loops(g: CycleGraph, kappa, f: ShortestPathForests):
+    """Two short loops whose classes form a basis of Z^2, from the Horton candidates of the full
+    trees ``f`` of a few well spread sources (:func:`_loop_sources`).
 
     kappa : (E, 2) int64, an integer closed form. A candidate's class is its period
     (par_v[x] + kappa(x -> y) - par_v[y], par_v the sum along v's tree).
     Returns ([Cycle, Cycle] lightest first, (2, 2) int64 classes) or (None, None).
     """
-    order = g.order
-    sources = np.unique(order[np.linspace(0, len(order) - 1, n_sources).astype(np.int64)])
-    f = ShortestPathForests(g, sources)
     i, j, e, w, cls = _winding_candidates(f, g, kappa)
     if not len(w):
         return None, None
@@ -723,6 +817,7 @@ def cell_span(n, edges, weights, stats=None) -> CellSpan | None:
         echelon.insert(_words_to_int(row))
     clock("seconds_elimination")
     holes = []
+    loop_trees = None  # full trees of the loop sources, shared with the loop search
     if len(echelon.rows) < ng - 2:
         # a hole's generator edge ends a seam at the hole's boundary: search from there
         # a seam of the elimination often ends at a hole, so first search from the
@@ -736,6 +831,14 @@ def cell_span(n, edges, weights, stats=None) -> CellSpan | None:
                 sources = np.unique(e[gens, 0])
             elif where == "open generators":
                 sources = np.unique(e[gens[open_gen[gens]]])
+            elif where == "open holes":
+                # the cover of the edges that carry a cocycle vanishing on two loop classes
+                # (exact when they are loops: below); skipped when it cannot help
+                if loop_trees is None:
+                    loop_trees = ShortestPathForests(g, _loop_sources(g))
+                sources = _open_hole_cover(g, loop_trees, bits, echelon, ng)
+                if sources is None or len(sources) == 0:
+                    continue
             else:  # "open classes": the cover changes only when holes were accepted
                 if cover_rank != len(echelon.rows):
                     cover = vertex_cover(g, np.flatnonzero(_open_edges(bits, echelon, ng)))
@@ -794,7 +897,7 @@ def cell_span(n, edges, weights, stats=None) -> CellSpan | None:
     clock("seconds_ranks")
     return CellSpan(omega0=omega0, cells=cells, heaviest_cell=heaviest, n_triangles=n_tri,
                     n_holes=len(hole_cycles), n_generators=ng, cell_lengths=np.diff(ptr2),
-                    graph=g)
+                    graph=g, loop_trees=loop_trees)
 
 
 def _clear_gap(shortest, second, heaviest):
@@ -827,8 +930,6 @@ def certified_loops(span: CellSpan, omega, tree, smooth=None, hole_score=None,
     g = span.graph
     e, w = g.edges, g.weights
     heaviest = span.heaviest_cell
-    # about LOOP_SOURCES full searches on a k = 10 graph: fewer on denser graphs
-    sources = int(np.clip(LOOP_SOURCES * 6 * g.n / max(len(e), 1), 4, LOOP_SOURCES))
     # the integer jumps of omega across the level lines of its integral uv: the same periods,
     # exact integer sums for the loop search and the cocycles of the exact loops
     uv = np.mod(integrate_one_forms(tree[0], tree[2], e, omega), 1.0)
@@ -838,7 +939,9 @@ def certified_loops(span: CellSpan, omega, tree, smooth=None, hole_score=None,
         info["reason"] = "omega's periods are not integers"
         return None
     kappa = kappa.astype(np.int64)
-    loops, classes = _short_loops(g, kappa, sources)
+    trees = span.loop_trees if span.loop_trees is not None else \
+        ShortestPathForests(g, _loop_sources(g))
+    loops, classes = _short_loops(g, kappa, trees)
     if loops is None:
         info["reason"] = "no pair of loops found that generates the period lattice"
         return None
