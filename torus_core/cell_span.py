@@ -432,6 +432,9 @@ def _lightest_per_class(w, cls):
 def _open_edges(bits, echelon: GF2Echelon, ng):
     """(E,) bool: the edges whose label pairs to 1 with some GF(2) cocycle vanishing on the
     echelon's rows (:meth:`torus_core.cycles.GF2Echelon.cocycle_labels`)."""
+    values = _open_values(bits, echelon, ng)
+    if values is not None:
+        return values != 0
     out = np.zeros(len(bits), bool)
     for rows, parity in _cocycle_parities(bits, echelon, ng):
         out[rows] = np.any(parity, axis=1)
@@ -468,15 +471,21 @@ def _open_values(bits, echelon: GF2Echelon, ng):
     """(E,) uint64: every edge's class in the quotient of the generators by the echelon's rows,
     as the bits of its values under the cocycles of
     :meth:`torus_core.cycles.GF2Echelon.cocycle_labels` (0: no cocycle sees the edge), or None
-    with more than 64 open classes."""
-    n_open = ng - len(echelon.rows)
-    if n_open > 64:
+    with more than 64 open classes.
+
+    An edge's value is the XOR of its label's generators' values: per byte of the label one
+    lookup in a table of the 256 XORs of that byte's eight generators."""
+    if ng - len(echelon.rows) > 64:
         return None
+    coord = np.zeros(bits.shape[1] * 64, np.uint64)
+    coord[:ng] = np.array(echelon.cocycle_labels(ng), np.uint64)
+    table = np.zeros((len(coord) // 8, 256), np.uint64)
+    for b in range(8):  # table[p, m] = XOR of coord[8 p + b] over the set bits b of m
+        table[:, 1 << b:2 << b] = table[:, :1 << b] ^ coord[b::8, None]
+    by_byte = np.ascontiguousarray(bits, dtype="<u8").view(np.uint8)  # (E, 8 words)
     out = np.zeros(len(bits), np.uint64)
-    for rows, parity in _cocycle_parities(bits, echelon, ng):
-        packed = np.zeros((len(rows), 8), np.uint8)
-        packed[:, :-(-n_open // 8)] = np.packbits(parity, axis=1, bitorder="little")
-        out[rows] = packed.view("<u8")[:, 0]
+    for p in range(by_byte.shape[1]):
+        out ^= np.take(table[p], by_byte[:, p])
     return out
 
 

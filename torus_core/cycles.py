@@ -87,6 +87,9 @@ LOCAL_WEIGHT_GROWTH = 1.5
 MAX_DEFICIT = 60
 #: Target number of array entries per vectorised chunk (sources x vertices or x edges).
 CHUNK_ENTRIES = 500_000
+#: Truncated shortest-path trees of S sources on n vertices search the whole graph when
+#: S n is at most this (dense (S, n) arrays cheaper than extracting the sources' balls)
+WHOLE_GRAPH_ENTRIES = 250_000
 #: Relative slack on distance / weight thresholds against floating-point rounding.
 _SLACK = 1e-9
 #: The triangle test below uses a dense (n + 1)^2 float32 weight matrix up to this many vertices.
@@ -241,7 +244,7 @@ class ShortestPathForests:
 
     def __init__(self, g: CycleGraph, sources, limit=np.inf):
         S, n = len(sources), g.n
-        if np.isfinite(limit):
+        if np.isfinite(limit) and S * n > WHOLE_GRAPH_ENTRIES:
             # truncated trees: search only the vertices within ``limit`` of some source (every
             # vertex of a shortest path no longer than ``limit`` is one of them), so the dense
             # (S, m) arrays cover the chunk's balls instead of the whole graph; distances and
@@ -255,6 +258,8 @@ class ShortestPathForests:
             dist, pred = csgraph.dijkstra(adj, directed=True, indices=self.local[sources],
                                           limit=limit, return_predecessors=True)
         else:
+            # full trees, or a few truncated ones on a small graph: one search on the whole
+            # graph is cheaper than finding the balls and their subgraph first (the same trees)
             self.members = self.local = np.arange(n, dtype=np.int64)
             dist, pred = csgraph.dijkstra(g.adj, directed=True, indices=sources, limit=limit,
                                           return_predecessors=True)
@@ -341,15 +346,20 @@ class ShortestPathForests:
         x, y = self.local[g.edges[up, 0]], self.local[g.edges[up, 1]]
         if (x < 0).any() or (y < 0).any():
             raise ValueError("labelled_candidates needs full trees")
-        cls = par[:, x] ^ par[:, y] ^ label[up]
-        rows, cols = np.nonzero(cls)
-        i, j = self.index[rows, x[cols]], self.index[rows, y[cols]]
+        # (np.take: the same gathers as fancy indexing, several times faster here)
+        cls = np.take(par, x, axis=1) ^ np.take(par, y, axis=1) ^ np.take(label, up)
+        flat = np.flatnonzero(cls)  # row-major, as np.nonzero
+        width = self.index.shape[1]
+        rows, cols = flat // len(up), flat % len(up)
+        i = np.take(self.index, rows * width + np.take(x, cols))
+        j = np.take(self.index, rows * width + np.take(y, cols))
         seen = i >= 0  # the edge lies in the source's component
-        rows, cols, i, j = rows[seen], cols[seen], i[seen], j[seen]
-        e, cls = up[cols], cls[rows, cols]
-        ok = (self.parent[j] != i) & (self.parent[i] != j) & (self.branch[i] != self.branch[j])
+        flat, cols, i, j = flat[seen], cols[seen], i[seen], j[seen]
+        e, cls = np.take(up, cols), np.take(cls, flat)
+        ok = ((np.take(self.parent, j) != i) & (np.take(self.parent, i) != j)
+              & (np.take(self.branch, i) != np.take(self.branch, j)))
         i, j, e, cls = i[ok], j[ok], e[ok], cls[ok]
-        return i, j, e, self.dist[i] + g.weights[e] + self.dist[j], cls
+        return i, j, e, np.take(self.dist, i) + np.take(g.weights, e) + np.take(self.dist, j), cls
 
     def cycles(self, i, j, e=None):
         """Vertex sequences of the candidates closed by edges (x_i, y_j).
