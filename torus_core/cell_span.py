@@ -278,7 +278,11 @@ def _eliminate(ne, ptr, cell_edge, known):
             # the components of the bipartite graph (unknown edges, stuck cells): only which
             # edges share one matters (the picks do not depend on the components' numbering)
             cand, node = np.unique(ed, return_inverse=True)
-            link = sp.csr_matrix((np.ones(len(ed)), (node, len(cand) + owner)),
+            # one row per stuck cell (owner is sorted) listing its unknown edges' nodes: the
+            # CSR arrays directly (components are those of the undirected graph)
+            indptr = np.zeros(len(cand) + len(stuck) + 1, np.int64)
+            indptr[len(cand) + 1:] = np.cumsum(np.bincount(owner, minlength=len(stuck)))
+            link = sp.csr_matrix((np.ones(len(ed)), node, indptr),
                                  shape=(len(cand) + len(stuck),) * 2)
             _, comp_of_node = csgraph.connected_components(link, directed=False)
             comp = np.zeros(ne, np.int64)
@@ -489,9 +493,11 @@ def _open_values(bits, echelon: GF2Echelon, ng):
     return out
 
 
-def _open_hole_cover(g: CycleGraph, trees: ShortestPathForests, bits, echelon: GF2Echelon, ng):
+def _open_hole_cover(g: CycleGraph, trees: ShortestPathForests, bits, echelon: GF2Echelon, ng,
+                     loop_edges=None):
     """A vertex cover (int64) of the edges that carry a cocycle vanishing on two guessed loop
-    classes, or None (more than 64 open classes, or no guess).
+    classes, and two edges (2,) int64 whose classes span them; (None, None) with more than 64
+    open classes or no guess.
 
     The open classes are the holes' span H (codimension 2) and the loops'. For any two classes
     a, b spanning a complement L of H, the cocycles vanishing on L see every class outside L,
@@ -500,11 +506,26 @@ def _open_hole_cover(g: CycleGraph, trees: ShortestPathForests, bits, echelon: G
     guess: the last two classes of the lightest basis of the open classes among the
     fundamental cycles of the full ``trees`` (loops are long, a hole's cycle from the nearest
     source short). A wrong guess only costs time: the exact passes without it follow.
+    ``loop_edges`` from an earlier call (fewer open classes since): their classes' images
+    still span a complement of the holes' span, no new guess needed.
     """
     values = _open_values(bits, echelon, ng)
-    if values is None:
-        return None
     d = ng - len(echelon.rows)
+    if values is None or d < 3:
+        return None, None
+    if loop_edges is None or len(np.unique(values[loop_edges])) != 2 or \
+            not np.all(values[loop_edges]):
+        loop_edges = _guess_loop_edges(g, trees, values, d)
+        if loop_edges is None:
+            return None, None
+    a, b = (int(v) for v in values[loop_edges])
+    seen = np.flatnonzero(~np.isin(values, np.array([0, a, b, a ^ b], np.uint64)))
+    return vertex_cover(g, seen), loop_edges
+
+
+def _guess_loop_edges(g: CycleGraph, trees: ShortestPathForests, values, d):
+    """Two edges (2,) int64 whose classes (``values`` (E,) uint64, :func:`_open_values`, d open
+    classes) span the guessed loop classes of :func:`_open_hole_cover`, or None."""
     i, j, e, w, cls = trees.labelled_candidates(g, values)
     o = np.lexsort((w, cls))  # the lightest fundamental cycle of every class
     first = np.ones(len(o), bool)
@@ -516,20 +537,19 @@ def _open_hole_cover(g: CycleGraph, trees: ShortestPathForests, bits, echelon: G
             picked.append(cls[t])
             if len(picked) == d:
                 break
-    if len(picked) != d or d < 3:
+    if len(picked) != d:
         return None
     # any complement of H serves; the one holding most open edges skips most seams: per
-    # loop part (a or b, in the basis `picked`), the most frequent value with that part
-    vals, counts = np.unique(values[values != 0], return_counts=True)
+    # loop part (a or b, in the basis `picked`), the edge value with that part on most edges
+    vals, first_edge, counts = np.unique(values, return_index=True, return_counts=True)
     part = np.array([_coordinates(picked, int(v)) >> (d - 2) for v in vals.tolist()])
-    loop_span = [0]
+    out = []
     for p in (1, 2):
         mine = np.flatnonzero(part == p)
-        loop_span.append(int(vals[mine[np.argmax(counts[mine])]]) if len(mine) else
-                         int(picked[d - 3 + p]))
-    loop_span.append(loop_span[1] ^ loop_span[2])
-    seen = np.flatnonzero(~np.isin(values, np.array(loop_span, np.uint64)))
-    return vertex_cover(g, seen)
+        if not len(mine):
+            return None
+        out.append(first_edge[mine[np.argmax(counts[mine])]])
+    return np.array(out, np.int64)
 
 
 def _coordinates(basis, value):
@@ -827,6 +847,7 @@ def cell_span(n, edges, weights, stats=None) -> CellSpan | None:
     clock("seconds_elimination")
     holes = []
     loop_trees = None  # full trees of the loop sources, shared with the loop search
+    loop_edges = None  # two edges whose classes span the guessed loop classes
     if len(echelon.rows) < ng - 2:
         # a hole's generator edge ends a seam at the hole's boundary: search from there
         # a seam of the elimination often ends at a hole, so first search from the
@@ -845,7 +866,8 @@ def cell_span(n, edges, weights, stats=None) -> CellSpan | None:
                 # (exact when they are loops: below); skipped when it cannot help
                 if loop_trees is None:
                     loop_trees = ShortestPathForests(g, _loop_sources(g))
-                sources = _open_hole_cover(g, loop_trees, bits, echelon, ng)
+                sources, loop_edges = _open_hole_cover(g, loop_trees, bits, echelon, ng,
+                                                       loop_edges)
                 if sources is None or len(sources) == 0:
                     continue
             else:  # "open classes": the cover changes only when holes were accepted
