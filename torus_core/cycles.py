@@ -90,6 +90,8 @@ CHUNK_ENTRIES = 500_000
 #: Truncated shortest-path trees of S sources on n vertices search the whole graph when
 #: S n is at most this (dense (S, n) arrays cheaper than extracting the sources' balls)
 WHOLE_GRAPH_ENTRIES = 250_000
+#: :meth:`CycleGraph.edge_id` scans a padded neighbour table up to this maximum degree.
+_TABLE_MAX_DEGREE = 64
 #: Relative slack on distance / weight thresholds against floating-point rounding.
 _SLACK = 1e-9
 #: The triangle test below uses a dense (n + 1)^2 float32 weight matrix up to this many vertices.
@@ -141,6 +143,18 @@ class CycleGraph:
         order = np.argsort(keys)  # distinct keys: any sort gives this order
         self._keys = keys[order]
         self._key_eid = eids[order]
+        # the same lookup as a padded (n, max degree) neighbour table: on kNN graphs (small
+        # degrees) a row scan beats the binary search's cache misses
+        key_row = self._keys // n
+        deg = np.bincount(key_row, minlength=n)
+        self._width = int(deg.max()) if E else 0
+        self._nbr = self._nbr_eid = None
+        if E and self._width <= _TABLE_MAX_DEGREE:
+            at = np.arange(2 * E) - np.repeat(np.cumsum(deg) - deg, deg)
+            self._nbr = np.full((n, self._width), -1, np.int32)
+            self._nbr[key_row, at] = self._keys - key_row * n
+            self._nbr_eid = np.zeros(n * self._width, np.int64)
+            self._nbr_eid[key_row * self._width + at] = self._key_eid
         self.adj = sp.csr_matrix((np.concatenate([weights, weights]), (rows, cols)), shape=(n, n))
         # edges grouped by their smaller endpoint (used to enumerate candidate edges)
         up = np.argsort(a * E + np.arange(E))  # stable by a (distinct keys: a quicksort)
@@ -175,8 +189,11 @@ class CycleGraph:
 
     def edge_id(self, a, b):
         """Edge ids (int64, same shape) of the vertex pairs (a, b); the pairs must be edges."""
-        pos = np.searchsorted(self._keys, a * self.n + b)
-        return self._key_eid[pos]
+        a, b = np.asarray(a), np.asarray(b)
+        if self._nbr is None or a.ndim != 1:
+            return self._key_eid[np.searchsorted(self._keys, a * self.n + b)]
+        col = np.argmax(np.take(self._nbr, a, axis=0) == b.astype(np.int32)[:, None], axis=1)
+        return np.take(self._nbr_eid, a * self._width + col)
 
     def adjacency_position(self, a, b):
         """Positions (int64) of the pairs (a, b) in ``adj.indices`` / ``adj.data`` (rows sorted
