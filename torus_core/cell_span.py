@@ -245,9 +245,9 @@ def _eliminate(ne, ptr, cell_edge, known):
         # only the cells of the new edges change: O(their size) per round, not O(cells)
         cnt = e_len[new]
         at = np.repeat(e_ptr[new] - (np.cumsum(cnt) - cnt), cnt) + np.arange(int(cnt.sum()))
-        touched = cells_of_edge[at]
-        np.subtract.at(unk, touched, 1)
-        return np.unique(touched[unk[touched] == 1])
+        touched, times = np.unique(cells_of_edge[at], return_counts=True)
+        unk[touched] -= times
+        return touched[unk[touched] == 1]
 
     while True:
         while len(frontier):
@@ -255,7 +255,7 @@ def _eliminate(ne, ptr, cell_edge, known):
             # every frontier cell has exactly one unknown edge; a shared one is defined by
             # the first (lowest) of its cells
             ed = np.take(table, frontier, axis=0)  # (take: faster row gathers, same values)
-            free = ed[np.arange(len(frontier)), np.argmin(known[ed], axis=1)]
+            free = ed[~known[ed]]  # row-major: the one unknown edge of each frontier cell
             new, first = np.unique(free, return_index=True)
             known[new] = True
             step[new] = t
