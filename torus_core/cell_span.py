@@ -772,7 +772,9 @@ def _shortest_loop_bound(sigma, lengths, box=6, directions=8):
     best = np.zeros(len(p))
     outside = np.inf
     for t, d in enumerate(dirs):
-        a = np.abs(sigma @ d)
+        # two products and a sum, not a BLAS matrix-vector product: no thread wake-ups
+        # (which cost more than the product on a loaded machine), the same bits every run
+        a = np.abs(sigma[:, 0] * d[0] + sigma[:, 1] * d[1])
         ratio = a / lengths
         o = _largest_first(ratio, max(64, len(a) // 20))
         lam = ratio[o]  # candidate lambdas, decreasing; the excess uses the edges above
