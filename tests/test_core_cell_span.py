@@ -5,8 +5,10 @@ import numpy as np
 import pytest
 
 from torus_core import NotATorusError, mesh_torus, validate
+from torus_core import cell_span as cell_span_module
 from torus_core.cell_span import cell_span, certified_loops, graph_triangles
-from torus_core.cycles import CycleGraph, cycle_incidence, minimum_cycle_basis
+from torus_core.cycles import CycleGraph, GF2Echelon, cycle_incidence, minimum_cycle_basis
+from torus_core.datasets import flat_torus
 from torus_core.graph import knn_graph, neighbour_table, tangent_planes
 from torus_core.one_forms import (coclosed_representative, harmonic_one_forms, mean_value_weights,
                                   spanning_tree, symmetric_edge_weights)
@@ -95,6 +97,62 @@ def test_graph_triangles_are_all_three_cliques():
     assert np.array_equal(pairs[tri_e[:, 0]], tri[:, [0, 1]])
     assert np.array_equal(pairs[tri_e[:, 1]], tri[:, [1, 2]])
     assert np.array_equal(pairs[tri_e[:, 2]], tri[:, [0, 2]])
+
+
+def test_edge_ids_are_the_edge_lists_indices():
+    rng = np.random.default_rng(4)
+    n = 60
+    pairs = np.array([(a, b) for a, b in itertools.combinations(range(n), 2) if rng.random() < 0.15])
+    g = CycleGraph(n, pairs, rng.random(len(pairs)) + 0.5)
+    a, b = pairs[:, 0], pairs[:, 1]
+    want = np.arange(len(pairs))
+    assert np.array_equal(g.edge_id(a, b), want) and np.array_equal(g.edge_id(b, a), want)
+    # the binary-search path (any other shape) gives the same ids
+    assert np.array_equal(g.edge_id(b[None, :], a[None, :])[0], want)
+
+
+def test_open_values_are_the_cocycles_values_on_the_labels():
+    """An edge's value bit t is the parity of its label's generators under cocycle t."""
+    rng = np.random.default_rng(5)
+    ng = 150  # three label words
+    echelon = GF2Echelon()
+    for _ in range(ng - 7):  # sparse relations, as the cells give
+        echelon.insert(sum(1 << int(j) for j in rng.choice(ng, 3, replace=False)))
+    labels = [sum(1 << int(j) for j in rng.choice(ng, int(rng.integers(0, 5)), replace=False))
+              for _ in range(300)]
+    bits = np.array([[(x >> (64 * w)) & (2 ** 64 - 1) for w in range(3)] for x in labels],
+                    np.uint64)
+    coord = echelon.cocycle_labels(ng)
+    n_open = ng - len(echelon.rows)
+    assert 2 < n_open <= 64
+    want = []
+    for x in labels:
+        gens = [j for j in range(ng) if (x >> j) & 1]
+        want.append(sum((sum((coord[j] >> t) & 1 for j in gens) % 2) << t
+                        for t in range(n_open)))
+    assert 0 < np.count_nonzero(want) < len(want)
+    values = cell_span_module._open_values(bits, echelon, ng)
+    assert values.tolist() == want
+    assert np.array_equal(cell_span_module._open_edges(bits, echelon, ng), np.array(want) != 0)
+
+
+def test_the_open_holes_passes_find_the_exact_passes_holes(monkeypatch):
+    """The searches from the cover off the guessed loop seams accept the same hole cycles as
+    the exact passes from the cover of all open edges (on a cloud where they run)."""
+    p = flat_torus(2000, dim=6, seed=1)[0]
+    edges, lengths = knn_graph(p, 10)
+    fast_info, exact_info = {}, {}
+    fast = cell_span(len(p), edges, lengths, stats=fast_info)
+    monkeypatch.setattr(cell_span_module, "HOLE_SEARCHES", tuple(
+        s for s in cell_span_module.HOLE_SEARCHES if s[1] != "open holes"))
+    exact = cell_span(len(p), edges, lengths, stats=exact_info)
+    assert len(fast_info["hole_passes"]) == len(exact_info["hole_passes"]) == 3
+    # the last pass, exact in both, searched from fewer sources
+    assert fast_info["hole_passes"][-1][0] < 0.7 * exact_info["hole_passes"][-1][0]
+    assert fast.n_holes == exact.n_holes > 100
+    assert np.array_equal(fast.omega0, exact.omega0)
+    assert (fast.cells != exact.cells).nnz == 0
+    assert fast.loop_trees is not None and exact.loop_trees is None
 
 
 @pytest.mark.parametrize("make", [lambda: sphere(600, seed=2), lambda: double_torus(1500, seed=1)])
