@@ -28,7 +28,10 @@ both ranks are required.
    class, accepted greedily over GF(2): from the generators' edges (truncated searches, growing
    weight limits) and, last, from a vertex cover of the edges that carry a cocycle of what is
    still missing (every cycle of an open class uses one, so this pass misses nothing within
-   its limit).
+   its limit). Most of those edges are the two loop classes' seams, which no hole uses: the
+   exact passes first search from a cover of the edges that carry a cocycle vanishing on two
+   guessed loop classes (any two spanning a complement of the holes' span will do; a wrong
+   guess only costs time: the passes from the cover of all open edges follow).
 2. Triangles and holes, with integer labels: about two generators are left; the null space of
    the relations (rank g - 2 over GF(2) and the reals) in a basis of its period lattice gives
    ``omega0``, a closed form with integer periods on every cycle.
@@ -60,7 +63,8 @@ first). Anything else returns None: the exact path decides, with its own message
 
 Cost: the triangles (about n k^2 / 6) at large k, a few vectorised elimination rounds, the
 hole search (truncated trees from a few hundred sources at 5,000 points), one Laplacian
-solve (the pipeline's), 16 full trees for the loops.
+solve (the pipeline's), 16 full trees for the loops (built once: the guess of the loop
+classes uses them too).
 """
 from __future__ import annotations
 
@@ -86,7 +90,9 @@ __all__ = ["HOLE_SEARCHES", "MAX_GENERATORS", "MAX_FINAL_GENERATORS", "LOOP_SOUR
 
 #: The hole searches, in order while holes are open: (weight limit in heaviest triangles,
 #: sources): the smaller ends of the generator edges, both ends of those no accepted hole uses,
-#: then a vertex cover of the edges carrying a cocycle of an open class (exact within the limit).
+#: then a vertex cover of the edges carrying a cocycle of an open class (exact within the limit),
+#: first of those carrying one that vanishes on two guessed loop classes (:func:`_open_hole_cover`:
+#: exact for the holes when the guess is right, about 5x fewer sources).
 #: The exact searches grow their limit: the last open class is often a light quadrilateral far
 #: from its generator (about 1.1 heaviest triangles), found at 1.6 in trees of a third of the
 #: volume; an exact search finds the same cycles as one with a larger limit up to its own.
