@@ -28,7 +28,10 @@ both ranks are required.
    class, accepted greedily over GF(2): from the generators' edges (truncated searches, growing
    weight limits) and, last, from a vertex cover of the edges that carry a cocycle of what is
    still missing (every cycle of an open class uses one, so this pass misses nothing within
-   its limit).
+   its limit). Most of those edges are the two loop classes' seams, which no hole uses: the
+   exact passes first search from a cover of the edges that carry a cocycle vanishing on two
+   guessed loop classes (any two spanning a complement of the holes' span will do; a wrong
+   guess only costs time: the passes from the cover of all open edges follow).
 2. Triangles and holes, with integer labels: about two generators are left; the null space of
    the relations (rank g - 2 over GF(2) and the reals) in a basis of its period lattice gives
    ``omega0``, a closed form with integer periods on every cycle.
@@ -60,7 +63,8 @@ first). Anything else returns None: the exact path decides, with its own message
 
 Cost: the triangles (about n k^2 / 6) at large k, a few vectorised elimination rounds, the
 hole search (truncated trees from a few hundred sources at 5,000 points), one Laplacian
-solve (the pipeline's), 16 full trees for the loops.
+solve (the pipeline's), 16 full trees for the loops (built once: the guess of the loop
+classes uses them too).
 """
 from __future__ import annotations
 
@@ -86,12 +90,15 @@ __all__ = ["HOLE_SEARCHES", "MAX_GENERATORS", "MAX_FINAL_GENERATORS", "LOOP_SOUR
 
 #: The hole searches, in order while holes are open: (weight limit in heaviest triangles,
 #: sources): the smaller ends of the generator edges, both ends of those no accepted hole uses,
-#: then a vertex cover of the edges carrying a cocycle of an open class (exact within the limit).
+#: then a vertex cover of the edges carrying a cocycle of an open class (exact within the limit),
+#: first of those carrying one that vanishes on two guessed loop classes (:func:`_open_hole_cover`:
+#: exact for the holes when the guess is right, about 5x fewer sources).
 #: The exact searches grow their limit: the last open class is often a light quadrilateral far
 #: from its generator (about 1.1 heaviest triangles), found at 1.6 in trees of a third of the
 #: volume; an exact search finds the same cycles as one with a larger limit up to its own.
-HOLE_SEARCHES = ((1.6, "generators"), (2.5, "open generators"), (1.6, "open classes"),
-                 (3.0, "open classes"), (4.0, "open classes"))
+HOLE_SEARCHES = ((1.6, "generators"), (2.5, "open generators"), (1.6, "open holes"),
+                 (3.0, "open holes"), (1.6, "open classes"), (3.0, "open classes"),
+                 (4.0, "open classes"))
 #: Sources per chunk of the hole search's truncated trees (the sources are in the graph's
 #: bandwidth order, so a chunk's balls overlap; its dense arrays are sources x their union).
 HOLE_CHUNK_SOURCES = 40
@@ -114,6 +121,9 @@ class CellSpan:
     n_triangles, n_holes, n_generators : int (generators of the elimination with the holes)
     cell_lengths : (C,) int64 edges per cell
     graph : the :class:`torus_core.cycles.CycleGraph` they live on
+    loop_trees : the full shortest-path trees of the loop search's sources
+        (:class:`torus_core.cycles.ShortestPathForests`) when the hole search built them, else
+        None
     """
 
     omega0: np.ndarray
@@ -124,6 +134,7 @@ class CellSpan:
     n_generators: int
     cell_lengths: np.ndarray
     graph: CycleGraph
+    loop_trees: ShortestPathForests | None = None
 
 
 @dataclass(frozen=True)
@@ -240,9 +251,9 @@ def _eliminate(ne, ptr, cell_edge, known):
         # only the cells of the new edges change: O(their size) per round, not O(cells)
         cnt = e_len[new]
         at = np.repeat(e_ptr[new] - (np.cumsum(cnt) - cnt), cnt) + np.arange(int(cnt.sum()))
-        touched = cells_of_edge[at]
-        np.subtract.at(unk, touched, 1)
-        return np.unique(touched[unk[touched] == 1])
+        touched, times = np.unique(cells_of_edge[at], return_counts=True)
+        unk[touched] -= times
+        return touched[unk[touched] == 1]
 
     while True:
         while len(frontier):
@@ -250,7 +261,7 @@ def _eliminate(ne, ptr, cell_edge, known):
             # every frontier cell has exactly one unknown edge; a shared one is defined by
             # the first (lowest) of its cells
             ed = np.take(table, frontier, axis=0)  # (take: faster row gathers, same values)
-            free = ed[np.arange(len(frontier)), np.argmin(known[ed], axis=1)]
+            free = ed[~known[ed]]  # row-major: the one unknown edge of each frontier cell
             new, first = np.unique(free, return_index=True)
             known[new] = True
             step[new] = t
@@ -273,7 +284,11 @@ def _eliminate(ne, ptr, cell_edge, known):
             # the components of the bipartite graph (unknown edges, stuck cells): only which
             # edges share one matters (the picks do not depend on the components' numbering)
             cand, node = np.unique(ed, return_inverse=True)
-            link = sp.csr_matrix((np.ones(len(ed)), (node, len(cand) + owner)),
+            # one row per stuck cell (owner is sorted) listing its unknown edges' nodes: the
+            # CSR arrays directly (components are those of the undirected graph)
+            indptr = np.zeros(len(cand) + len(stuck) + 1, np.int64)
+            indptr[len(cand) + 1:] = np.cumsum(np.bincount(owner, minlength=len(stuck)))
+            link = sp.csr_matrix((np.ones(len(ed)), node, indptr),
                                  shape=(len(cand) + len(stuck),) * 2)
             _, comp_of_node = csgraph.connected_components(link, directed=False)
             comp = np.zeros(ne, np.int64)
@@ -427,11 +442,22 @@ def _lightest_per_class(w, cls):
 def _open_edges(bits, echelon: GF2Echelon, ng):
     """(E,) bool: the edges whose label pairs to 1 with some GF(2) cocycle vanishing on the
     echelon's rows (:meth:`torus_core.cycles.GF2Echelon.cocycle_labels`)."""
+    values = _open_values(bits, echelon, ng)
+    if values is not None:
+        return values != 0
+    out = np.zeros(len(bits), bool)
+    for rows, parity in _cocycle_parities(bits, echelon, ng):
+        out[rows] = np.any(parity, axis=1)
+    return out
+
+
+def _cocycle_parities(bits, echelon: GF2Echelon, ng):
+    """Chunks (edge ids (R,), values (R, n_open) bool) of the edges with a non-zero label: their
+    values under the cocycles of :meth:`torus_core.cycles.GF2Echelon.cocycle_labels`."""
     coord = echelon.cocycle_labels(ng)  # an r-bit int per generator
     n_open = ng - len(echelon.rows)
-    out = np.zeros(len(bits), bool)
     if n_open == 0:
-        return out
+        return
     # the cocycles' values on the generators as a (ng, n_open) 0/1 matrix; an edge's value is
     # the parity of its label's dot product with it: one float matmul (exact: sums <= ng)
     mask = np.array([[(c >> t) & 1 for t in range(n_open)] for c in coord], np.float32)
@@ -441,7 +467,113 @@ def _open_edges(bits, echelon: GF2Echelon, ng):
         r = rows[s0:s0 + per]
         unpacked = np.unpackbits(bits[r].view(np.uint8), axis=1, bitorder="little")[:, :ng]
         dots = unpacked.astype(np.float32) @ mask
-        out[r] = np.any(np.fmod(dots, 2.0) != 0, axis=1)
+        yield r, np.fmod(dots, 2.0) != 0
+
+
+def _loop_sources(g: CycleGraph):
+    """The loop search's sources (int64, spread along the graph's bandwidth order):
+    :data:`LOOP_SOURCES` on a k = 10 graph, fewer on denser graphs."""
+    n_sources = int(np.clip(LOOP_SOURCES * 6 * g.n / max(len(g.edges), 1), 4, LOOP_SOURCES))
+    return np.unique(g.order[np.linspace(0, len(g.order) - 1, n_sources).astype(np.int64)])
+
+
+def _open_values(bits, echelon: GF2Echelon, ng):
+    """(E,) uint64: every edge's class in the quotient of the generators by the echelon's rows,
+    as the bits of its values under the cocycles of
+    :meth:`torus_core.cycles.GF2Echelon.cocycle_labels` (0: no cocycle sees the edge), or None
+    with more than 64 open classes.
+
+    An edge's value is the XOR of its label's generators' values: per byte of the label one
+    lookup in a table of the 256 XORs of that byte's eight generators."""
+    if ng - len(echelon.rows) > 64:
+        return None
+    coord = np.zeros(bits.shape[1] * 64, np.uint64)
+    coord[:ng] = np.array(echelon.cocycle_labels(ng), np.uint64)
+    table = np.zeros((len(coord) // 8, 256), np.uint64)
+    for b in range(8):  # table[p, m] = XOR of coord[8 p + b] over the set bits b of m
+        table[:, 1 << b:2 << b] = table[:, :1 << b] ^ coord[b::8, None]
+    by_byte = np.ascontiguousarray(bits, dtype="<u8").view(np.uint8)  # (E, 8 words)
+    out = np.zeros(len(bits), np.uint64)
+    for p in range(by_byte.shape[1]):
+        out ^= np.take(table[p], by_byte[:, p])
+    return out
+
+
+def _open_hole_cover(g: CycleGraph, trees: ShortestPathForests, bits, echelon: GF2Echelon, ng,
+                     loop_edges=None):
+    """A vertex cover (int64) of the edges that carry a cocycle vanishing on two guessed loop
+    classes, and two edges (2,) int64 whose classes span them; (None, None) with more than 64
+    open classes or no guess.
+
+    The open classes are the holes' span H (codimension 2) and the loops'. For any two classes
+    a, b spanning a complement L of H, the cocycles vanishing on L see every class outside L,
+    so every cycle of a class in H uses one of their edges: a search from this cover is exact
+    for the hole classes, and it skips the loop classes' seams (most of the open edges). The
+    guess: the last two classes of the lightest basis of the open classes among the
+    fundamental cycles of the full ``trees`` (loops are long, a hole's cycle from the nearest
+    source short). A wrong guess only costs time: the exact passes without it follow.
+    ``loop_edges`` from an earlier call (fewer open classes since): their classes' images
+    still span a complement of the holes' span, no new guess needed.
+    """
+    values = _open_values(bits, echelon, ng)
+    d = ng - len(echelon.rows)
+    if values is None or d < 3:
+        return None, None
+    if loop_edges is None or len(np.unique(values[loop_edges])) != 2 or \
+            not np.all(values[loop_edges]):
+        loop_edges = _guess_loop_edges(g, trees, values, d)
+        if loop_edges is None:
+            return None, None
+    a, b = (int(v) for v in values[loop_edges])
+    seen = np.flatnonzero(~np.isin(values, np.array([0, a, b, a ^ b], np.uint64)))
+    return vertex_cover(g, seen), loop_edges
+
+
+def _guess_loop_edges(g: CycleGraph, trees: ShortestPathForests, values, d):
+    """Two edges (2,) int64 whose classes (``values`` (E,) uint64, :func:`_open_values`, d open
+    classes) span the guessed loop classes of :func:`_open_hole_cover`, or None."""
+    i, j, e, w, cls = trees.labelled_candidates(g, values)
+    o = np.lexsort((w, cls))  # the lightest fundamental cycle of every class
+    first = np.ones(len(o), bool)
+    first[1:] = cls[o][1:] != cls[o][:-1]
+    o = o[first]
+    basis, picked = GF2Echelon(), []
+    for t in o[np.argsort(w[o], kind="stable")].tolist():
+        if basis.insert(int(cls[t])):
+            picked.append(cls[t])
+            if len(picked) == d:
+                break
+    if len(picked) != d:
+        return None
+    # any complement of H serves; the one holding most open edges skips most seams: per
+    # loop part (a or b, in the basis `picked`), the edge value with that part on most edges
+    vals, first_edge, counts = np.unique(values, return_index=True, return_counts=True)
+    part = np.array([_coordinates(picked, int(v)) >> (d - 2) for v in vals.tolist()])
+    out = []
+    for p in (1, 2):
+        mine = np.flatnonzero(part == p)
+        if not len(mine):
+            return None
+        out.append(first_edge[mine[np.argmax(counts[mine])]])
+    return np.array(out, np.int64)
+
+
+def _coordinates(basis, value):
+    """The coordinates (bit k: basis[k]) of ``value`` in a GF(2) basis (ints as bit vectors;
+    ``value`` in their span)."""
+    rows = {}  # pivot -> (vector, combination)
+    for k, v in enumerate(int(b) for b in basis):
+        c = 1 << k
+        while v:
+            r = rows.get(v.bit_length())
+            if r is None:
+                rows[v.bit_length()] = (v, c)
+                break
+            v, c = v ^ r[0], c ^ r[1]
+    out = 0
+    while value:
+        v, c = rows[value.bit_length()]
+        value, out = value ^ v, out ^ c
     return out
 
 
@@ -546,17 +678,14 @@ def _lattice_basis(rows, tol=1e-7, max_denominator=10_000):
     return basis
 
 
-def _short_loops(g: CycleGraph, kappa, n_sources):
-    """Two short loops whose classes form a basis of Z^2, from the Horton candidates of a few
-    well spread sources (full Dijkstra each).
+def _short_loops(g: CycleGraph, kappa, f: ShortestPathForests):
+    """Two short loops whose classes form a basis of Z^2, from the Horton candidates of the full
+    trees ``f`` of a few well spread sources (:func:`_loop_sources`).
 
     kappa : (E, 2) int64, an integer closed form. A candidate's class is its period
     (par_v[x] + kappa(x -> y) - par_v[y], par_v the sum along v's tree).
     Returns ([Cycle, Cycle] lightest first, (2, 2) int64 classes) or (None, None).
     """
-    order = g.order
-    sources = np.unique(order[np.linspace(0, len(order) - 1, n_sources).astype(np.int64)])
-    f = ShortestPathForests(g, sources)
     i, j, e, w, cls = _winding_candidates(f, g, kappa)
     if not len(w):
         return None, None
@@ -649,7 +778,9 @@ def _shortest_loop_bound(sigma, lengths, box=6, directions=8):
     best = np.zeros(len(p))
     outside = np.inf
     for t, d in enumerate(dirs):
-        a = np.abs(sigma @ d)
+        # two products and a sum, not a BLAS matrix-vector product: no thread wake-ups
+        # (which cost more than the product on a loaded machine), the same bits every run
+        a = np.abs(sigma[:, 0] * d[0] + sigma[:, 1] * d[1])
         ratio = a / lengths
         o = _largest_first(ratio, max(64, len(a) // 20))
         lam = ratio[o]  # candidate lambdas, decreasing; the excess uses the edges above
@@ -723,6 +854,8 @@ def cell_span(n, edges, weights, stats=None) -> CellSpan | None:
         echelon.insert(_words_to_int(row))
     clock("seconds_elimination")
     holes = []
+    loop_trees = None  # full trees of the loop sources, shared with the loop search
+    loop_edges = None  # two edges whose classes span the guessed loop classes
     if len(echelon.rows) < ng - 2:
         # a hole's generator edge ends a seam at the hole's boundary: search from there
         # a seam of the elimination often ends at a hole, so first search from the
@@ -736,6 +869,15 @@ def cell_span(n, edges, weights, stats=None) -> CellSpan | None:
                 sources = np.unique(e[gens, 0])
             elif where == "open generators":
                 sources = np.unique(e[gens[open_gen[gens]]])
+            elif where == "open holes":
+                # the cover of the edges that carry a cocycle vanishing on two loop classes
+                # (exact when they are loops: below); skipped when it cannot help
+                if loop_trees is None:
+                    loop_trees = ShortestPathForests(g, _loop_sources(g))
+                sources, loop_edges = _open_hole_cover(g, loop_trees, bits, echelon, ng,
+                                                       loop_edges)
+                if sources is None or len(sources) == 0:
+                    continue
             else:  # "open classes": the cover changes only when holes were accepted
                 if cover_rank != len(echelon.rows):
                     cover = vertex_cover(g, np.flatnonzero(_open_edges(bits, echelon, ng)))
@@ -794,7 +936,7 @@ def cell_span(n, edges, weights, stats=None) -> CellSpan | None:
     clock("seconds_ranks")
     return CellSpan(omega0=omega0, cells=cells, heaviest_cell=heaviest, n_triangles=n_tri,
                     n_holes=len(hole_cycles), n_generators=ng, cell_lengths=np.diff(ptr2),
-                    graph=g)
+                    graph=g, loop_trees=loop_trees)
 
 
 def _clear_gap(shortest, second, heaviest):
@@ -827,8 +969,6 @@ def certified_loops(span: CellSpan, omega, tree, smooth=None, hole_score=None,
     g = span.graph
     e, w = g.edges, g.weights
     heaviest = span.heaviest_cell
-    # about LOOP_SOURCES full searches on a k = 10 graph: fewer on denser graphs
-    sources = int(np.clip(LOOP_SOURCES * 6 * g.n / max(len(e), 1), 4, LOOP_SOURCES))
     # the integer jumps of omega across the level lines of its integral uv: the same periods,
     # exact integer sums for the loop search and the cocycles of the exact loops
     uv = np.mod(integrate_one_forms(tree[0], tree[2], e, omega), 1.0)
@@ -838,7 +978,9 @@ def certified_loops(span: CellSpan, omega, tree, smooth=None, hole_score=None,
         info["reason"] = "omega's periods are not integers"
         return None
     kappa = kappa.astype(np.int64)
-    loops, classes = _short_loops(g, kappa, sources)
+    trees = span.loop_trees if span.loop_trees is not None else \
+        ShortestPathForests(g, _loop_sources(g))
+    loops, classes = _short_loops(g, kappa, trees)
     if loops is None:
         info["reason"] = "no pair of loops found that generates the period lattice"
         return None
