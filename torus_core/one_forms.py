@@ -32,6 +32,7 @@ which removes the noise a random kNN graph leaves at the scale of the point spac
 """
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,11 +44,13 @@ from ._chunks import for_row_chunks
 from .errors import NotATorusError, TorusMeshError
 from .multigrid import multigrid_solve
 from .parameterization import wrapped_differences
-from .topology import mesh_edges
+from .topology import mesh_edges, sorted_distinct_edges
 
 __all__ = ["mean_value_weights", "spanning_tree", "graph_laplacian", "PARDISO_MIN_UNKNOWNS",
            "MULTIGRID_MIN_UNKNOWNS", "LaplacianSolution", "solve_laplacian",
-           "solve_graph_laplacian", "PARDISO_ORDERINGS", "MINIMUM_DEGREE_MAX_UNKNOWNS",
+           "solve_graph_laplacian", "LaplacianAnalysis", "analyse_graph_laplacian",
+           "EARLY_ANALYSIS_MIN_UNKNOWNS",
+           "PARDISO_ORDERINGS", "MINIMUM_DEGREE_MAX_UNKNOWNS",
            "pardiso_ordering", "spd_lu", "pardiso_solver",
            "closed_form_with_periods", "symmetric_edge_weights", "coclosed_representative",
            "harmonic_one_forms", "cotangent_weights", "harmonic_on_mesh"]
@@ -107,12 +110,15 @@ def spanning_tree(n, edges, root=0):
     parent = pred.astype(np.int64)
     parent[root] = root
     # edge id of (x, parent[x]) by binary search in the sorted undirected edge keys
-    key = np.minimum(e[:, 0], e[:, 1]) * n + np.maximum(e[:, 0], e[:, 1])
-    by_key = np.argsort(key, kind="stable")
     nz = np.arange(n) != root
     want = np.minimum(np.arange(n), parent) * n + np.maximum(np.arange(n), parent)
     tree_edge = np.full(n, -1, np.int64)
-    tree_edge[nz] = by_key[np.searchsorted(key[by_key], want[nz])]
+    if sorted_distinct_edges(n, e):  # a kNN graph's edges: the keys are sorted already
+        tree_edge[nz] = np.searchsorted(e[:, 0] * n + e[:, 1], want[nz])
+    else:
+        key = np.minimum(e[:, 0], e[:, 1]) * n + np.maximum(e[:, 0], e[:, 1])
+        by_key = np.argsort(key, kind="stable")
+        tree_edge[nz] = by_key[np.searchsorted(key[by_key], want[nz])]
     return parent, order.astype(np.int64), tree_edge
 
 
@@ -181,12 +187,15 @@ def solve_laplacian(lap, rhs) -> LaplacianSolution:
     return _solve_without_pardiso(lap, rhs, error)
 
 
-def solve_graph_laplacian(n, edges, weights, rhs, ordering=None) -> LaplacianSolution:
+def solve_graph_laplacian(n, edges, weights, rhs, ordering=None,
+                          analysis=None) -> LaplacianSolution:
     """``solve_laplacian(graph_laplacian(n, edges, weights), rhs)``: edges (E, 2) int64,
     weights (E,) float64, rhs (n, k) float64; returns :class:`LaplacianSolution`.
 
     ``ordering``: PARDISO's fill-reducing ordering, a key of :data:`PARDISO_ORDERINGS`, or None
-    for :func:`pardiso_ordering`'s choice by size.
+    for :func:`pardiso_ordering`'s choice by size. ``analysis``: the
+    :func:`analyse_graph_laplacian` of these n and edges, started earlier (it is used up and
+    closed here; ``ordering`` is then the analysis's).
 
     When PARDISO solves and the edges are sorted and distinct with a < b (a kNN graph's or a
     mesh's edge list), the upper triangle it factorizes is written straight from the edge list:
@@ -196,8 +205,13 @@ def solve_graph_laplacian(n, edges, weights, rhs, ordering=None) -> LaplacianSol
     fails and another solver runs.
     """
     e = np.asarray(edges, dtype=np.int64)
+    if analysis is not None:
+        f, error = analysis.solve(weights, rhs)
+        if f is not None:
+            return LaplacianSolution(f, "pardiso")
+        return _solve_without_pardiso(graph_laplacian(n, e, weights), rhs, error)
     solver = pardiso_solver() if n > PARDISO_MIN_UNKNOWNS else None
-    if solver is None or not _sorted_distinct(n, e):
+    if solver is None or not sorted_distinct_edges(n, e):
         return solve_laplacian(graph_laplacian(n, e, weights), rhs)
     f, error = _pardiso_values(solver, _upper_laplacian(n, e, weights), rhs, ordering)
     if f is not None:
@@ -205,33 +219,135 @@ def solve_graph_laplacian(n, edges, weights, rhs, ordering=None) -> LaplacianSol
     return _solve_without_pardiso(graph_laplacian(n, e, weights), rhs, error)
 
 
-def _sorted_distinct(n, edges):
-    """Whether (E, 2) int64 edges have a < b and are sorted and distinct (as row-major keys)."""
-    if not len(edges):
-        return False
-    key = edges[:, 0] * n + edges[:, 1]
-    return bool(np.all(edges[:, 0] < edges[:, 1]) and np.all(key[1:] > key[:-1]))
-
-
 def _upper_laplacian(n, edges, weights):
     """Upper triangle (CSR, sorted) of ``graph_laplacian(n, edges, weights)[1:, 1:]`` for sorted,
     distinct edges a < b: row a holds its diagonal, then -w of its edges (a, b) in order."""
-    w = np.asarray(weights, dtype=np.float64)
-    deg = np.bincount(edges[:, 0], w, minlength=n) + np.bincount(edges[:, 1], w, minlength=n)
-    count = np.bincount(edges[:, 0], minlength=n)
-    indptr = np.zeros(n + 1, np.int64)
-    np.cumsum(count + 1, out=indptr[1:])
-    data = np.empty(indptr[-1])
-    indices = np.empty(indptr[-1], np.int64)
-    data[indptr[:-1]] = deg
-    indices[indptr[:-1]] = np.arange(n)
-    at = np.arange(len(edges)) + edges[:, 0] + 1  # edge j of row a: after a's diagonal
-    data[at] = -w
-    indices[at] = edges[:, 1]
-    # pin vertex 0: drop its row (its column appears in no other row of the upper triangle)
-    start = indptr[1]
-    return sp.csr_matrix((data[start:], indices[start:] - 1, indptr[1:] - start),
-                         shape=(n - 1, n - 1))
+    return _UpperPattern(n, edges).matrix(weights)
+
+
+class _UpperPattern:
+    """The sparsity pattern of :func:`_upper_laplacian` (it depends on the edges only), and
+    where the diagonal and the edges' entries go in its data array."""
+
+    def __init__(self, n, edges):
+        self.n, self.edges = n, edges
+        count = np.bincount(edges[:, 0], minlength=n)
+        indptr = np.zeros(n + 1, np.int64)
+        np.cumsum(count + 1, out=indptr[1:])
+        self.diagonal_at = indptr[:-1]
+        self.edge_at = np.arange(len(edges)) + edges[:, 0] + 1  # after row a's diagonal
+        indices = np.empty(indptr[-1], np.int64)
+        indices[self.diagonal_at] = np.arange(n)
+        indices[self.edge_at] = edges[:, 1]
+        # pin vertex 0: drop its row (its column appears in no other row of the upper triangle)
+        self.start = int(indptr[1])
+        self.indices = indices[self.start:] - 1
+        self.indptr = indptr[1:] - self.start
+
+    def matrix(self, weights):
+        """The upper triangle (n - 1, n - 1) CSR with the edge weights (E,) float64."""
+        n, edges = self.n, self.edges
+        w = np.asarray(weights, dtype=np.float64)
+        deg = np.bincount(edges[:, 0], w, minlength=n) + np.bincount(edges[:, 1], w, minlength=n)
+        data = np.empty(len(self.indices) + self.start)
+        data[self.diagonal_at] = deg
+        data[self.edge_at] = -w
+        return sp.csr_matrix((data[self.start:], self.indices, self.indptr),
+                             shape=(n - 1, n - 1))
+
+
+def analyse_graph_laplacian(n, edges, ordering=None):
+    """Start PARDISO's analysis of the Laplacian of a graph on n vertices with edges (E, 2)
+    int64 on a thread, or None when it would not pay (at most
+    :data:`EARLY_ANALYSIS_MIN_UNKNOWNS` unknowns) or :func:`solve_graph_laplacian` would not
+    use PARDISO on them (no PARDISO, edges not sorted and distinct with a < b). Returns a
+    :class:`LaplacianAnalysis` to hand to :func:`solve_graph_laplacian` (or to
+    :meth:`~LaplacianAnalysis.close` if it never solves)."""
+    e = np.asarray(edges, dtype=np.int64)
+    early = n > PARDISO_MIN_UNKNOWNS and n - 1 > EARLY_ANALYSIS_MIN_UNKNOWNS
+    solver = pardiso_solver() if early else None
+    if solver is None or not sorted_distinct_edges(n, e):
+        return None
+    from pypardiso.pardiso_wrapper import PyPardisoSolver
+
+    if not isinstance(solver, PyPardisoSolver):  # the phases one by one need pypardiso's own
+        return None
+    return LaplacianAnalysis(n, e, ordering or pardiso_ordering(n - 1))
+
+
+class LaplacianAnalysis:
+    """PARDISO's analysis phase (phase 11: the fill-reducing ordering and the symbolic
+    factorization) of a graph Laplacian's pinned upper triangle, run on a thread of its own.
+
+    The analysis reads the sparsity pattern only, which the edges fix before any weight is
+    known; it is most of a solve (METIS's ordering of a kNN Laplacian: 3.3 s of 4.1 s at
+    3x10^5 unknowns) and mostly serial, so started as soon as the edges exist it runs on the
+    core the stages in between leave idle. :meth:`solve` then factorizes and solves
+    (phase 23). Its own PARDISO instance (not the shared :func:`pardiso_solver`), with the
+    settings of ``ordering`` (a key of :data:`PARDISO_ORDERINGS`) and MKL's default threads:
+    the same ordering, so the same solution bits, as one call of :func:`solve_graph_laplacian`.
+    """
+
+    def __init__(self, n, edges, ordering):
+        self.n = n
+        self._pool = ThreadPoolExecutor(1)
+        self._analysed = self._pool.submit(self._analyse, n, edges, ordering)
+        self._pool.shutdown(wait=False)
+        self._closed = False
+
+    @staticmethod
+    def _analyse(n, edges, ordering):
+        from pypardiso.pardiso_wrapper import PyPardisoSolver
+
+        pattern = _UpperPattern(n, edges)
+        solver = PyPardisoSolver(mtype=2)
+        for i, v in PARDISO_ORDERINGS[ordering].items():
+            solver.set_iparm(i, v)
+        solver.set_phase(11)
+        # pypardiso's solve() always runs phases 13 / 33: the phases are called one by one.
+        # Phase 11 reads the pattern only (no scaling or matching for an SPD matrix type).
+        solver._call_pardiso(pattern.matrix(np.ones(len(edges))), np.zeros((n - 1, 1)))
+        return pattern, solver
+
+    def solve(self, weights, rhs):
+        """(f (n, k) float64 with f[0] = 0, None) for the Laplacian with edge weights (E,)
+        float64 and right-hand side rhs (n, k) float64, or (None, why PARDISO failed). Closes
+        the analysis."""
+        from pypardiso.pardiso_wrapper import PyPardisoError
+
+        try:
+            pattern, solver = self._analysed.result()
+        except PyPardisoError as e:
+            self._closed = True
+            return None, _pardiso_message(e)
+        f = np.zeros((self.n, rhs.shape[1]))
+        solver.set_phase(23)
+        try:
+            f[1:] = solver._call_pardiso(pattern.matrix(weights),
+                                         np.asfortranarray(rhs[1:])).reshape(self.n - 1, -1)
+        except PyPardisoError as e:
+            return None, _pardiso_message(e)
+        finally:
+            self.close()
+        if np.isfinite(f).all():
+            return f, None
+        return None, "non-finite solution"
+
+    def close(self):
+        """Release PARDISO's memory (after waiting for the analysis, if it still runs)."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            _, solver = self._analysed.result()
+        except Exception:  # the analysis failed: nothing to release (solve() reports why)
+            return
+        solver.free_memory(everything=True)
+
+
+def _pardiso_message(error):
+    """One line for a PyPardisoError."""
+    return str(error).splitlines()[0] if str(error) else type(error).__name__
 
 
 def _pardiso_values(solver, upper, rhs, ordering=None):
@@ -244,7 +360,7 @@ def _pardiso_values(solver, upper, rhs, ordering=None):
     try:
         f[1:] = _pardiso_solve(solver, upper, rhs[1:], ordering).reshape(n - 1, -1)
     except PyPardisoError as e:
-        return None, str(e).splitlines()[0] if str(e) else type(e).__name__
+        return None, _pardiso_message(e)
     if np.isfinite(f).all():
         return f, None
     return None, "non-finite solution"
@@ -297,6 +413,12 @@ PARDISO_ORDERINGS = {"nested dissection": _PARDISO_IPARM,
 #: the two are even, at 10^6 the fill (+25%) and the one-level factorization make minimum
 #: degree 1.5-1.8x slower than METIS (docs/speed.md).
 MINIMUM_DEGREE_MAX_UNKNOWNS = 200_000
+
+#: PARDISO's analysis runs ahead on a thread (:func:`analyse_graph_laplacian`) above this many
+#: unknowns, where METIS orders (seconds: 3.3 s at 3x10^5). Below, the minimum-degree
+#: analysis takes 0.3 s at 10^5 and running it beside the tangent planes measured slower on
+#: a loaded machine (docs/speed.md).
+EARLY_ANALYSIS_MIN_UNKNOWNS = MINIMUM_DEGREE_MAX_UNKNOWNS
 
 
 def pardiso_ordering(n):
@@ -381,10 +503,13 @@ def symmetric_edge_weights(edge_id, weights, n_edges):
     """Symmetrised co-closedness weights ``s_e = (w_ij + w_ji) / 2`` per edge (E,) float64.
 
     ``weights`` (n, m) and ``edge_id`` (n, m) are aligned with the neighbour table
-    (:func:`torus_core.graph.neighbour_table`), where every edge appears once from each end.
+    (:func:`torus_core.graph.neighbour_table`), where every edge appears once from each end;
+    ``weights`` is 0 at padding (as :func:`mean_value_weights` returns them).
     """
-    valid = edge_id >= 0
-    return 0.5 * np.bincount(edge_id[valid], weights[valid], minlength=n_edges)
+    # padding (edge id -1, weight 0) goes to an extra bin, dropped: no masked copies, and the
+    # valid entries are summed in the same order (the same bits)
+    return 0.5 * np.bincount((edge_id + 1).reshape(-1), weights.reshape(-1),
+                             minlength=n_edges + 1)[1:]
 
 
 def _divergence(n, edges, edge_weights, omega):
@@ -397,8 +522,9 @@ def _divergence(n, edges, edge_weights, omega):
     return out
 
 
-def coclosed_representative(n, edges, edge_weights, omega0):
-    """The co-closed form ``omega0 + d f`` in the class of a closed form ``omega0``.
+def coclosed_representative(n, edges, edge_weights, omega0, analysis=None):
+    """The co-closed form ``omega0 + d f`` in the class of a closed form ``omega0``
+    (``analysis``: an :func:`analyse_graph_laplacian` of n and edges started earlier).
 
     At every vertex i, ``sum_j s_ij (f_j - f_i + omega0(i->j)) = 0``: ``L f = r0`` with the
     weighted graph Laplacian (symmetric positive semi-definite; consistent, so this is the
@@ -410,9 +536,10 @@ def coclosed_representative(n, edges, edge_weights, omega0):
     ``info["linear_solver"]`` which solver ran (:attr:`LaplacianSolution.description`).
     """
     e = np.asarray(edges, dtype=np.int64)
-    solution = solve_graph_laplacian(n, e, edge_weights, _divergence(n, e, edge_weights, omega0))
+    solution = solve_graph_laplacian(n, e, edge_weights, _divergence(n, e, edge_weights, omega0),
+                                     analysis=analysis)
     f = solution.values
-    omega = omega0 + (f[e[:, 1]] - f[e[:, 0]])
+    omega = omega0 + (np.take(f, e[:, 1], axis=0) - np.take(f, e[:, 0], axis=0))
     div = _divergence(n, e, edge_weights, omega)
     flow = np.zeros_like(div)
     for c in range(omega.shape[1]):
@@ -451,15 +578,16 @@ def harmonic_one_forms(n, edges, edge_weights, constraint_cycles, nontrivial_cyc
                    **info}
 
 
-def cotangent_weights(points, faces):
-    """Cotangent weights ``(cot a + cot b) / 2`` of the edges of a closed triangle mesh in R^D.
+def cotangent_weights(points, faces, mesh=None):
+    """Cotangent weights ``(cot a + cot b) / 2`` of the edges of a closed triangle mesh in R^D
+    (``mesh``: its :func:`torus_core.topology.mesh_edges`, when the caller has it).
 
     Returns (edges (E, 2) int64 with a < b, weights (E,) float64). Angles are measured on the
     D-dimensional triangles; weights are clipped at a small positive value (after the ambient
     Delaunay flips hardly any are negative).
     """
     f = np.asarray(faces, dtype=np.int64)
-    mesh = mesh_edges(f)
+    mesh = mesh_edges(f) if mesh is None else mesh
     edges = mesh.edges
     e_of_h = mesh.edge_of_halfedge.reshape(-1, 3)
     half_cot = np.empty(f.shape)
@@ -467,8 +595,9 @@ def cotangent_weights(points, faces):
     def rows(r):  # row chunks of faces: in cache, and on both cores
         for c in range(3):  # the angle at corner c is opposite the half-edge (c+1 -> c+2)
             o, a, b = f[r, c], f[r, (c + 1) % 3], f[r, (c + 2) % 3]
-            u = points[a] - points[o]
-            v = points[b] - points[o]
+            po = np.take(points, o, axis=0)
+            u = np.take(points, a, axis=0) - po
+            v = np.take(points, b, axis=0) - po
             dot = np.einsum("ij,ij->i", u, v)
             cross = np.sqrt(np.maximum(np.einsum("ij,ij->i", u, u) * np.einsum("ij,ij->i", v, v)
                                        - dot ** 2, 1e-300))
@@ -500,8 +629,17 @@ def harmonic_on_mesh(points, faces, uv):
     (:attr:`LaplacianSolution.description`)).
     """
     n = len(points)
-    edges, w = cotangent_weights(points, faces)
-    du = wrapped_differences(uv, edges)
-    solution = solve_graph_laplacian(n, edges, w, _divergence(n, edges, w, du))
+    mesh = mesh_edges(np.asarray(faces, dtype=np.int64))
+    # PARDISO's ordering of the mesh Laplacian (most of its solve) needs the edges only: it
+    # runs while the weights and the right-hand side are computed
+    analysis = analyse_graph_laplacian(n, mesh.edges)
+    try:
+        edges, w = cotangent_weights(points, faces, mesh)
+        rhs = _divergence(n, edges, w, wrapped_differences(uv, edges))
+    except BaseException:
+        if analysis is not None:
+            analysis.close()
+        raise
+    solution = solve_graph_laplacian(n, edges, w, rhs, analysis=analysis)
     g = solution.values
     return np.mod(uv + g, 1.0), g, solution.description
