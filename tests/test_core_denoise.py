@@ -39,7 +39,7 @@ def _normal_errors(seed):
     return out
 
 
-def test_wide_fit_halves_the_normal_error_on_noise_of_0_3_spacings():
+def test_wide_fit_cuts_the_normal_error_by_a_third_on_noise_of_0_3_spacings():
     # the folds against the closest-point angles come from pairs closer along the surface than
     # (offset x normal error); measured over seeds 0-19: median 0.019 -> 0.013
     new, old = (np.concatenate(v) for v in zip(*(_normal_errors(s) for s in SEEDS)))
