@@ -353,6 +353,11 @@ def test_pardiso_analysis_started_early_gives_the_same_solution_bits(monkeypatch
     unused = analyse_graph_laplacian(len(p), edges)
     unused.close()
     unused.close()
+    # a pypardiso without the phase-by-phase calls this relies on: the one-call path
+    from pypardiso.pardiso_wrapper import PyPardisoSolver
+
+    monkeypatch.delattr(PyPardisoSolver, "_call_pardiso")
+    assert analyse_graph_laplacian(len(p), edges) is None
 
 
 def graph_laplacian_residual(n, edges, weights, f, rhs):

@@ -272,6 +272,11 @@ def analyse_graph_laplacian(n, edges, ordering=None):
 
     if not isinstance(solver, PyPardisoSolver):  # the phases one by one need pypardiso's own
         return None
+    # set_phase / _call_pardiso are pypardiso's (0.4.x) own, not its documented API: another
+    # version without them takes the one-call path (same result, the ordering not ahead)
+    if not all(callable(getattr(PyPardisoSolver, name, None))
+               for name in ("set_phase", "set_iparm", "_call_pardiso", "free_memory")):
+        return None
     return LaplacianAnalysis(n, e, ordering or pardiso_ordering(n - 1))
 
 
