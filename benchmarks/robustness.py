@@ -23,6 +23,8 @@ section; only that section is replaced).
 
     nice python benchmarks/robustness.py --quick --jobs 2 --label baseline
     nice python benchmarks/robustness.py --full --jobs 2 --peers --label latest
+    nice python benchmarks/robustness.py --offgrid --seeds 2 --first-seed 100 --jobs 2 \
+        --label offgrid
 """
 from __future__ import annotations
 
@@ -49,10 +51,11 @@ PEER_TIME_LIMIT = 60.0
 # --------------------------------------------------------------------------------------------
 # worker side (one job per process, prints one JSON line)
 
-def _cells():
+def all_cells():
+    """Every cell of the grid and of the off-grid check (disjoint names), by name."""
     from torus_core.datasets.robustness import robustness_grid
 
-    return {c.name: c for c in robustness_grid("full")}
+    return {c.name: c for level in ("full", "offgrid") for c in robustness_grid(level)}
 
 
 def _circle_path(cache, system, a):
@@ -102,7 +105,7 @@ def work_cloud(cache, cell_name, seed):
 
     from torus_core.datasets.robustness import make_cloud, points_around_thinner_loop
 
-    cell = _cells()[cell_name]
+    cell = all_cells()[cell_name]
     p = cell.p
     circle = _load_circle(cache, p["system"], p["a"]) if "system" in p else None
     t0 = time.perf_counter()
@@ -405,17 +408,20 @@ def write_section(text, label, path=RESULTS):
     os.replace(tmp, path)
 
 
-def main(argv=None):
-    argv = sys.argv[1:] if argv is None else argv
-    if argv[:1] == ["--worker"]:
-        return worker_main(argv[1:])
+def parse_args(argv):
+    """The driver's command line (everything but ``--worker``)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     lv = ap.add_mutually_exclusive_group()
     lv.add_argument("--quick", action="store_const", dest="level", const="quick",
                     help="a few-minute subset (default)")
     lv.add_argument("--full", action="store_const", dest="level", const="full",
                     help="the whole grid")
-    ap.add_argument("--seeds", type=int, help="seeds per cell (default 2 quick, 3 full)")
+    lv.add_argument("--offgrid", action="store_const", dest="level", const="offgrid",
+                    help="the off-grid check: parameter values and sizes the grid does not "
+                         "use (run it with --first-seed beyond the grid's seeds)")
+    ap.add_argument("--seeds", type=int, help="seeds per cell (default 3 full, else 2)")
+    ap.add_argument("--first-seed", type=int, default=0,
+                    help="seeds are first-seed, first-seed + 1, ... (default 0)")
     ap.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     ap.add_argument("--timeout", type=float, default=300.0,
                     help="per-cloud meshing timeout, seconds (default 300)")
@@ -434,13 +440,27 @@ def main(argv=None):
                          "cache) without running anything")
     ap.add_argument("--compare", metavar="LABEL",
                     help="add a before/after table against the results of an earlier --label")
-    args = ap.parse_args(argv)
+    return ap.parse_args(argv)
+
+
+def run_seeds(args):
+    """The seeds of a run: ``--seeds`` of them (default 3 for the full grid, else 2) from
+    ``--first-seed`` on."""
+    count = args.seeds or (3 if args.level == "full" else 2)
+    return list(range(args.first_seed, args.first_seed + count))
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["--worker"]:
+        return worker_main(argv[1:])
+    args = parse_args(argv)
     level = args.level or "quick"
     sys.path.insert(0, str(ROOT))
     from torus_core.datasets.robustness import robustness_grid
 
     cells = [c for c in robustness_grid(level) if args.cells in c.name]
-    seeds = list(range(args.seeds or (2 if level == "quick" else 3)))
+    seeds = run_seeds(args)
     cache = Path(args.cache)
     t0 = time.perf_counter()
     if args.rerender:
@@ -481,11 +501,9 @@ def _peer_path(cache, key, time_limit):
 
 def render(args, cache, argv, elapsed, clouds, meshes, code, when):
     """Run (or read from the cache) the peers, summarise, save and write the table."""
-    from torus_core.datasets.robustness import robustness_grid
-
     level = args.level or "quick"
     names = {k[0] for k in meshes}
-    cells = [c for c in robustness_grid("full") if c.name in names]
+    cells = [c for c in all_cells().values() if c.name in names]
     seeds = sorted({k[1] for k in meshes})
     peers = None
     if args.peers:

@@ -19,6 +19,13 @@ Issue 11's acceptance grid, as data (``benchmarks/robustness.py`` runs it; tests
 * ``column``: a standard torus with a fourth, near-constant column (1e-9 noise).
 * ``stride``: a 2,000-point regular-stride subsample of a 5,000-point stroboscopic grid.
 
+Level "offgrid" (:func:`robustness_grid`) holds cells the grid never uses, same families and
+rules: CR3BP tori at fractions 0.04, 0.07, 0.15, 0.25 with 3,000 / 7,000 points, noise 0.05 ...
+0.25 x spacing at 1,500 / 3,000 points, thin tori rho 0.7 ... 0.07 at 3,000 / 7,000, sparse
+standard (500), 4D revolution (1,800) and standard-map (700) tori, mixed units at 0.15 and a
+1,500-point stride subsample. Run it with seeds the grid does not use (the benchmark's
+``--first-seed``).
+
 Resolvability (the issue's "about 9 points around the thinner loop"), defined numerically by
 :func:`points_around_thinner_loop`: m = L_thin / sqrt(A / N), with A the surface area and L_thin
 the length of the shortest closed loop among the angle classes (1, 0), (0, 1), (1, 1), (1, -1),
@@ -92,10 +99,19 @@ def _cell(family, quick=False, **params):
     return GridCell(f"{family} {keys}", family, tuple(sorted(params.items())), quick)
 
 
+#: the off-grid check's parameters: values between the grid's and sizes it does not use
+OFFGRID_FRACTIONS = (0.04, 0.07, 0.15, 0.25)
+OFFGRID_CR3BP_SIZES = (3000, 7000)
+
+
 def robustness_grid(level="full") -> list[GridCell]:
-    """The grid's cells: ``level`` "full" (all of them) or "quick" (a few-minute subset)."""
-    if level not in ("full", "quick"):
-        raise InputError(f"level must be 'full' or 'quick', not {level!r}")
+    """The grid's cells: ``level`` "full" (all of them), "quick" (a few-minute subset) or
+    "offgrid" (about 30 cells at parameter values between the grid's and sizes it does not use,
+    so that passing the grid cannot come from tuning to its cells; disjoint from "full")."""
+    if level not in ("full", "quick", "offgrid"):
+        raise InputError(f"level must be 'full', 'quick' or 'offgrid', not {level!r}")
+    if level == "offgrid":
+        return _offgrid_cells()
     cells = []
     for system in CR3BP_SYSTEMS:
         for a in CR3BP_FRACTIONS:
@@ -121,6 +137,29 @@ def robustness_grid(level="full") -> list[GridCell]:
     for system in CR3BP_SYSTEMS:
         cells.append(_cell("stride", system == "earth-moon", system=system, a=0.2, n=2000))
     return cells if level == "full" else [c for c in cells if c.quick]
+
+
+def _offgrid_cells() -> list[GridCell]:
+    cells = []
+    # both systems and samplings at every fraction; the size alternates so that each
+    # (fraction, sampling) pair sees both sizes across the two systems (16 cells, not 32)
+    for i, system in enumerate(CR3BP_SYSTEMS):
+        for j, a in enumerate(OFFGRID_FRACTIONS):
+            for k, s in enumerate(SAMPLINGS):
+                n = OFFGRID_CR3BP_SIZES[(i + j + k) % 2]
+                cells.append(_cell("cr3bp", system=system, a=a, sampling=s, n=n))
+    for f, n in ((0.05, 1500), (0.15, 3000), (0.25, 1500), (0.25, 3000)):
+        cells.append(_cell("noise", sigma=f, n=n))
+    for rho, n in ((0.7, 3000), (0.3, 7000), (0.15, 3000), (0.07, 7000), (0.07, 3000)):
+        cells.append(_cell("thin", rho=rho, n=n))
+    cells += [_cell("sparse", shape="standard", n=500),
+              _cell("sparse", shape="revolution4d", n=1800),
+              _cell("sparse", shape="standard-map", amplitudes=0, n=700)]
+    cells.append(_cell("units", system="saturn-enceladus", a=0.15, sampling="stroboscopic",
+                       n=2500))
+    # every 3.33-th row (the grid's stride is 2.5)
+    cells.append(_cell("stride", system="earth-moon", a=0.15, n=1500))
+    return cells
 
 
 # --------------------------------------------------------------------------- generators
