@@ -94,3 +94,68 @@ def test_standard_map_angles_are_torus_coordinates():
     assert np.median(near_in_angle) < 3 * np.median(near_in_space)
     shuffled = np.random.default_rng(0).permutation(len(x))
     assert np.median(np.linalg.norm(x[shuffled] - x, axis=1)) > 10 * np.median(near_in_angle)
+
+
+def _benchmark_module():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "robustness.py"
+    spec = importlib.util.spec_from_file_location("robustness_benchmark", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_offgrid_cells_lie_between_the_grid_values():
+    grid = robustness.robustness_grid("full")
+    off = robustness.robustness_grid("offgrid")
+    assert len({c.name for c in off}) == len(off) and 20 <= len(off) <= 40
+    assert not {c.name for c in off} & {c.name for c in grid}
+    cr = [c.p for c in off if c.family == "cr3bp"]
+    # every (system, fraction, sampling) once; fractions and sizes the grid does not use
+    assert sorted((p["system"], p["a"], p["sampling"]) for p in cr) == sorted(
+        (s, a, m) for s in ("earth-moon", "saturn-enceladus") for a in (0.04, 0.07, 0.15, 0.25)
+        for m in ("trajectory", "stroboscopic"))
+    assert not {p["a"] for p in cr} & set(robustness.CR3BP_FRACTIONS)
+    assert {p["n"] for p in cr} == {3000, 7000}
+    for fam in ("noise", "thin", "sparse"):
+        on = {c.params for c in grid if c.family == fam}
+        assert {c.params for c in off if c.family == fam}.isdisjoint(on), fam
+    assert {c.p["sigma"] for c in off if c.family == "noise"} == {0.05, 0.15, 0.25}
+    assert {c.p["rho"] for c in off if c.family == "thin"} == {0.7, 0.3, 0.15, 0.07}
+    assert {"units", "stride"} <= {c.family for c in off}
+
+
+@pytest.mark.parametrize("family", ["noise", "thin", "sparse"])
+def test_offgrid_cells_build_at_offgrid_seeds(family):
+    """The synthetic off-grid cells generate clouds of their size with angles in [0, 2 pi);
+    the thin tori's resolvability follows m = sqrt(N rho) (the CR3BP cells share the grid's
+    generator with other values: built by the benchmark, not here, the circle solve is slow)."""
+    for cell in (c for c in robustness.robustness_grid("offgrid") if c.family == family):
+        cloud = robustness.make_cloud(cell, 100)
+        p = cell.p
+        assert cloud.points.shape == (p["n"], len(cloud.columns)), cell.name
+        assert cloud.angles.shape == (p["n"], 2)
+        assert cloud.angles.min() >= 0 and cloud.angles.max() < 2 * np.pi
+        assert np.isfinite(cloud.points).all() and cloud.info["seed"] == 100
+        if family == "thin":
+            m = robustness.points_around_thinner_loop(cloud.points, cloud.angles)
+            assert m == pytest.approx(np.sqrt(p["n"] * p["rho"]), rel=0.05), cell.name
+        if family == "noise":
+            other = robustness.make_cloud(cell, 101)
+            assert not np.allclose(other.points, cloud.points)
+
+
+def test_first_seed_picks_the_seeds():
+    bench = _benchmark_module()
+    assert bench.run_seeds(bench.parse_args(["--offgrid", "--seeds", "2", "--first-seed",
+                                             "100"])) == [100, 101]
+    # unchanged defaults: 2 seeds quick, 3 full, from 0
+    assert bench.run_seeds(bench.parse_args([])) == [0, 1]
+    assert bench.run_seeds(bench.parse_args(["--full"])) == [0, 1, 2]
+    assert bench.run_seeds(bench.parse_args(["--quick", "--first-seed", "7"])) == [7, 8]
+    # the workers find off-grid and grid cells by name
+    names = bench.all_cells()
+    assert {c.name for c in robustness.robustness_grid("offgrid")} <= set(names)
+    assert {c.name for c in robustness.robustness_grid("full")} <= set(names)
