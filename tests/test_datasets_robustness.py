@@ -110,13 +110,13 @@ def _benchmark_module():
 def test_offgrid_cells_lie_between_the_grid_values():
     grid = robustness.robustness_grid("full")
     off = robustness.robustness_grid("offgrid")
-    assert len({c.name for c in off}) == len(off) and 20 <= len(off) <= 40
+    assert len({c.name for c in off}) == len(off) and 30 <= len(off) <= 60
     assert not {c.name for c in off} & {c.name for c in grid}
     cr = [c.p for c in off if c.family == "cr3bp"]
-    # every (system, fraction, sampling) once; fractions and sizes the grid does not use
-    assert sorted((p["system"], p["a"], p["sampling"]) for p in cr) == sorted(
-        (s, a, m) for s in ("earth-moon", "saturn-enceladus") for a in (0.04, 0.07, 0.15, 0.25)
-        for m in ("trajectory", "stroboscopic"))
+    # fractions and sizes the grid does not use, in both systems and samplings
+    assert sorted((p["system"], p["a"], p["sampling"], p["n"]) for p in cr) == sorted(
+        (s, a, m, n) for s in ("earth-moon", "saturn-enceladus") for a in (0.04, 0.07, 0.15, 0.25)
+        for m in ("trajectory", "stroboscopic") for n in (3000, 7000))
     assert not {p["a"] for p in cr} & set(robustness.CR3BP_FRACTIONS)
     assert {p["n"] for p in cr} == {3000, 7000}
     for fam in ("noise", "thin", "sparse"):

@@ -22,7 +22,7 @@ Issue 11's acceptance grid, as data (``benchmarks/robustness.py`` runs it; tests
 Level "offgrid" (:func:`robustness_grid`) holds cells the grid never uses, same families and
 rules: CR3BP tori at fractions 0.04, 0.07, 0.15, 0.25 with 3,000 / 7,000 points, noise 0.05 ...
 0.25 x spacing at 1,500 / 3,000 points, thin tori rho 0.7 ... 0.07 at 3,000 / 7,000, sparse
-standard (500), 4D revolution (1,800) and standard-map (700) tori, mixed units at 0.15 and a
+standard (500), 4D revolution (1,800) and standard-map (700, both amplitudes) tori, mixed units at 0.15 and a
 1,500-point stride subsample. Run it with seeds the grid does not use (the benchmark's
 ``--first-seed``).
 
@@ -106,7 +106,7 @@ OFFGRID_CR3BP_SIZES = (3000, 7000)
 
 def robustness_grid(level="full") -> list[GridCell]:
     """The grid's cells: ``level`` "full" (all of them), "quick" (a few-minute subset) or
-    "offgrid" (about 30 cells at parameter values between the grid's and sizes it does not use,
+    "offgrid" (47 cells at parameter values between the grid's and sizes it does not use,
     so that passing the grid cannot come from tuning to its cells; disjoint from "full")."""
     if level not in ("full", "quick", "offgrid"):
         raise InputError(f"level must be 'full', 'quick' or 'offgrid', not {level!r}")
@@ -141,20 +141,19 @@ def robustness_grid(level="full") -> list[GridCell]:
 
 def _offgrid_cells() -> list[GridCell]:
     cells = []
-    # both systems and samplings at every fraction; the size alternates so that each
-    # (fraction, sampling) pair sees both sizes across the two systems (16 cells, not 32)
-    for i, system in enumerate(CR3BP_SYSTEMS):
-        for j, a in enumerate(OFFGRID_FRACTIONS):
-            for k, s in enumerate(SAMPLINGS):
-                n = OFFGRID_CR3BP_SIZES[(i + j + k) % 2]
-                cells.append(_cell("cr3bp", system=system, a=a, sampling=s, n=n))
+    for system in CR3BP_SYSTEMS:
+        for a in OFFGRID_FRACTIONS:
+            for s in SAMPLINGS:
+                for n in OFFGRID_CR3BP_SIZES:
+                    cells.append(_cell("cr3bp", system=system, a=a, sampling=s, n=n))
     for f, n in ((0.05, 1500), (0.15, 3000), (0.25, 1500), (0.25, 3000)):
         cells.append(_cell("noise", sigma=f, n=n))
     for rho, n in ((0.7, 3000), (0.3, 7000), (0.15, 3000), (0.07, 7000), (0.07, 3000)):
         cells.append(_cell("thin", rho=rho, n=n))
     cells += [_cell("sparse", shape="standard", n=500),
               _cell("sparse", shape="revolution4d", n=1800),
-              _cell("sparse", shape="standard-map", amplitudes=0, n=700)]
+              _cell("sparse", shape="standard-map", amplitudes=0, n=700),
+              _cell("sparse", shape="standard-map", amplitudes=1, n=700)]
     cells.append(_cell("units", system="saturn-enceladus", a=0.15, sampling="stroboscopic",
                        n=2500))
     # every 3.33-th row (the grid's stride is 2.5)
