@@ -548,7 +548,7 @@ def _guess_loop_edges(g: CycleGraph, trees: ShortestPathForests, values, d):
     # any complement of H serves; the one holding most open edges skips most seams: per
     # loop part (a or b, in the basis `picked`), the edge value with that part on most edges
     vals, first_edge, counts = np.unique(values, return_index=True, return_counts=True)
-    part = np.array([_coordinates(picked, int(v)) >> (d - 2) for v in vals.tolist()])
+    part = np.array([c >> (d - 2) for c in _coordinates(picked, vals.tolist())])
     out = []
     for p in (1, 2):
         mine = np.flatnonzero(part == p)
@@ -558,9 +558,9 @@ def _guess_loop_edges(g: CycleGraph, trees: ShortestPathForests, values, d):
     return np.array(out, np.int64)
 
 
-def _coordinates(basis, value):
-    """The coordinates (bit k: basis[k]) of ``value`` in a GF(2) basis (ints as bit vectors;
-    ``value`` in their span)."""
+def _coordinates(basis, values):
+    """The coordinates (ints, bit k: basis[k]) of each of ``values`` in a GF(2) basis (ints as
+    bit vectors; the values in their span). The basis is reduced once for all values."""
     rows = {}  # pivot -> (vector, combination)
     for k, v in enumerate(int(b) for b in basis):
         c = 1 << k
@@ -570,10 +570,13 @@ def _coordinates(basis, value):
                 rows[v.bit_length()] = (v, c)
                 break
             v, c = v ^ r[0], c ^ r[1]
-    out = 0
-    while value:
-        v, c = rows[value.bit_length()]
-        value, out = value ^ v, out ^ c
+    out = []
+    for value in values:
+        coord = 0
+        while value:
+            v, c = rows[value.bit_length()]
+            value, coord = value ^ v, coord ^ c
+        out.append(coord)
     return out
 
 

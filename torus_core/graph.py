@@ -399,8 +399,7 @@ def _below_lists(n, edges):
     its edges (a, b) in increasing order (coo -> csr is a stable counting sort, and the edges
     come sorted by a), data the edge ids."""
     ids = np.arange(len(edges), dtype=np.int64)
-    g = sp.csr_matrix((ids, (edges[:, 1], edges[:, 0])), shape=(n, n))
-    return g
+    return sp.csr_matrix((ids, (edges[:, 1], edges[:, 0])), shape=(n, n))
 
 
 def tangent_planes(points, nbr):

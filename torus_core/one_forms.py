@@ -33,6 +33,7 @@ which removes the noise a random kNN graph leaves at the scale of the point spac
 from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import nullcontext
 from dataclasses import dataclass
 
 import numpy as np
@@ -338,8 +339,16 @@ class LaplacianAnalysis:
             return f, None
         return None, "non-finite solution"
 
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
     def close(self):
-        """Release PARDISO's memory (after waiting for the analysis, if it still runs)."""
+        """Release PARDISO's memory (after waiting for the analysis, if it still runs). Also
+        what leaving a ``with`` block of the analysis does (on success or on an exception)."""
         if self._closed:
             return
         self._closed = True
@@ -638,13 +647,9 @@ def harmonic_on_mesh(points, faces, uv):
     # PARDISO's ordering of the mesh Laplacian (most of its solve) needs the edges only: it
     # runs while the weights and the right-hand side are computed
     analysis = analyse_graph_laplacian(n, mesh.edges)
-    try:
+    with analysis or nullcontext():
         edges, w = cotangent_weights(points, faces, mesh)
         rhs = _divergence(n, edges, w, wrapped_differences(uv, edges))
-    except BaseException:
-        if analysis is not None:
-            analysis.close()
-        raise
-    solution = solve_graph_laplacian(n, edges, w, rhs, analysis=analysis)
+        solution = solve_graph_laplacian(n, edges, w, rhs, analysis=analysis)
     g = solution.values
     return np.mod(uv + g, 1.0), g, solution.description

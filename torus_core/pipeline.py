@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import time
 from concurrent.futures import ThreadPoolExecutor
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager, nullcontext
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -320,12 +320,9 @@ def _mesh_attempt(x, fold_x, setting, exact_mode, triangulation, seed, stage,
                                                      tree, analyse=fast)
     # 2. - 7. cycles, one-forms, (u, v), mesh, sidedness, validation
     if fast:
-        try:
+        with analysis or nullcontext():
             meshed, loops = _mesh_fast(graph, edge_weights, coarse_run.result, triangulation,
                                        seed, stage, diag, analysis)
-        finally:
-            if analysis is not None:
-                analysis.close()
     elif exact_mode == "tube":
         meshed, loops = _mesh_tube(graph, edge_weights, triangulation, seed, stage, diag,
                                    points_around)
@@ -383,16 +380,15 @@ def _neighbour_graph(x, k, stage, diag, fold_x=None, kind="knn", search_tree=Non
         nbr, eid, sgn = neighbour_table(len(x), edges)
         tree = spanning_tree(len(x), edges)
     analysis = analyse_graph_laplacian(len(x), edges) if analyse else None
-    try:
+    with ExitStack() as on_error:  # the analysis is closed here only if this step fails
+        if analysis is not None:
+            on_error.enter_context(analysis)
         with stage("tangent_planes"):
             _, eig, offsets2d = tangent_planes(x, nbr)
             aspect = check_surface_dimension(eig)
             edge_weights = symmetric_edge_weights(eid, mean_value_weights(offsets2d, nbr),
                                                   len(edges))
-    except BaseException:
-        if analysis is not None:
-            analysis.close()
-        raise
+        on_error.pop_all()  # success: the caller owns the analysis
     diag.update(n_edges=int(len(edges)), median_edge_length=float(np.median(lengths)),
                 local_aspect=aspect)
     graph = CloudGraph(points=x, edges=edges, lengths=lengths, neighbours=nbr, edge_id=eid,

@@ -215,9 +215,16 @@ def tube_chart_offsets(frames: TubeFrames, points, nbr):
     n, m = nbr.shape
     a = np.repeat(np.arange(n), m)
     b = np.where(nbr >= 0, nbr, np.arange(n)[:, None]).reshape(-1)
-    off = np.column_stack([np.einsum("ij,ij->i", frames.axes[a], x[b] - x[a]),
-                           2 * np.pi * frames.radii[a] * _turns(frames, x, a, b)])
+    off = _unrolled(frames, x, a, b)
+    off[:, 1] *= 2 * np.pi * frames.radii[a]  # turns -> arc length around the tube
     return off.reshape(n, m, 2)
+
+
+def _unrolled(frames: TubeFrames, x, a, b):
+    """(k, 2) float64: x[b] from x[a] in the unrolled tube at a: (along a's axis, turn around
+    it in turns, :func:`_turns`)."""
+    return np.column_stack([np.einsum("ij,ij->i", frames.axes[a], x[b] - x[a]),
+                            _turns(frames, x, a, b)])
 
 
 def tube_chart_fold_test(frames: TubeFrames, points):
@@ -236,14 +243,10 @@ def tube_chart_fold_test(frames: TubeFrames, points):
 
     x = np.asarray(points, dtype=np.float64)
 
-    def chart(a, b):
-        return np.column_stack([np.einsum("ij,ij->i", frames.axes[a], x[b] - x[a]),
-                                _turns(frames, x, a, b)])
-
     def test(faces, h1, h2):
         a, b, c = half_edge_vertices(faces, h1)
         d = half_edge_vertices(faces, h2)[2]
-        e, pc, pd = chart(a, b), chart(a, c), chart(a, d)
+        e, pc, pd = (_unrolled(frames, x, a, v) for v in (b, c, d))
         side_c = e[:, 0] * pc[:, 1] - e[:, 1] * pc[:, 0]
         side_d = e[:, 0] * pd[:, 1] - e[:, 1] * pd[:, 0]
         reach = np.abs(np.column_stack([e[:, 1], pc[:, 1], pd[:, 1]])).max(axis=1)
