@@ -138,14 +138,18 @@ def test_open_values_are_the_cocycles_values_on_the_labels():
 
 def test_the_open_holes_passes_find_the_exact_passes_holes(monkeypatch):
     """The searches from the cover off the guessed loop seams accept the same hole cycles as
-    the exact passes from the cover of all open edges (on a cloud where they run)."""
+    the exact passes from the cover of all open edges (on a cloud where they run: a first
+    search short enough to leave 16 classes open)."""
     p = flat_torus(2000, dim=6, seed=1)[0]
     edges, lengths = knn_graph(p, 10)
+    searches = ((1.6, "generators"),) + cell_span_module.HOLE_SEARCHES[1:]
     fast_info, exact_info = {}, {}
+    monkeypatch.setattr(cell_span_module, "HOLE_SEARCHES", searches)
     fast = cell_span(len(p), edges, lengths, stats=fast_info)
     monkeypatch.setattr(cell_span_module, "HOLE_SEARCHES", tuple(
-        s for s in cell_span_module.HOLE_SEARCHES if s[1] != "open holes"))
+        s for s in searches if s[1] != "open holes"))
     exact = cell_span(len(p), edges, lengths, stats=exact_info)
+    assert fast_info["hole_passes"][0] == exact_info["hole_passes"][0] == (125, 16)
     assert len(fast_info["hole_passes"]) == len(exact_info["hole_passes"]) == 3
     # the last pass, exact in both, searched from fewer sources
     assert fast_info["hole_passes"][-1][0] < 0.7 * exact_info["hole_passes"][-1][0]
@@ -172,3 +176,46 @@ def test_auto_uses_the_cells_up_to_the_exact_limit():
     d = mesh_torus(p).diagnostics
     assert d["cycles"] == "cells"
     assert d["cells"]["triangles"] > 2 * len(p) and d["n_cycles"] == d["n_edges"] - len(p) + 1
+
+
+@pytest.mark.parametrize("make", [lambda: cloud("clifford", 2000, seed=3)[0],
+                                  lambda: flat_torus(2500, dim=6, seed=6)[0],
+                                  lambda: cloud("standard", 1800, seed=7)[0]])
+def test_a_worker_thread_gives_the_same_span(make):
+    """With an executor the loop trees and part of the hole searches run on its thread: the
+    holes, the closed form and the trees are those of the one-thread run."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    p = make()
+    edges, lengths = knn_graph(p, 10)
+    alone_info, shared_info = {}, {}
+    alone = cell_span(len(p), edges, lengths, stats=alone_info)
+    with ThreadPoolExecutor(1) as pool:
+        shared = cell_span(len(p), edges, lengths, stats=shared_info, executor=pool)
+    assert alone.n_holes == shared.n_holes > 50
+    assert alone_info["hole_passes"] == shared_info["hole_passes"]
+    assert np.array_equal(alone.omega0, shared.omega0)
+    assert (alone.cells != shared.cells).nnz == 0
+    assert shared.loop_trees is not None
+    if alone.loop_trees is not None:
+        assert np.array_equal(alone.loop_trees.parent, shared.loop_trees.parent)
+
+
+def test_shared_map_keeps_the_order_and_never_waits_for_a_busy_worker():
+    import threading
+    import time
+    from concurrent.futures import ThreadPoolExecutor
+
+    items = list(range(23))
+    with ThreadPoolExecutor(1) as pool:
+        out = cell_span_module._shared_map(lambda x: x * x, items, pool)
+        assert out == [x * x for x in items]
+        # a worker still busy elsewhere: this thread does every item and returns at once
+        release = threading.Event()
+        busy = pool.submit(release.wait)
+        t0 = time.perf_counter()
+        out = cell_span_module._shared_map(lambda x: -x, items, pool)
+        waited = time.perf_counter() - t0
+        release.set()
+        busy.result()
+    assert out == [-x for x in items] and waited < 1.0

@@ -69,6 +69,7 @@ classes uses them too).
 from __future__ import annotations
 
 import math
+import threading
 import time
 from dataclasses import dataclass
 from fractions import Fraction
@@ -89,16 +90,18 @@ __all__ = ["HOLE_SEARCHES", "MAX_GENERATORS", "MAX_FINAL_GENERATORS", "LOOP_SOUR
            "graph_triangles", "cell_span"]
 
 #: The hole searches, in order while holes are open: (weight limit in heaviest triangles,
-#: sources): the smaller ends of the generator edges, both ends of those no accepted hole uses,
-#: then a vertex cover of the edges carrying a cocycle of an open class (exact within the limit),
-#: first of those carrying one that vanishes on two guessed loop classes (:func:`_open_hole_cover`:
-#: exact for the holes when the guess is right, about 5x fewer sources).
-#: The exact searches grow their limit: the last open class is often a light quadrilateral far
-#: from its generator (about 1.1 heaviest triangles), found at 1.6 in trees of a third of the
-#: volume; an exact search finds the same cycles as one with a larger limit up to its own.
-HOLE_SEARCHES = ((1.6, "generators"), (2.5, "open generators"), (1.6, "open holes"),
-                 (3.0, "open holes"), (1.6, "open classes"), (3.0, "open classes"),
-                 (4.0, "open classes"))
+#: sources): the smaller ends of the generator edges, then a vertex cover of the edges carrying
+#: a cocycle of an open class (exact within the limit), first of those carrying one that
+#: vanishes on two guessed loop classes (:func:`_open_hole_cover`: exact for the holes when the
+#: guess is right, about 5x fewer sources).
+#: The first search reaches 2.5 heaviest triangles: it leaves 0 or 1 of about 350 classes open
+#: at 5,000 points (at 1.6 it left 10-35, and the second pass from both ends of the generators
+#: that closed them cost as much as the first). The exact searches grow their limit: the last
+#: open class is often a light quadrilateral far from its generator (about 1.1 heaviest
+#: triangles), found at 1.6 in trees of a third of the volume; an exact search finds the same
+#: cycles as one with a larger limit up to its own.
+HOLE_SEARCHES = ((2.5, "generators"), (1.6, "open holes"), (3.0, "open holes"),
+                 (1.6, "open classes"), (3.0, "open classes"), (4.0, "open classes"))
 #: Sources per chunk of the hole search's truncated trees (the sources are in the graph's
 #: bandwidth order, so a chunk's balls overlap; its dense arrays are sources x their union).
 HOLE_CHUNK_SOURCES = 40
@@ -122,8 +125,8 @@ class CellSpan:
     cell_lengths : (C,) int64 edges per cell
     graph : the :class:`torus_core.cycles.CycleGraph` they live on
     loop_trees : the full shortest-path trees of the loop search's sources
-        (:class:`torus_core.cycles.ShortestPathForests`) when the hole search built them, else
-        None
+        (:class:`torus_core.cycles.ShortestPathForests`) when the hole search or the
+        executor's thread built them, else None (the loop search builds them)
     """
 
     omega0: np.ndarray
@@ -580,28 +583,20 @@ def _coordinates(basis, values):
     return out
 
 
-def _hole_cycles(g: CycleGraph, sources, limit_weight, bits, echelon: GF2Echelon, need):
+def _hole_cycles(g: CycleGraph, sources, limit_weight, bits, echelon: GF2Echelon, need,
+                 executor=None):
     """Hole cycles: the lightest Horton candidates of non-zero GF(2) class (``bits`` (E, w)
     uint64 edge labels) from ``sources`` up to ``limit_weight``, accepted greedily into
-    ``echelon`` (which holds the relations) until its rank is ``need``.
+    ``echelon`` (which holds the relations) until its rank is ``need``. With an ``executor``
+    (one worker) its thread searches chunks of sources too (the same holes).
 
     Returns a list of (weight, vertex sequence (L,) int64, edge ids (L,) int64)."""
-    parts = []
     # small chunks: the dense (sources, members) arrays of a chunk grow with both; the
     # candidates, and so the holes, do not depend on the chunking
     per = max(1, min(HOLE_CHUNK_SOURCES, CHUNK_ENTRIES // max(g.n, 1)))
-    for s0 in range(0, len(sources), per):
-        f = ShortestPathForests(g, sources[s0:s0 + per], 0.5 * limit_weight * (1 + 1e-9))
-        i, j, e, w = f.candidates(g, -np.inf, limit_weight * (1 + 1e-9))
-        par = f.path_xor(bits)  # all words in one pass over the trees
-        cls = np.take(par, i, axis=0) ^ np.take(par, j, axis=0) ^ np.take(bits, e, axis=0)
-        nz = np.any(cls != 0, axis=1)
-        i, j, e, w, cls = i[nz], j[nz], e[nz], w[nz], np.compress(nz, cls, axis=0)
-        # only the lightest candidate of each class can enter the greedy
-        keep = _lightest_per_class(w, cls)
-        i, j, e, w, cls = i[keep], j[keep], e[keep], w[keep], np.take(cls, keep, axis=0)
-        flat, lengths, eids = f.cycles(i, j, e)
-        parts.append((w, cls, flat, lengths, eids))
+    chunks = [sources[s0:s0 + per] for s0 in range(0, len(sources), per)]
+    parts = _shared_map(lambda chunk: _hole_candidates(g, chunk, limit_weight, bits), chunks,
+                        executor)
     if not parts:
         return []
     w = np.concatenate([p[0] for p in parts])
@@ -620,6 +615,73 @@ def _hole_cycles(g: CycleGraph, sources, limit_weight, bits, echelon: GF2Echelon
             sl = slice(starts[t], starts[t] + lengths[t])
             holes.append((float(w[t]), flat[sl], eids[sl]))
     return holes
+
+
+def _hole_candidates(g: CycleGraph, sources, limit_weight, bits):
+    """The lightest Horton candidate of every non-zero class among the truncated trees of
+    ``sources`` up to ``limit_weight``: (weights (K,), classes (K, w) uint64, vertex sequences
+    flat (sum L,) int64, lengths (K,) int64, edge ids (sum L,) int64)."""
+    f = ShortestPathForests(g, sources, 0.5 * limit_weight * (1 + 1e-9))
+    i, j, e, w = f.candidates(g, -np.inf, limit_weight * (1 + 1e-9))
+    par = f.path_xor(bits)  # all words in one pass over the trees
+    cls = np.take(par, i, axis=0) ^ np.take(par, j, axis=0) ^ np.take(bits, e, axis=0)
+    nz = np.any(cls != 0, axis=1)
+    i, j, e, w, cls = i[nz], j[nz], e[nz], w[nz], np.compress(nz, cls, axis=0)
+    # only the lightest candidate of each class can enter the greedy
+    keep = _lightest_per_class(w, cls)
+    i, j, e, w, cls = i[keep], j[keep], e[keep], w[keep], np.take(cls, keep, axis=0)
+    flat, lengths, eids = f.cycles(i, j, e)
+    return w, cls, flat, lengths, eids
+
+
+def _shared_map(fn, items, executor=None):
+    """``[fn(x) for x in items]``, with the items shared between this thread and the
+    ``executor``'s (one worker; None: this thread alone). Each thread takes the next item
+    when it is done with one, so a worker still busy with earlier work takes fewer (or none:
+    then its share is cancelled, never waited for). numpy and scipy's Dijkstra release the
+    GIL in their kernels, so the two threads overlap. The results are in the items' order,
+    whoever computed them."""
+    if executor is None or len(items) < 2:
+        return [fn(x) for x in items]
+    out = [None] * len(items)
+    todo = iter(range(len(items)))
+    lock = threading.Lock()
+
+    def drain():
+        while True:
+            with lock:
+                i = next(todo, None)
+            if i is None:
+                return
+            out[i] = fn(items[i])
+
+    other = executor.submit(drain)
+    drain()
+    if not other.cancel():  # it started: let it finish the item it holds (re-raises)
+        other.result()
+    return out
+
+
+class _Later:
+    """``fn(*args)`` on the executor's thread from now on, or, without an executor, on the
+    first :meth:`result` call (then in this thread); :attr:`computed` says whether it ran or
+    runs."""
+
+    def __init__(self, executor, fn, *args):
+        self._fn, self._args = fn, args
+        self._future = None if executor is None else executor.submit(fn, *args)
+        self._value = None
+
+    @property
+    def computed(self) -> bool:
+        return self._future is not None or self._value is not None
+
+    def result(self):
+        if self._future is not None:
+            return self._future.result()
+        if self._value is None:
+            self._value = self._fn(*self._args)
+        return self._value
 
 
 def _ext_gcd(a, b):
@@ -804,7 +866,7 @@ def _shortest_loop_bound(sigma, lengths, box=6, directions=8):
     return unit * float(min(best.min(), outside))
 
 
-def cell_span(n, edges, weights, stats=None) -> CellSpan | None:
+def cell_span(n, edges, weights, stats=None, executor=None) -> CellSpan | None:
     """The short-cycle span of the kNN graph from triangles and hole cycles, certified.
 
     Parameters
@@ -813,6 +875,9 @@ def cell_span(n, edges, weights, stats=None) -> CellSpan | None:
     weights : (E,) float64 > 0 edge lengths
     stats : optional dict, filled with counts and seconds (and the reason when None is
         returned)
+    executor : optional ``concurrent.futures.Executor`` with one worker: its thread builds the
+        loop search's trees (while this one finds the triangles and eliminates) and shares
+        the hole searches. The result is the same with or without it.
 
     Returns :class:`CellSpan`, or None when the cells' first Betti number is not 2 over GF(2)
     and the reals (then the exact minimum cycle basis must decide). The loops and the rest of
@@ -827,6 +892,9 @@ def cell_span(n, edges, weights, stats=None) -> CellSpan | None:
     if g.n_components != 1 or g.dim < 3:
         info["reason"] = "the graph is not connected or has too few cycles"
         return None
+    # the full trees of the loop sources, shared by the guess of the loop classes and the
+    # loop search: they need only the graph
+    loop_trees = _Later(executor, ShortestPathForests, g, _loop_sources(g))
     tri, tri_e = graph_triangles(g)
     n_tri = len(tri)
     info["triangles"] = n_tri
@@ -857,28 +925,21 @@ def cell_span(n, edges, weights, stats=None) -> CellSpan | None:
         echelon.insert(_words_to_int(row))
     clock("seconds_elimination")
     holes = []
-    loop_trees = None  # full trees of the loop sources, shared with the loop search
     loop_edges = None  # two edges whose classes span the guessed loop classes
     if len(echelon.rows) < ng - 2:
-        # a hole's generator edge ends a seam at the hole's boundary: search from there
         # a seam of the elimination often ends at a hole, so first search from the
-        # generators' edges (their smaller ends, then both ends of those no accepted hole
-        # uses); the last pass uses a vertex cover of the edges carrying a cocycle of what is
-        # still missing (every cycle of an open class uses such an edge: an exact search)
-        open_gen = np.ones(ne, bool)
+        # generators' edges (their smaller ends); the later passes use a vertex cover of the
+        # edges carrying a cocycle of what is still missing (every cycle of an open class
+        # uses such an edge: an exact search)
         cover, cover_rank = None, -1
         for factor, where in HOLE_SEARCHES:
             if where == "generators":
                 sources = np.unique(e[gens, 0])
-            elif where == "open generators":
-                sources = np.unique(e[gens[open_gen[gens]]])
             elif where == "open holes":
                 # the cover of the edges that carry a cocycle vanishing on two loop classes
                 # (exact when they are loops: below); skipped when it cannot help
-                if loop_trees is None:
-                    loop_trees = ShortestPathForests(g, _loop_sources(g))
-                sources, loop_edges = _open_hole_cover(g, loop_trees, bits, echelon, ng,
-                                                       loop_edges)
+                sources, loop_edges = _open_hole_cover(g, loop_trees.result(), bits, echelon,
+                                                       ng, loop_edges)
                 if sources is None or len(sources) == 0:
                     continue
             else:  # "open classes": the cover changes only when holes were accepted
@@ -887,10 +948,8 @@ def cell_span(n, edges, weights, stats=None) -> CellSpan | None:
                     cover_rank = len(echelon.rows)
                 sources = cover
             sources = sources[np.argsort(g.rank[sources], kind="stable")]
-            found = _hole_cycles(g, sources, factor * heaviest, bits, echelon, ng - 2)
-            for _, _, eids in found:
-                open_gen[eids] = False
-            holes += found
+            holes += _hole_cycles(g, sources, factor * heaviest, bits, echelon, ng - 2,
+                                  executor)
             info.setdefault("hole_passes", []).append((len(sources), ng - 2 - len(echelon.rows)))
             if len(echelon.rows) == ng - 2:
                 break
@@ -939,7 +998,7 @@ def cell_span(n, edges, weights, stats=None) -> CellSpan | None:
     clock("seconds_ranks")
     return CellSpan(omega0=omega0, cells=cells, heaviest_cell=heaviest, n_triangles=n_tri,
                     n_holes=len(hole_cycles), n_generators=ng, cell_lengths=np.diff(ptr2),
-                    graph=g, loop_trees=loop_trees)
+                    graph=g, loop_trees=loop_trees.result() if loop_trees.computed else None)
 
 
 def _clear_gap(shortest, second, heaviest):

@@ -315,9 +315,15 @@ def _mesh_attempt(x, fold_x, setting, exact_mode, triangulation, seed, stage,
         coarse_run = pool.submit(_subsample_run, x, fold_x, setting.subsample, k,
                                  triangulation, seed)
         pool.shutdown(wait=False)
-    # 1. the neighbour graph and the co-closedness weights
-    graph, edge_weights, analysis = _neighbour_graph(x, k, stage, diag, fold_x, setting.graph,
-                                                     tree, analyse=fast)
+    # 1. the neighbour graph and the co-closedness weights; on the cells path the first part
+    # of the cycle stage needs only the edges: it runs while a worker finds the tangent planes
+    cells_info = {}
+    beside = None
+    if not fast and exact_mode == "cells":
+        def beside(edges, lengths, executor):
+            return cell_span(len(x), edges, lengths, stats=cells_info, executor=executor)
+    graph, edge_weights, analysis, span = _neighbour_graph(
+        x, k, stage, diag, fold_x, setting.graph, tree, analyse=fast, beside=beside)
     # 2. - 7. cycles, one-forms, (u, v), mesh, sidedness, validation
     if fast:
         with analysis or nullcontext():
@@ -327,8 +333,8 @@ def _mesh_attempt(x, fold_x, setting, exact_mode, triangulation, seed, stage,
         meshed, loops = _mesh_tube(graph, edge_weights, triangulation, seed, stage, diag,
                                    points_around)
     else:
-        done = _mesh_cells(graph, edge_weights, triangulation, seed, stage, diag) \
-            if exact_mode == "cells" else None
+        done = _mesh_cells(graph, edge_weights, span, cells_info, triangulation, seed, stage,
+                           diag) if exact_mode == "cells" else None
         meshed, loops = done or _mesh_exact(graph, edge_weights, triangulation, seed, stage, diag)
     return AttemptResult(k, meshed, loops, graph.edges, diag)
 
@@ -370,30 +376,51 @@ def _check_options(k, triangulation, cycles, seed):
 
 
 def _neighbour_graph(x, k, stage, diag, fold_x=None, kind="knn", search_tree=None,
-                     analyse=False):
+                     analyse=False, beside=None):
     """Step 1: kNN graph, spanning tree, tangent planes and symmetric mean value weights
     (``search_tree`` an optional cKDTree of x). Returns (CloudGraph, edge weights (E,) float64,
     the graph Laplacian's :func:`~torus_core.one_forms.analyse_graph_laplacian` when
-    ``analyse`` (it runs beside the tangent planes; None without PARDISO))."""
+    ``analyse`` (it runs beside the tangent planes; None without PARDISO), the result of
+    ``beside``).
+
+    ``beside``: optional callable (edges, lengths, executor) -> anything, timed as the
+    "cycles" stage; it runs in this thread while the executor's one worker finds the tangent
+    planes (it may give that worker more work: it is free once they are done). A surface test
+    failure is raised after it returns."""
     with stage("graph"):
         edges, lengths = knn_graph(x, k, kind, tree=search_tree)
         nbr, eid, sgn = neighbour_table(len(x), edges)
         tree = spanning_tree(len(x), edges)
     analysis = analyse_graph_laplacian(len(x), edges) if analyse else None
+    early = None
     with ExitStack() as on_error:  # the analysis is closed here only if this step fails
         if analysis is not None:
             on_error.enter_context(analysis)
-        with stage("tangent_planes"):
-            _, eig, offsets2d = tangent_planes(x, nbr)
-            aspect = check_surface_dimension(eig)
-            edge_weights = symmetric_edge_weights(eid, mean_value_weights(offsets2d, nbr),
-                                                  len(edges))
+        if beside is None:
+            with stage("tangent_planes"):
+                aspect, offsets2d, edge_weights = _tangent_step(x, nbr, eid, len(edges))
+        else:
+            with ThreadPoolExecutor(1) as pool:
+                planes = pool.submit(_tangent_step, x, nbr, eid, len(edges))
+                with stage("cycles"):
+                    early = beside(edges, lengths, pool)
+                with stage("tangent_planes"):  # the wait for them, if any
+                    aspect, offsets2d, edge_weights = planes.result()
         on_error.pop_all()  # success: the caller owns the analysis
     diag.update(n_edges=int(len(edges)), median_edge_length=float(np.median(lengths)),
                 local_aspect=aspect)
     graph = CloudGraph(points=x, edges=edges, lengths=lengths, neighbours=nbr, edge_id=eid,
                        edge_sign=sgn, tangent_offsets=offsets2d, tree=tree, fold_points=fold_x)
-    return graph, edge_weights, analysis
+    return graph, edge_weights, analysis, early
+
+
+def _tangent_step(x, nbr, eid, n_edges):
+    """Tangent planes of the points x (n, D) from their neighbour table, the surface test, and
+    the symmetric mean value weights: (local aspect, offsets2d (n, m, 2), weights (E,))."""
+    _, eig, offsets2d = tangent_planes(x, nbr)
+    aspect = check_surface_dimension(eig)
+    edge_weights = symmetric_edge_weights(eid, mean_value_weights(offsets2d, nbr), n_edges)
+    return aspect, offsets2d, edge_weights
 
 
 def _mesh_fast(graph, edge_weights, coarse_result, triangulation, seed, stage, diag,
@@ -423,15 +450,13 @@ def _mesh_fast(graph, edge_weights, coarse_result, triangulation, seed, stage, d
     return meshed, Loops(tor, pol, max(lens), min(lens))
 
 
-def _mesh_cells(graph, edge_weights, triangulation, seed, stage, diag):
+def _mesh_cells(graph, edge_weights, span, info, triangulation, seed, stage, diag):
     """Steps 2-7 with the short cycles' span from triangles and hole cycles
-    (:mod:`torus_core.cell_span`), or None when that span is not proven to be the exact
-    path's, or its mesh is refused (then the exact path decides, with its own messages).
+    (:mod:`torus_core.cell_span`; ``span`` its :func:`cell_span` of the graph, found in step 1,
+    ``info`` that call's stats), or None when that span is not proven to be the exact path's,
+    or its mesh is refused (then the exact path decides, with its own messages).
     ``diag["cycles"]`` says which path gave the mesh."""
     n, edges = len(graph.points), graph.edges
-    info = {}
-    with stage("cycles"):
-        span = cell_span(n, edges, graph.lengths, stats=info)
     found = None
     if span is not None:
         with stage("one_forms"):
