@@ -1009,7 +1009,7 @@ def _clear_gap(shortest, second, heaviest):
 
 
 def certified_loops(span: CellSpan, omega, tree, smooth=None, hole_score=None,
-                    stats=None) -> Loops | None:
+                    stats=None, executor=None) -> Loops | None:
     """The two loops, and the certificate that the cells span the MCB's short cycles.
 
     Parameters
@@ -1024,6 +1024,8 @@ def certified_loops(span: CellSpan, omega, tree, smooth=None, hole_score=None,
         of a cycle; with it, loops whose lengths differ a lot (a thin torus) are accepted when
         neither is hole-like, as the exact path's loop test does
     stats : optional dict (counts, and the reason when None is returned)
+    executor : optional ``concurrent.futures.Executor``, one worker: the smoothing and the
+        lower bound run on its thread while this one searches the loops (the same result)
 
     Returns :class:`Loops`, or None when the certificate of the module docstring fails.
     """
@@ -1040,19 +1042,25 @@ def certified_loops(span: CellSpan, omega, tree, smooth=None, hole_score=None,
         info["reason"] = "omega's periods are not integers"
         return None
     kappa = kappa.astype(np.int64)
+
+
+    def lower_bound():
+        # the bound needs a closed form with small edge values relative to the edge lengths:
+        # omega minus the differential of its high-frequency part (same periods)
+        sigma = omega
+        if smooth is not None:
+            noise = wrap(uv - smooth(uv))
+            sigma = omega - (noise[e[:, 1]] - noise[e[:, 0]])
+        return _shortest_loop_bound(sigma, w)
+
+    bound = _Later(executor, lower_bound)
     trees = span.loop_trees if span.loop_trees is not None else \
         ShortestPathForests(g, _loop_sources(g))
     loops, classes = _short_loops(g, kappa, trees)
     if loops is None:
         info["reason"] = "no pair of loops found that generates the period lattice"
         return None
-    # the bound needs a closed form with small edge values relative to the edge lengths:
-    # omega minus the differential of its high-frequency part (same periods)
-    sigma = omega
-    if smooth is not None:
-        noise = wrap(uv - smooth(uv))
-        sigma = omega - (noise[e[:, 1]] - noise[e[:, 0]])
-    bound = _shortest_loop_bound(sigma, w)
+    bound = bound.result()
     info.update(loop_weights=[loops[0].weight, loops[1].weight], shortest_loop_bound=bound)
     if not _clear_gap(bound, loops[1].weight, heaviest):
         # the bound is too weak (uneven sampling): the exact lightest loops instead, phase 2

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ._blas import with_one_openblas_thread
 from ._chunks import for_row_chunks
 
 __all__ = ["NOISE_RESIDUAL", "NOISE_GROWTH", "NOISE_GROWTH_MIN", "FIT_NEIGHBOURS", "NoiseEstimate",
@@ -380,6 +381,7 @@ def _wide_feet(points, fitted, tree, wide, workers):
     return feet
 
 
+@with_one_openblas_thread  # batched 6 x 6 solves: see torus_core._blas
 def fold_positions(points, seed=0, tree=None):
     """The positions folds are judged on, and the noise verdict: ``points`` (N, D) float64
     (already in the fold test's metric) when the cloud is not measurably noisy, else their

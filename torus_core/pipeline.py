@@ -33,6 +33,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ._blas import with_one_openblas_thread
 from .cell_span import cell_span, certified_loops
 from .coarse import extend_parameterization, graph_loop, loop_region, subsample
 from .cycles import cycle_incidence, minimum_cycle_basis
@@ -126,6 +127,7 @@ class MeshedForms:
     diagnostics: dict
 
 
+@with_one_openblas_thread
 def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="periodic",
                cycles="auto", seed=0, progress=None) -> TorusMesh:
     """Mesh a point cloud sampled from a 2-torus in R^D.
@@ -315,15 +317,25 @@ def _mesh_attempt(x, fold_x, setting, exact_mode, triangulation, seed, stage,
         coarse_run = pool.submit(_subsample_run, x, fold_x, setting.subsample, k,
                                  triangulation, seed)
         pool.shutdown(wait=False)
-    # 1. the neighbour graph and the co-closedness weights; on the cells path the first part
-    # of the cycle stage needs only the edges: it runs while a worker finds the tangent planes
-    cells_info = {}
-    beside = None
     if not fast and exact_mode == "cells":
+        # the cells path's parts that do not wait for each other share a worker thread: the
+        # cell span needs only the edges (it runs while the worker finds the tangent planes),
+        # the loops' lower bound only omega
+        cells_info = {}
+
         def beside(edges, lengths, executor):
             return cell_span(len(x), edges, lengths, stats=cells_info, executor=executor)
-    graph, edge_weights, analysis, span = _neighbour_graph(
-        x, k, stage, diag, fold_x, setting.graph, tree, analyse=fast, beside=beside)
+
+        with ThreadPoolExecutor(1) as pool:
+            graph, edge_weights, _, span = _neighbour_graph(
+                x, k, stage, diag, fold_x, setting.graph, tree, beside=beside, executor=pool)
+            done = _mesh_cells(graph, edge_weights, span, cells_info, triangulation, seed,
+                               stage, diag, pool)
+        meshed, loops = done or _mesh_exact(graph, edge_weights, triangulation, seed, stage, diag)
+        return AttemptResult(k, meshed, loops, graph.edges, diag)
+    # 1. the neighbour graph and the co-closedness weights
+    graph, edge_weights, analysis, _ = _neighbour_graph(x, k, stage, diag, fold_x, setting.graph,
+                                                        tree, analyse=fast)
     # 2. - 7. cycles, one-forms, (u, v), mesh, sidedness, validation
     if fast:
         with analysis or nullcontext():
@@ -333,9 +345,7 @@ def _mesh_attempt(x, fold_x, setting, exact_mode, triangulation, seed, stage,
         meshed, loops = _mesh_tube(graph, edge_weights, triangulation, seed, stage, diag,
                                    points_around)
     else:
-        done = _mesh_cells(graph, edge_weights, span, cells_info, triangulation, seed, stage,
-                           diag) if exact_mode == "cells" else None
-        meshed, loops = done or _mesh_exact(graph, edge_weights, triangulation, seed, stage, diag)
+        meshed, loops = _mesh_exact(graph, edge_weights, triangulation, seed, stage, diag)
     return AttemptResult(k, meshed, loops, graph.edges, diag)
 
 
@@ -376,7 +386,7 @@ def _check_options(k, triangulation, cycles, seed):
 
 
 def _neighbour_graph(x, k, stage, diag, fold_x=None, kind="knn", search_tree=None,
-                     analyse=False, beside=None):
+                     analyse=False, beside=None, executor=None):
     """Step 1: kNN graph, spanning tree, tangent planes and symmetric mean value weights
     (``search_tree`` an optional cKDTree of x). Returns (CloudGraph, edge weights (E,) float64,
     the graph Laplacian's :func:`~torus_core.one_forms.analyse_graph_laplacian` when
@@ -384,9 +394,9 @@ def _neighbour_graph(x, k, stage, diag, fold_x=None, kind="knn", search_tree=Non
     ``beside``).
 
     ``beside``: optional callable (edges, lengths, executor) -> anything, timed as the
-    "cycles" stage; it runs in this thread while the executor's one worker finds the tangent
-    planes (it may give that worker more work: it is free once they are done). A surface test
-    failure is raised after it returns."""
+    "cycles" stage; it runs in this thread while the one worker of ``executor`` (required
+    with it) finds the tangent planes (it may give that worker more work: it is free once
+    they are done). A surface test failure is raised after it returns."""
     with stage("graph"):
         edges, lengths = knn_graph(x, k, kind, tree=search_tree)
         nbr, eid, sgn = neighbour_table(len(x), edges)
@@ -400,12 +410,11 @@ def _neighbour_graph(x, k, stage, diag, fold_x=None, kind="knn", search_tree=Non
             with stage("tangent_planes"):
                 aspect, offsets2d, edge_weights = _tangent_step(x, nbr, eid, len(edges))
         else:
-            with ThreadPoolExecutor(1) as pool:
-                planes = pool.submit(_tangent_step, x, nbr, eid, len(edges))
-                with stage("cycles"):
-                    early = beside(edges, lengths, pool)
-                with stage("tangent_planes"):  # the wait for them, if any
-                    aspect, offsets2d, edge_weights = planes.result()
+            planes = executor.submit(_tangent_step, x, nbr, eid, len(edges))
+            with stage("cycles"):
+                early = beside(edges, lengths, executor)
+            with stage("tangent_planes"):  # the wait for them, if any
+                aspect, offsets2d, edge_weights = planes.result()
         on_error.pop_all()  # success: the caller owns the analysis
     diag.update(n_edges=int(len(edges)), median_edge_length=float(np.median(lengths)),
                 local_aspect=aspect)
@@ -450,11 +459,13 @@ def _mesh_fast(graph, edge_weights, coarse_result, triangulation, seed, stage, d
     return meshed, Loops(tor, pol, max(lens), min(lens))
 
 
-def _mesh_cells(graph, edge_weights, span, info, triangulation, seed, stage, diag):
+def _mesh_cells(graph, edge_weights, span, info, triangulation, seed, stage, diag,
+                executor=None):
     """Steps 2-7 with the short cycles' span from triangles and hole cycles
     (:mod:`torus_core.cell_span`; ``span`` its :func:`cell_span` of the graph, found in step 1,
     ``info`` that call's stats), or None when that span is not proven to be the exact path's,
     or its mesh is refused (then the exact path decides, with its own messages).
+    ``executor``: one worker thread for :func:`certified_loops`.
     ``diag["cycles"]`` says which path gave the mesh."""
     n, edges = len(graph.points), graph.edges
     found = None
@@ -466,7 +477,8 @@ def _mesh_cells(graph, edge_weights, span, info, triangulation, seed, stage, dia
                 span, omega, graph.tree, stats=info,
                 smooth=lambda uv: local_affine_smoothing(uv, graph.neighbours,
                                                           graph.tangent_offsets)[0],
-                hole_score=lambda v: hole_likeness(graph.points, graph.neighbours, v))
+                hole_score=lambda v: hole_likeness(graph.points, graph.neighbours, v),
+                executor=executor)
     cells_diag = {k: v for k, v in info.items() if k != "hole_passes"}
     if found is None:
         diag.update(cycles="exact", cells=cells_diag)

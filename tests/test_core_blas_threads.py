@@ -1,0 +1,81 @@
+"""OpenBLAS is held at one thread while torus_core computes, and restored afterwards."""
+import builtins
+import threading
+
+import numpy as np
+import pytest
+
+threadpoolctl = pytest.importorskip("threadpoolctl")
+
+from torus_core import _blas, mesh_torus  # noqa: E402
+from torus_core.datasets import clifford_torus  # noqa: E402
+
+
+def _openblas_threads():
+    info = threadpoolctl.threadpool_info()
+    return [i["num_threads"] for i in info if i["internal_api"] == "openblas"]
+
+
+@pytest.fixture
+def two_openblas_threads():
+    """numpy's OpenBLAS at two threads for the test (a one-core machine would start at 1)."""
+    if not _openblas_threads():
+        pytest.skip("no OpenBLAS loaded (numpy built against another BLAS)")
+    with threadpoolctl.ThreadpoolController().select(internal_api="openblas").limit(limits=2):
+        assert set(_openblas_threads()) == {2}
+        yield
+
+
+def test_one_thread_inside_and_the_old_count_after(two_openblas_threads):
+    with _blas.one_openblas_thread():
+        assert set(_openblas_threads()) == {1}
+        with _blas.one_openblas_thread():  # nested: still one, and the outer exit restores
+            assert set(_openblas_threads()) == {1}
+        assert set(_openblas_threads()) == {1}
+    assert set(_openblas_threads()) == {2}
+
+
+def test_mesh_torus_runs_with_one_thread_and_restores(two_openblas_threads, monkeypatch):
+    seen = []
+    real = np.linalg.eigh
+
+    def spy(a, *args, **kwargs):  # the tangent planes' batched eigh runs inside mesh_torus
+        seen.append(tuple(_openblas_threads()))
+        return real(a, *args, **kwargs)
+
+    monkeypatch.setattr(np.linalg, "eigh", spy)
+    mesh_torus(clifford_torus(600, seed=1)[0])
+    assert seen and all(set(s) == {1} for s in seen)
+    assert set(_openblas_threads()) == {2}
+
+
+def test_concurrent_users_restore_only_when_the_last_leaves(two_openblas_threads):
+    """A second thread's use that ends first leaves the limit on for this thread's use."""
+    with _blas.one_openblas_thread():
+        done = []
+
+        def short_user():
+            with _blas.one_openblas_thread():
+                done.append(_blas._users)
+
+        t = threading.Thread(target=short_user)
+        t.start()
+        t.join(10)
+        assert done == [2]
+        assert set(_openblas_threads()) == {1}
+    assert set(_openblas_threads()) == {2}
+
+
+def test_without_threadpoolctl_it_is_a_no_op(two_openblas_threads, monkeypatch):
+    real_import = builtins.__import__
+
+    def no_threadpoolctl(name, *args, **kwargs):
+        if name == "threadpoolctl":
+            raise ImportError("no threadpoolctl")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_threadpoolctl)
+    with _blas.one_openblas_thread():
+        monkeypatch.setattr(builtins, "__import__", real_import)
+        assert set(_openblas_threads()) == {2}
+    assert set(_openblas_threads()) == {2}
