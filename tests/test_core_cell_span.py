@@ -219,3 +219,27 @@ def test_shared_map_keeps_the_order_and_never_waits_for_a_busy_worker():
         release.set()
         busy.result()
     assert out == [-x for x in items] and waited < 1.0
+
+
+def test_shared_map_stops_the_worker_when_this_thread_fails():
+    import threading
+    import time
+    from concurrent.futures import ThreadPoolExecutor
+
+    done, on_worker = [], threading.Event()
+
+    main = threading.current_thread()
+
+    def work(x):
+        if threading.current_thread() is main:
+            on_worker.wait(5)  # the worker holds an item: then fail here, as Ctrl-C would
+            raise KeyboardInterrupt
+        on_worker.set()
+        time.sleep(0.02)
+        done.append(x)
+        return x
+
+    with ThreadPoolExecutor(1) as pool:
+        with pytest.raises(KeyboardInterrupt):
+            cell_span_module._shared_map(work, list(range(200)), pool)
+    assert 1 <= len(done) <= 3  # the item it held (and at most the next ones), not all 199

@@ -646,9 +646,10 @@ def _shared_map(fn, items, executor=None):
     out = [None] * len(items)
     todo = iter(range(len(items)))
     lock = threading.Lock()
+    stop = threading.Event()  # this thread failed (or Ctrl-C): the worker takes no more
 
     def drain():
-        while True:
+        while not stop.is_set():
             with lock:
                 i = next(todo, None)
             if i is None:
@@ -656,7 +657,12 @@ def _shared_map(fn, items, executor=None):
             out[i] = fn(items[i])
 
     other = executor.submit(drain)
-    drain()
+    try:
+        drain()
+    except BaseException:
+        stop.set()
+        other.cancel()
+        raise
     if not other.cancel():  # it started: let it finish the item it holds (re-raises)
         other.result()
     return out
