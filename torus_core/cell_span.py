@@ -64,7 +64,10 @@ first). Anything else returns None: the exact path decides, with its own message
 Cost: the triangles (about n k^2 / 6) at large k, a few vectorised elimination rounds, the
 hole search (truncated trees from a few hundred sources at 5,000 points), one Laplacian
 solve (the pipeline's), 16 full trees for the loops (built once: the guess of the loop
-classes uses them too).
+classes uses them too). With an executor (the pipeline's cells path gives one worker thread)
+the loop trees are built on its thread while this one eliminates, and the two threads share
+the hole searches' chunks; the lower bound of :func:`certified_loops` runs there beside the
+loop search. The results do not depend on which thread computed what.
 """
 from __future__ import annotations
 
