@@ -111,6 +111,10 @@ LOOP_SOURCES = 16
 MAX_GENERATORS = 1500
 #: With the hole cycles as cells, at most this many generators (two, plus stalls).
 MAX_FINAL_GENERATORS = 64
+#: Elimination rounds with at most this many frontier cells run in plain Python.
+SCALAR_ROUND = 32
+#: A vectorised round touching more than 1 / DENSE_SETTLE of the cells counts them densely.
+DENSE_SETTLE = 8
 
 
 @dataclass(frozen=True)
@@ -188,12 +192,10 @@ def graph_triangles(g: CycleGraph):
             np.stack([owner, bc, ac], axis=1).astype(np.int64))
 
 
-def _ragged(ptr, rows):
-    """Flat positions of the segments ``rows`` of a CSR pointer array, and their owners."""
+def _segment_positions(ptr, rows):
+    """Flat positions (int64) of the segments ``rows`` of a CSR pointer array, in order."""
     lens = ptr[rows + 1] - ptr[rows]
-    owner = np.repeat(rows, lens)
-    at = np.repeat(ptr[rows] - (np.cumsum(lens) - lens), lens) + np.arange(int(lens.sum()))
-    return at, owner
+    return np.repeat(ptr[rows] - (np.cumsum(lens) - lens), lens) + np.arange(int(lens.sum()))
 
 
 def _padded(ptr, values, fill):
@@ -229,21 +231,29 @@ def _eliminate(ne, ptr, cell_edge, known):
     so every edge of an earlier round has the label 0; seam_ends: the unknown edges in at
     most one stuck cell at the first stall, on the boundaries of the holes), an
     :class:`Elimination`.
+
+    A round takes the frontier cells (exactly one unknown edge; a cell lists an edge once)
+    in increasing order; each defines its unknown edge unless a lower frontier cell of the
+    round did. Most rounds after the first stall are tiny (a seam advancing a cell or two):
+    a frontier of at most :data:`SCALAR_ROUND` cells is done in plain Python on memoryviews
+    of the same arrays (a numpy call costs more than such a round), larger ones vectorised.
     """
     nc = len(ptr) - 1
-    cell_of = np.repeat(np.arange(nc), np.diff(ptr))
-    # pad entries name the extra edge ne, which is always known
-    table = _padded(ptr, cell_edge, ne)
-    # the cells of every edge: a CSR by edge (a counting sort, linear)
-    by_edge = sp.csr_matrix((cell_of + 1, (cell_edge, np.arange(len(cell_edge)))),
-                            shape=(ne, len(cell_edge)))
+    known = np.append(known, False)[:-1]  # a copy, C-contiguous
+    # the cells of every edge: the transpose of the cell-edge incidence (linear)
+    by_edge = sp.csc_matrix((np.ones(len(cell_edge), np.int8), cell_edge, ptr),
+                            shape=(ne, nc)).tocsr()
     e_ptr = by_edge.indptr.astype(np.int64)
     e_len = np.diff(e_ptr)
-    cells_of_edge = by_edge.data.astype(np.int64) - 1
-    known = np.append(known, True)
-    unk = np.bincount(cell_of, weights=~known[cell_edge], minlength=nc).astype(np.int64)
+    cells_of_edge = by_edge.indices.astype(np.int64)
+    unk = np.add.reduceat(~known[cell_edge], ptr[:-1]).astype(np.int64) if len(cell_edge) \
+        else np.zeros(nc, np.int64)
     step = np.zeros(ne, np.int64)
     defined_by = np.full(ne, -1, np.int64)
+    # the same memory for the scalar rounds (a memoryview's items are plain Python ints)
+    known_m, unk_m, step_m, by_m, ptr_m, edge_m, e_ptr_m, cells_m = (
+        memoryview(np.ascontiguousarray(a)) for a in
+        (known, unk, step, defined_by, ptr, cell_edge, e_ptr, cells_of_edge))
     generators = []
     t = 0
     first_stall = None
@@ -251,10 +261,23 @@ def _eliminate(ne, ptr, cell_edge, known):
     frontier = np.flatnonzero(unk == 1)
 
     def settle(new):
-        # only the cells of the new edges change: O(their size) per round, not O(cells)
-        cnt = e_len[new]
-        at = np.repeat(e_ptr[new] - (np.cumsum(cnt) - cnt), cnt) + np.arange(int(cnt.sum()))
-        touched, times = np.unique(cells_of_edge[at], return_counts=True)
+        # only the cells of the new edges change: O(their size) per round, not O(cells);
+        # returns the next frontier, sorted
+        if len(new) <= SCALAR_ROUND:
+            once = []
+            for e in new:
+                for c in cells_m[e_ptr_m[e]:e_ptr_m[e + 1]]:
+                    left = unk_m[c] - 1
+                    unk_m[c] = left
+                    if left == 1:
+                        once.append(c)
+            return sorted({c for c in once if unk_m[c] == 1})
+        cells = cells_of_edge[_segment_positions(e_ptr, np.asarray(new, np.int64))]
+        if len(cells) * DENSE_SETTLE > nc:  # a big round: counts of all cells, no sort
+            times = np.bincount(cells, minlength=nc)
+            np.subtract(unk, times, out=unk)
+            return np.flatnonzero((unk == 1) & (times > 0))
+        touched, times = np.unique(cells, return_counts=True)
         unk[touched] -= times
         return touched[unk[touched] == 1]
 
@@ -263,35 +286,48 @@ def _eliminate(ne, ptr, cell_edge, known):
             t += 1
             # every frontier cell has exactly one unknown edge; a shared one is defined by
             # the first (lowest) of its cells
-            ed = np.take(table, frontier, axis=0)  # (take: faster row gathers, same values)
-            free = ed[~known[ed]]  # row-major: the one unknown edge of each frontier cell
-            new, first = np.unique(free, return_index=True)
-            known[new] = True
-            step[new] = t
-            defined_by[new] = frontier[first]
+            if len(frontier) <= SCALAR_ROUND:
+                new = []
+                for c in (frontier.tolist() if isinstance(frontier, np.ndarray) else frontier):
+                    for e in edge_m[ptr_m[c]:ptr_m[c + 1]]:
+                        if not known_m[e]:  # else a lower cell defined it this round
+                            known_m[e] = True
+                            step_m[e] = t
+                            by_m[e] = c
+                            new.append(e)
+                            break
+            else:
+                frontier = np.asarray(frontier, np.int64)
+                ed = cell_edge[_segment_positions(ptr, frontier)]
+                free = ed[~known[ed]]  # the one unknown edge of each frontier cell, in order
+                new, first = np.unique(free, return_index=True)
+                known[new] = True
+                step[new] = t
+                defined_by[new] = frontier[first]
             frontier = settle(new)
-        rest = np.flatnonzero(~known[:ne])
+        rest = np.flatnonzero(~known)
         if not len(rest):
             break
         # stuck: one generator per connected component of (unknown edges, stuck cells)
         stuck = np.flatnonzero(unk >= 2)
-        ed = np.take(table, stuck, axis=0)
-        free = ~known[ed]
-        ed, owner = ed[free], np.broadcast_to(np.arange(len(stuck))[:, None], ed.shape)[free]
+        ed = cell_edge[_segment_positions(ptr, stuck)]
+        ed = ed[~known[ed]]  # the stuck cells' unknown edges, cell by cell (unk[c] of cell c)
         in_cells = np.bincount(ed, minlength=ne)
         lonely = rest[in_cells[rest] == 0]  # in no cell at all: each is a generator
         if first_stall is None:  # seams end on the holes' boundaries (or in no cell)
             seam_ends = rest[in_cells[rest] <= 1]
-        pick = list(lonely)
+        pick = lonely
         if len(ed):
-            # the components of the bipartite graph (unknown edges, stuck cells): only which
-            # edges share one matters (the picks do not depend on the components' numbering)
-            cand, node = np.unique(ed, return_inverse=True)
-            # one row per stuck cell (owner is sorted) listing its unknown edges' nodes: the
-            # CSR arrays directly (components are those of the undirected graph)
+            # the components of the bipartite graph (unknown edges, stuck cells): node i the
+            # i-th such edge, node len(cand) + j the j-th stuck cell, its row listing its
+            # unknown edges (undirected: one direction suffices); only which edges share a
+            # component matters
+            cand = rest[in_cells[rest] > 0]
+            node = np.empty(ne, np.int64)
+            node[cand] = np.arange(len(cand))
             indptr = np.zeros(len(cand) + len(stuck) + 1, np.int64)
-            indptr[len(cand) + 1:] = np.cumsum(np.bincount(owner, minlength=len(stuck)))
-            link = sp.csr_matrix((np.ones(len(ed)), node, indptr),
+            np.cumsum(unk[stuck], out=indptr[len(cand) + 1:])
+            link = sp.csr_matrix((np.ones(len(ed), np.int8), node[ed], indptr),
                                  shape=(len(cand) + len(stuck),) * 2)
             _, comp_of_node = csgraph.connected_components(link, directed=False)
             comp = np.zeros(ne, np.int64)
@@ -301,8 +337,7 @@ def _eliminate(ne, ptr, cell_edge, known):
             cand = cand[o]
             firsts = np.ones(len(cand), bool)
             firsts[1:] = comp[cand][1:] != comp[cand][:-1]
-            pick += list(cand[firsts])
-        pick = np.unique(np.asarray(pick, np.int64))
+            pick = np.sort(np.concatenate([lonely, cand[firsts]]))
         t += 1
         first_stall = t if first_stall is None else first_stall
         known[pick] = True
@@ -310,7 +345,7 @@ def _eliminate(ne, ptr, cell_edge, known):
         generators += pick.tolist()
         if len(generators) > MAX_GENERATORS:
             return None
-        frontier = settle(pick)
+        frontier = settle(pick.tolist() if len(pick) <= SCALAR_ROUND else pick)
     return Elimination(step, defined_by, np.asarray(generators, np.int64),
                        t + 1 if first_stall is None else first_stall, seam_ends)
 
@@ -333,7 +368,7 @@ def _replay(ptr, cell_edge, cell_sign, step, defined_by, generators, values, gf2
         return lab[:ne]
     # their cells as the rows of a padded table in that order: a round is a slice of it
     cells = np.take(defined_by, order)
-    at, _ = _ragged(ptr, cells)
+    at = _segment_positions(ptr, cells)
     sub_ptr = np.concatenate([[0], np.cumsum(ptr[cells + 1] - ptr[cells])])
     edge_table = _padded(sub_ptr, cell_edge[at], ne)
     sign_table = _padded(sub_ptr, cell_sign[at], 0)
@@ -364,7 +399,7 @@ def _cell_sums(ptr, cell_edge, cell_sign, lab, cells, gf2=False):
             return a ^ b ^ c
         sa, sb, sc = (cell_sign[at + i, None] for i in range(3))
         return sa * a + sb * b + sc * c
-    at, _ = _ragged(ptr, cells)
+    at = _segment_positions(ptr, cells)
     lens = ptr[cells + 1] - ptr[cells]
     starts = np.cumsum(lens) - lens
     if gf2:
