@@ -219,3 +219,112 @@ def test_shared_map_keeps_the_order_and_never_waits_for_a_busy_worker():
         release.set()
         busy.result()
     assert out == [-x for x in items] and waited < 1.0
+
+
+def _reference_elimination(ne, cells, known):
+    """The elimination of the module docstring, round by round and slowly: every round
+    rescans all cells for those with exactly one unknown edge; every stall joins the unknown
+    edges of each stuck cell (union-find) and picks per component the edge in the fewest
+    stuck cells, lowest id."""
+    known = np.array(known, bool)
+    step, by = np.zeros(ne, np.int64), np.full(ne, -1, np.int64)
+    gens, t, first_stall, seam_ends = [], 0, None, []
+    while True:
+        while True:
+            frontier = [c for c, cell in enumerate(cells) if sum(not known[e] for e in cell) == 1]
+            if not frontier:
+                break
+            t += 1
+            defined = {}
+            for c in frontier:  # increasing: a shared edge goes to its lowest cell
+                e = next(e for e in cells[c] if not known[e])
+                defined.setdefault(e, c)
+            for e, c in defined.items():
+                known[e], step[e], by[e] = True, t, c
+        rest = [e for e in range(ne) if not known[e]]
+        if not rest:
+            break
+        parent = {e: e for e in rest}
+
+        def root(x):
+            while parent[x] != x:
+                x = parent[x]
+            return x
+
+        in_cells = dict.fromkeys(rest, 0)
+        for cell in cells:
+            free = [e for e in cell if not known[e]]
+            assert len(free) != 1
+            for e in free:
+                in_cells[e] += 1
+            for e in free[1:]:
+                parent[root(e)] = root(free[0])
+        if first_stall is None:
+            seam_ends = [e for e in rest if in_cells[e] <= 1]
+        best = {}
+        for e in rest:
+            r = root(e)
+            if r not in best or (in_cells[e], e) < (in_cells[best[r]], best[r]):
+                best[r] = e
+        t += 1
+        first_stall = t if first_stall is None else first_stall
+        pick = sorted(best.values())
+        known[pick], step[pick] = True, t
+        gens += pick
+    return step, by, gens, t + 1 if first_stall is None else first_stall, seam_ends
+
+
+def _reference_labels(cells, signs, step, by, gens, values, gf2):
+    """Each defined edge's label makes its cell's boundary sum vanish, edges taken by round."""
+    lab = np.zeros((len(step),) + values.shape[1:], values.dtype)
+    lab[gens] = values
+    for e in sorted(np.flatnonzero(by >= 0), key=lambda e: step[e]):
+        c = by[e]
+        others = [(f, s) for f, s in zip(cells[c], signs[c]) if f != e]
+        own = dict(zip(cells[c], signs[c]))[e]
+        if gf2:
+            lab[e] = np.bitwise_xor.reduce([lab[f] for f, _ in others])
+        else:
+            lab[e] = -own * sum(s * lab[f] for f, s in others)
+    return lab
+
+
+@pytest.mark.parametrize("kind,n,seed", [("clifford", 1200, 0), ("flat6", 1000, 1),
+                                         ("standard", 1000, 2)])
+def test_the_elimination_and_its_labels_are_the_reference_ones(kind, n, seed, monkeypatch):
+    """Both eliminations of a cell_span call (triangles; triangles and hole cycles), their
+    labels (over GF(2) and the integers) and relations equal a slow reference."""
+    p, _, _, kw = cloud(kind, n, seed=seed)
+    x = (p - p.mean(0)) / p.std(0) if kw.get("scale") == "standardize" else p
+    edges, lengths = knn_graph(x, 10)
+    seen = []
+    for name in ("_eliminate", "_replay", "_relations"):
+        def spy(*args, _f=getattr(cell_span_module, name), _name=name, **kwargs):
+            out = _f(*args, **kwargs)
+            seen.append((_name, args, kwargs, out))
+            return out
+        monkeypatch.setattr(cell_span_module, name, spy)
+    assert cell_span(len(x), edges, lengths) is not None
+    assert [s[0] for s in seen] == ["_eliminate", "_replay", "_relations"] * 2
+    for (_, (ne, ptr, cell_edge, known), _, elim), (_, rargs, rkw, lab), (_, _, _, rel) in \
+            zip(seen[0::3], seen[1::3], seen[2::3]):
+        cells = [cell_edge[a:b].tolist() for a, b in zip(ptr[:-1], ptr[1:])]
+        signs = [rargs[2][a:b].tolist() for a, b in zip(ptr[:-1], ptr[1:])]
+        step, by, gens, first_stall, seam_ends = _reference_elimination(ne, cells, known)
+        assert np.array_equal(elim.step, step) and np.array_equal(elim.defined_by, by)
+        assert elim.generators.tolist() == gens and elim.first_stall == first_stall
+        assert elim.seam_ends.tolist() == seam_ends
+        assert len(gens) >= 2 and elim.step.max() > 50  # many rounds, stalls after the first
+        gf2 = rkw.get("gf2", False)
+        want = _reference_labels(cells, signs, step, by, gens, rargs[6], gf2)
+        assert lab.dtype == want.dtype and np.array_equal(lab, want)
+        # the relations: the boundary sums of the cells that defined nothing, triangles
+        # first, non-zero ones only
+        unused = sorted(set(range(len(cells))) - set(by[by >= 0].tolist()),
+                        key=lambda c: len(cells[c]) != 3)
+        sums = [np.bitwise_xor.reduce([want[f] for f in cells[c]]) if gf2 else
+                sum(s * want[f] for f, s in zip(cells[c], signs[c])) for c in unused]
+        sums = np.array([s for s in sums if np.any(s != 0)], want.dtype).reshape(-1, *want.shape[1:])
+        assert rel.dtype == sums.dtype and np.array_equal(rel, sums)
+        # the triangles alone leave the holes open; with the hole cycles, two classes
+        assert len(rel) >= len(gens) - 2 if not gf2 else len(gens) > 20
