@@ -113,8 +113,6 @@ MAX_GENERATORS = 1500
 MAX_FINAL_GENERATORS = 64
 #: Elimination rounds with at most this many frontier cells run in plain Python.
 SCALAR_ROUND = 32
-#: A vectorised round touching more than 1 / DENSE_SETTLE of the cells counts them densely.
-DENSE_SETTLE = 8
 
 
 @dataclass(frozen=True)
@@ -234,9 +232,11 @@ def _eliminate(ne, ptr, cell_edge, known):
 
     A round takes the frontier cells (exactly one unknown edge; a cell lists an edge once)
     in increasing order; each defines its unknown edge unless a lower frontier cell of the
-    round did. Most rounds after the first stall are tiny (a seam advancing a cell or two):
-    a frontier of at most :data:`SCALAR_ROUND` cells is done in plain Python on memoryviews
-    of the same arrays (a numpy call costs more than such a round), larger ones vectorised.
+    round did. Every cell keeps the count and the sum of the ids of its unknown edges, so a
+    frontier cell's sum is its unknown edge. Most rounds after the first stall are tiny (a
+    seam advancing a cell or two): a round of at most :data:`SCALAR_ROUND` cells or edges
+    runs in plain Python on memoryviews of the same arrays (a numpy call costs more than
+    such a round), larger ones vectorised.
     """
     nc = len(ptr) - 1
     known = np.append(known, False)[:-1]  # a copy, C-contiguous
@@ -246,14 +246,18 @@ def _eliminate(ne, ptr, cell_edge, known):
     e_ptr = by_edge.indptr.astype(np.int64)
     e_len = np.diff(e_ptr)
     cells_of_edge = by_edge.indices.astype(np.int64)
-    unk = np.add.reduceat(~known[cell_edge], ptr[:-1]).astype(np.int64) if len(cell_edge) \
+    open_edge = ~known[cell_edge]
+    # per cell: how many of its edges are unknown, and the sum of their ids
+    unk = np.add.reduceat(open_edge.astype(np.int64), ptr[:-1]) if len(cell_edge) \
+        else np.zeros(nc, np.int64)
+    id_sum = np.add.reduceat(np.where(open_edge, cell_edge, 0), ptr[:-1]) if len(cell_edge) \
         else np.zeros(nc, np.int64)
     step = np.zeros(ne, np.int64)
     defined_by = np.full(ne, -1, np.int64)
+    first_at = np.full(ne, np.iinfo(np.int64).max)  # scratch of the vectorised rounds
     # the same memory for the scalar rounds (a memoryview's items are plain Python ints)
-    known_m, unk_m, step_m, by_m, ptr_m, edge_m, e_ptr_m, cells_m = (
-        memoryview(np.ascontiguousarray(a)) for a in
-        (known, unk, step, defined_by, ptr, cell_edge, e_ptr, cells_of_edge))
+    known_m, unk_m, sum_m, step_m, by_m, e_ptr_m, cells_m = (
+        memoryview(a) for a in (known, unk, id_sum, step, defined_by, e_ptr, cells_of_edge))
     generators = []
     t = 0
     first_stall = None
@@ -269,17 +273,15 @@ def _eliminate(ne, ptr, cell_edge, known):
                 for c in cells_m[e_ptr_m[e]:e_ptr_m[e + 1]]:
                     left = unk_m[c] - 1
                     unk_m[c] = left
+                    sum_m[c] -= e
                     if left == 1:
                         once.append(c)
             return sorted({c for c in once if unk_m[c] == 1})
-        cells = cells_of_edge[_segment_positions(e_ptr, np.asarray(new, np.int64))]
-        if len(cells) * DENSE_SETTLE > nc:  # a big round: counts of all cells, no sort
-            times = np.bincount(cells, minlength=nc)
-            np.subtract(unk, times, out=unk)
-            return np.flatnonzero((unk == 1) & (times > 0))
-        touched, times = np.unique(cells, return_counts=True)
-        unk[touched] -= times
-        return touched[unk[touched] == 1]
+        new = np.asarray(new, np.int64)
+        cells = cells_of_edge[_segment_positions(e_ptr, new)]
+        np.subtract.at(unk, cells, 1)
+        np.subtract.at(id_sum, cells, np.repeat(new, e_len[new]))
+        return np.unique(cells[unk[cells] == 1])
 
     while True:
         while len(frontier):
@@ -289,18 +291,20 @@ def _eliminate(ne, ptr, cell_edge, known):
             if len(frontier) <= SCALAR_ROUND:
                 new = []
                 for c in (frontier.tolist() if isinstance(frontier, np.ndarray) else frontier):
-                    for e in edge_m[ptr_m[c]:ptr_m[c + 1]]:
-                        if not known_m[e]:  # else a lower cell defined it this round
-                            known_m[e] = True
-                            step_m[e] = t
-                            by_m[e] = c
-                            new.append(e)
-                            break
+                    e = sum_m[c]
+                    if not known_m[e]:  # else a lower cell defined it this round
+                        known_m[e] = True
+                        step_m[e] = t
+                        by_m[e] = c
+                        new.append(e)
             else:
                 frontier = np.asarray(frontier, np.int64)
-                ed = cell_edge[_segment_positions(ptr, frontier)]
-                free = ed[~known[ed]]  # the one unknown edge of each frontier cell, in order
-                new, first = np.unique(free, return_index=True)
+                free = id_sum[frontier]  # the unknown edges of the frontier, cell by cell
+                at = np.arange(len(free))
+                np.minimum.at(first_at, free, at)
+                first = at[first_at[free] == at]  # a shared edge's first frontier cell
+                first_at[free] = np.iinfo(np.int64).max
+                new = free[first]  # distinct
                 known[new] = True
                 step[new] = t
                 defined_by[new] = frontier[first]
@@ -308,36 +312,35 @@ def _eliminate(ne, ptr, cell_edge, known):
         rest = np.flatnonzero(~known)
         if not len(rest):
             break
-        # stuck: one generator per connected component of (unknown edges, stuck cells)
-        stuck = np.flatnonzero(unk >= 2)
-        ed = cell_edge[_segment_positions(ptr, stuck)]
-        ed = ed[~known[ed]]  # the stuck cells' unknown edges, cell by cell (unk[c] of cell c)
-        in_cells = np.bincount(ed, minlength=ne)
-        lonely = rest[in_cells[rest] == 0]  # in no cell at all: each is a generator
+        # stuck: one generator per connected component of (unknown edges, stuck cells); no
+        # frontier, so every cell of an unknown edge is stuck (two or more unknown edges)
+        in_cells = e_len[rest]
+        lonely = rest[in_cells == 0]  # in no cell at all: each is a generator
         if first_stall is None:  # seams end on the holes' boundaries (or in no cell)
-            seam_ends = rest[in_cells[rest] <= 1]
+            seam_ends = rest[in_cells <= 1]
         pick = lonely
-        if len(ed):
+        cand = rest[in_cells > 0]
+        if len(cand):
             # the components of the bipartite graph (unknown edges, stuck cells): node i the
-            # i-th such edge, node len(cand) + j the j-th stuck cell, its row listing its
-            # unknown edges (undirected: one direction suffices); only which edges share a
-            # component matters
-            cand = rest[in_cells[rest] > 0]
-            node = np.empty(ne, np.int64)
-            node[cand] = np.arange(len(cand))
+            # i-th such edge, its row listing its cells, node len(cand) + j the j-th stuck
+            # cell (undirected: one direction suffices); only which edges share a component
+            # matters
+            stuck = np.flatnonzero(unk >= 2)
+            node = np.empty(nc, np.int64)
+            node[stuck] = np.arange(len(cand), len(cand) + len(stuck))
             indptr = np.zeros(len(cand) + len(stuck) + 1, np.int64)
-            np.cumsum(unk[stuck], out=indptr[len(cand) + 1:])
-            link = sp.csr_matrix((np.ones(len(ed), np.int8), node[ed], indptr),
-                                 shape=(len(cand) + len(stuck),) * 2)
-            _, comp_of_node = csgraph.connected_components(link, directed=False)
-            comp = np.zeros(ne, np.int64)
-            comp[cand] = comp_of_node[:len(cand)]
+            np.cumsum(e_len[cand], out=indptr[1:len(cand) + 1])
+            indptr[len(cand) + 1:] = indptr[len(cand)]
+            link = sp.csr_matrix((np.ones(int(indptr[-1]), np.int8),
+                                  node[cells_of_edge[_segment_positions(e_ptr, cand)]], indptr),
+                                 shape=(len(indptr) - 1,) * 2)
+            _, comp = csgraph.connected_components(link, directed=False)
+            comp = comp[:len(cand)]
             # per component the edge in the fewest stuck cells (a seam's end), lowest id
-            o = np.lexsort((cand, in_cells[cand], comp[cand]))
-            cand = cand[o]
+            o = np.lexsort((cand, e_len[cand], comp))
             firsts = np.ones(len(cand), bool)
-            firsts[1:] = comp[cand][1:] != comp[cand][:-1]
-            pick = np.sort(np.concatenate([lonely, cand[firsts]]))
+            firsts[1:] = comp[o][1:] != comp[o][:-1]
+            pick = np.sort(np.concatenate([lonely, cand[o[firsts]]]))
         t += 1
         first_stall = t if first_stall is None else first_stall
         known[pick] = True
@@ -360,64 +363,81 @@ def _replay(ptr, cell_edge, cell_sign, step, defined_by, generators, values, gf2
     Returns (E, c) labels, 0 on the tree edges.
     """
     ne = len(step)
-    lab = np.zeros((ne + 1,) + values.shape[1:], values.dtype)  # row ne: the pad edge, 0
-    lab[generators] = values
-    order = np.argsort(step * ne + np.arange(ne))  # stable by step (distinct keys: quicksort)
-    order = order[np.take(defined_by, order) >= 0]  # the edges a cell defined, round by round
-    if not len(order):
-        return lab[:ne]
-    # their cells as the rows of a padded table in that order: a round is a slice of it
-    cells = np.take(defined_by, order)
-    at = _segment_positions(ptr, cells)
-    sub_ptr = np.concatenate([[0], np.cumsum(ptr[cells + 1] - ptr[cells])])
-    edge_table = _padded(sub_ptr, cell_edge[at], ne)
-    sign_table = _padded(sub_ptr, cell_sign[at], 0)
-    bounds = np.searchsorted(np.take(step, order), np.arange(1, int(step.max()) + 2))
-    for b0, b1 in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
-        if b0 == b1:
-            continue
-        new, ed = order[b0:b1], edge_table[b0:b1]
-        terms = np.take(lab, ed, axis=0)  # (F, L, c); the new edges' own rows are still 0
-        if gf2:
-            lab[new] = np.bitwise_xor.reduce(terms, axis=1)
-        else:
-            sg = sign_table[b0:b1]
-            total = (sg[:, :, None] * terms).sum(axis=1)
-            own = np.where(ed == new[:, None], sg, 0).sum(axis=1)
-            lab[new] = -own[:, None] * total
-    return lab[:ne]
+    # the labels transposed, (c, E + 1), column ne the pad edge (0): a round's gathers and
+    # sums then run along long rows instead of c-long ones
+    lab = np.zeros((values.shape[1], ne + 1), values.dtype)
+    lab[:, generators] = values.T
+    defined = np.flatnonzero(defined_by >= 0)
+    if len(defined):
+        order = defined[np.argsort(step[defined], kind="stable")]  # round by round, then id
+        cells = defined_by[order]
+        at = _segment_positions(ptr, cells)
+        sub_ptr = np.concatenate([[0], np.cumsum(ptr[cells + 1] - ptr[cells])])
+        # the other edges of each defining cell (its own label is still 0 when it is
+        # defined), as columns: (L - 1, N), padded with the pad edge
+        table = _padded(sub_ptr, cell_edge[at], ne)
+        mine = table == order[:, None]  # exactly once per row
+        others = table[~mine].reshape(len(order), -1).T.copy()
+        if not gf2:
+            signs = _padded(sub_ptr, cell_sign[at], 0)
+            own = signs[mine]  # the defining cell's sign of the edge, row by row
+            coef = (-own[:, None] * signs[~mine].reshape(len(order), -1)).T.copy()
+        bounds = np.searchsorted(step[order], np.arange(1, int(step.max()) + 2)).tolist()
+        # the widest row of each round: the rounds of triangles gather two columns
+        width = np.maximum.reduceat(sub_ptr[1:] - sub_ptr[:-1], np.minimum(
+            bounds[:-1], len(order) - 1)).tolist() if others.shape[0] else [1] * len(bounds)
+        for b0, b1, w in zip(bounds[:-1], bounds[1:], width):
+            if b0 == b1:
+                continue
+            if gf2:
+                acc = np.take(lab, others[0, b0:b1], axis=1)
+                for j in range(1, w - 1):
+                    acc ^= np.take(lab, others[j, b0:b1], axis=1)
+            else:
+                acc = coef[0, b0:b1] * np.take(lab, others[0, b0:b1], axis=1)
+                for j in range(1, w - 1):
+                    acc += coef[j, b0:b1] * np.take(lab, others[j, b0:b1], axis=1)
+            lab[:, order[b0:b1]] = acc
+    return np.ascontiguousarray(lab[:, :ne].T)
 
 
-def _cell_sums(ptr, cell_edge, cell_sign, lab, cells, gf2=False):
-    """(len(cells), c) boundary sums (GF(2): XORs) of the labels around the given cells."""
+def _cell_sums(ptr, cell_edge, cell_sign, lab_t, cells, gf2=False):
+    """(c, len(cells)) boundary sums (GF(2): XORs) around the given cells of the labels
+    ``lab_t`` (c, E) (transposed: the gathers and sums run along long rows)."""
     if not len(cells):
-        return np.zeros((0,) + lab.shape[1:], lab.dtype)
-    if np.all(ptr[cells + 1] - ptr[cells] == 3):  # triangles: three gathers
-        at = ptr[cells]
-        a, b, c = (np.take(lab, cell_edge[at + i], axis=0) for i in range(3))
+        return np.zeros((len(lab_t), 0), lab_t.dtype)
+    at = ptr[cells]
+    if np.all(ptr[cells + 1] - at == 3):  # triangles: three gathers, summed in place
+        out = np.take(lab_t, cell_edge[at], axis=1)
         if gf2:
-            return a ^ b ^ c
-        sa, sb, sc = (cell_sign[at + i, None] for i in range(3))
-        return sa * a + sb * b + sc * c
+            for i in (1, 2):
+                out ^= np.take(lab_t, cell_edge[at + i], axis=1)
+            return out
+        out *= cell_sign[at]
+        for i in (1, 2):
+            out += cell_sign[at + i] * np.take(lab_t, cell_edge[at + i], axis=1)
+        return out
     at = _segment_positions(ptr, cells)
     lens = ptr[cells + 1] - ptr[cells]
     starts = np.cumsum(lens) - lens
     if gf2:
-        return np.bitwise_xor.reduceat(np.take(lab, cell_edge[at], axis=0), starts, axis=0)
-    return np.add.reduceat(cell_sign[at, None] * np.take(lab, cell_edge[at], axis=0), starts,
-                           axis=0)
+        return np.bitwise_xor.reduceat(np.take(lab_t, cell_edge[at], axis=1), starts, axis=1)
+    return np.add.reduceat(cell_sign[at] * np.take(lab_t, cell_edge[at], axis=1), starts, axis=1)
 
 
 def _relations(ptr, cell_edge, cell_sign, lab, defined_by, gf2=False):
     """The non-zero boundary sums (R, c) of the cells that defined no label: the relations
-    between the generators."""
-    used = np.zeros(len(ptr) - 1, bool)
-    used[defined_by[defined_by >= 0]] = True
-    rest = np.flatnonzero(~used)
-    tri = ptr[rest + 1] - ptr[rest] == 3
-    sums = np.concatenate([_cell_sums(ptr, cell_edge, cell_sign, lab, rest[tri], gf2),
-                           _cell_sums(ptr, cell_edge, cell_sign, lab, rest[~tri], gf2)])
-    return sums[np.any(sums != 0, axis=1)]
+    between the generators (the triangles' first, then the other cells', in cell order)."""
+    unused = np.ones(len(ptr) - 1, bool)
+    unused[defined_by[defined_by >= 0]] = False
+    tri = np.diff(ptr) == 3
+    lab_t = np.ascontiguousarray(lab.T)
+    sums = [_cell_sums(ptr, cell_edge, cell_sign, lab_t, np.flatnonzero(unused & tri), gf2)]
+    if not tri.all():
+        sums.append(_cell_sums(ptr, cell_edge, cell_sign, lab_t, np.flatnonzero(unused & ~tri),
+                               gf2))
+    sums = np.concatenate(sums, axis=1) if len(sums) > 1 else sums[0]
+    return np.ascontiguousarray(sums.T[sums.any(axis=0)])
 
 
 def _words_to_int(words):
