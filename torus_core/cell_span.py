@@ -369,23 +369,31 @@ def _replay(ptr, cell_edge, cell_sign, step, defined_by, generators, values, gf2
     lab[:, generators] = values.T
     defined = np.flatnonzero(defined_by >= 0)
     if len(defined):
-        order = defined[np.argsort(step[defined], kind="stable")]  # round by round, then id
+        key = step[defined]  # round by round, then id (a stable sort; radix on 16 bits)
+        order = defined[np.argsort(key.astype(np.uint16) if step.max() < 2 ** 16 else key,
+                                   kind="stable")]
         cells = defined_by[order]
-        at = _segment_positions(ptr, cells)
-        sub_ptr = np.concatenate([[0], np.cumsum(ptr[cells + 1] - ptr[cells])])
-        # the other edges of each defining cell (its own label is still 0 when it is
-        # defined), as columns: (L - 1, N), padded with the pad edge
-        table = _padded(sub_ptr, cell_edge[at], ne)
+        # the edges and signs of each defining cell as rows (padded with the pad edge)
+        lens = ptr[cells + 1] - ptr[cells]
+        if np.all(lens == lens[0]):  # e.g. all triangles: one gather
+            at = ptr[cells, None] + np.arange(lens[0])
+            table = cell_edge[at]
+            signs = None if gf2 else cell_sign[at]
+        else:
+            at = _segment_positions(ptr, cells)
+            sub_ptr = np.concatenate([[0], np.cumsum(lens)])
+            table = _padded(sub_ptr, cell_edge[at], ne)
+            signs = None if gf2 else _padded(sub_ptr, cell_sign[at], 0)
+        # the other edges of each row (its own label is still 0 when it is defined), as
+        # columns: (L - 1, N)
         mine = table == order[:, None]  # exactly once per row
         others = table[~mine].reshape(len(order), -1).T.copy()
         if not gf2:
-            signs = _padded(sub_ptr, cell_sign[at], 0)
             own = signs[mine]  # the defining cell's sign of the edge, row by row
             coef = (-own[:, None] * signs[~mine].reshape(len(order), -1)).T.copy()
         bounds = np.searchsorted(step[order], np.arange(1, int(step.max()) + 2)).tolist()
         # the widest row of each round: the rounds of triangles gather two columns
-        width = np.maximum.reduceat(sub_ptr[1:] - sub_ptr[:-1], np.minimum(
-            bounds[:-1], len(order) - 1)).tolist() if others.shape[0] else [1] * len(bounds)
+        width = np.maximum.reduceat(lens, np.minimum(bounds[:-1], len(order) - 1)).tolist()
         for b0, b1, w in zip(bounds[:-1], bounds[1:], width):
             if b0 == b1:
                 continue
