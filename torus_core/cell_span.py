@@ -240,18 +240,19 @@ def _eliminate(ne, ptr, cell_edge, known):
     """
     nc = len(ptr) - 1
     known = np.append(known, False)[:-1]  # a copy, C-contiguous
-    # the cells of every edge: the transpose of the cell-edge incidence (linear)
-    by_edge = sp.csc_matrix((np.ones(len(cell_edge), np.int8), cell_edge, ptr),
-                            shape=(ne, nc)).tocsr()
+    # the cells of every edge: the transpose of the cell-edge incidence (linear; int32
+    # indices halve its memory traffic)
+    by_edge = sp.csc_matrix((np.ones(len(cell_edge), np.int8), cell_edge.astype(np.int32),
+                             ptr.astype(np.int32)), shape=(ne, nc)).tocsr()
     e_ptr = by_edge.indptr.astype(np.int64)
     e_len = np.diff(e_ptr)
     cells_of_edge = by_edge.indices.astype(np.int64)
-    open_edge = ~known[cell_edge]
-    # per cell: how many of its edges are unknown, and the sum of their ids
-    unk = np.add.reduceat(open_edge.astype(np.int64), ptr[:-1]) if len(cell_edge) \
-        else np.zeros(nc, np.int64)
-    id_sum = np.add.reduceat(np.where(open_edge, cell_edge, 0), ptr[:-1]) if len(cell_edge) \
-        else np.zeros(nc, np.int64)
+    # per cell: how many of its edges are unknown (low bits) and the sum of their ids
+    # (high bits), in one segmented sum
+    shift = int(np.diff(ptr).max()).bit_length() if nc else 1
+    packed = np.add.reduceat(np.where(known[cell_edge], 0, (cell_edge << shift) + 1), ptr[:-1]) \
+        if len(cell_edge) else np.zeros(nc, np.int64)
+    unk, id_sum = packed & ((1 << shift) - 1), packed >> shift
     step = np.zeros(ne, np.int64)
     defined_by = np.full(ne, -1, np.int64)
     first_at = np.full(ne, np.iinfo(np.int64).max)  # scratch of the vectorised rounds
@@ -334,13 +335,12 @@ def _eliminate(ne, ptr, cell_edge, known):
             link = sp.csr_matrix((np.ones(int(indptr[-1]), np.int8),
                                   node[cells_of_edge[_segment_positions(e_ptr, cand)]], indptr),
                                  shape=(len(indptr) - 1,) * 2)
-            _, comp = csgraph.connected_components(link, directed=False)
-            comp = comp[:len(cand)]
-            # per component the edge in the fewest stuck cells (a seam's end), lowest id
-            o = np.lexsort((cand, e_len[cand], comp))
-            firsts = np.ones(len(cand), bool)
-            firsts[1:] = comp[o][1:] != comp[o][:-1]
-            pick = np.sort(np.concatenate([lonely, cand[o[firsts]]]))
+            n_comp, comp = csgraph.connected_components(link, directed=False)
+            # per component (each has an edge: a stuck cell has two) the edge in the fewest
+            # stuck cells (a seam's end), lowest id: the least key cells * E + id
+            best = np.full(n_comp, np.iinfo(np.int64).max)
+            np.minimum.at(best, comp[:len(cand)], e_len[cand] * ne + cand)
+            pick = np.sort(np.concatenate([lonely, best % ne]))
         t += 1
         first_stall = t if first_stall is None else first_stall
         known[pick] = True
