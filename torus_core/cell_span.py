@@ -327,12 +327,13 @@ def _eliminate(ne, ptr, cell_edge, known):
             # cell (undirected: one direction suffices); only which edges share a component
             # matters
             stuck = np.flatnonzero(unk >= 2)
-            node = np.empty(nc, np.int64)
+            # (float64 data and int32 indices: what csgraph converts to anyway)
+            node = np.empty(nc, np.int32)
             node[stuck] = np.arange(len(cand), len(cand) + len(stuck))
-            indptr = np.zeros(len(cand) + len(stuck) + 1, np.int64)
+            indptr = np.zeros(len(cand) + len(stuck) + 1, np.int32)
             np.cumsum(e_len[cand], out=indptr[1:len(cand) + 1])
             indptr[len(cand) + 1:] = indptr[len(cand)]
-            link = sp.csr_matrix((np.ones(int(indptr[-1]), np.int8),
+            link = sp.csr_matrix((np.ones(int(indptr[-1])),
                                   node[cells_of_edge[_segment_positions(e_ptr, cand)]], indptr),
                                  shape=(len(indptr) - 1,) * 2)
             n_comp, comp = csgraph.connected_components(link, directed=False)
@@ -409,28 +410,39 @@ def _replay(ptr, cell_edge, cell_sign, step, defined_by, generators, values, gf2
     return np.ascontiguousarray(lab[:, :ne].T)
 
 
-def _cell_sums(ptr, cell_edge, cell_sign, lab_t, cells, gf2=False):
-    """(c, len(cells)) boundary sums (GF(2): XORs) around the given cells of the labels
-    ``lab_t`` (c, E) (transposed: the gathers and sums run along long rows)."""
-    if not len(cells):
-        return np.zeros((len(lab_t), 0), lab_t.dtype)
-    at = ptr[cells]
-    if np.all(ptr[cells + 1] - at == 3):  # triangles: three gathers, summed in place
-        out = np.take(lab_t, cell_edge[at], axis=1)
-        if gf2:
-            for i in (1, 2):
-                out ^= np.take(lab_t, cell_edge[at + i], axis=1)
-            return out
-        out *= cell_sign[at]
-        for i in (1, 2):
-            out += cell_sign[at + i] * np.take(lab_t, cell_edge[at + i], axis=1)
+def _scale_rows(a, s):
+    """a[i] *= s[i] in place for a (F, c): column by column (a broadcast over short rows
+    loops row by row)."""
+    for j in range(a.shape[1]):
+        a[:, j] *= s
+
+
+def _cell_sums(ptr, cell_edge, cell_sign, lab, cells, gf2=False):
+    """(len(cells), c) boundary sums (GF(2): XORs) of the labels around the given cells."""
+    lens = ptr[cells + 1] - ptr[cells]
+    if len(cells) and np.all(lens == lens[0]):  # e.g. triangles: a gather per corner,
+        at = ptr[cells]  # summed in place (fresh memory costs more than the arithmetic)
+        out = np.take(lab, cell_edge[at], axis=0)
+        if not gf2:
+            _scale_rows(out, cell_sign[at])
+        term = np.empty_like(out)
+        for i in range(1, int(lens[0])):
+            np.take(lab, cell_edge[at + i], axis=0, out=term)
+            if gf2:
+                out ^= term
+            else:
+                _scale_rows(term, cell_sign[at + i])
+                out += term
         return out
     at = _segment_positions(ptr, cells)
-    lens = ptr[cells + 1] - ptr[cells]
+    if not len(at):
+        return np.zeros((len(cells),) + lab.shape[1:], lab.dtype)
     starts = np.cumsum(lens) - lens
+    terms = np.take(lab, cell_edge[at], axis=0)
     if gf2:
-        return np.bitwise_xor.reduceat(np.take(lab_t, cell_edge[at], axis=1), starts, axis=1)
-    return np.add.reduceat(cell_sign[at] * np.take(lab_t, cell_edge[at], axis=1), starts, axis=1)
+        return np.bitwise_xor.reduceat(terms, starts, axis=0)
+    _scale_rows(terms, cell_sign[at])
+    return np.add.reduceat(terms, starts, axis=0)
 
 
 def _relations(ptr, cell_edge, cell_sign, lab, defined_by, gf2=False):
@@ -439,13 +451,14 @@ def _relations(ptr, cell_edge, cell_sign, lab, defined_by, gf2=False):
     unused = np.ones(len(ptr) - 1, bool)
     unused[defined_by[defined_by >= 0]] = False
     tri = np.diff(ptr) == 3
-    lab_t = np.ascontiguousarray(lab.T)
-    sums = [_cell_sums(ptr, cell_edge, cell_sign, lab_t, np.flatnonzero(unused & tri), gf2)]
+    sums = _cell_sums(ptr, cell_edge, cell_sign, lab, np.flatnonzero(unused & tri), gf2)
     if not tri.all():
-        sums.append(_cell_sums(ptr, cell_edge, cell_sign, lab_t, np.flatnonzero(unused & ~tri),
-                               gf2))
-    sums = np.concatenate(sums, axis=1) if len(sums) > 1 else sums[0]
-    return np.ascontiguousarray(sums.T[sums.any(axis=0)])
+        sums = np.concatenate([sums, _cell_sums(ptr, cell_edge, cell_sign, lab,
+                                                np.flatnonzero(unused & ~tri), gf2)])
+    nonzero = sums[:, 0] != 0  # column by column: a reduction along short rows is slow
+    for j in range(1, sums.shape[1]):
+        nonzero |= sums[:, j] != 0
+    return sums[nonzero]
 
 
 def _words_to_int(words):
