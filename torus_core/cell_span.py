@@ -368,7 +368,9 @@ def _replay(ptr, cell_edge, cell_sign, step, defined_by, generators, values, gf2
     # sums then run along long rows instead of c-long ones
     lab = np.zeros((values.shape[1], ne + 1), values.dtype)
     lab[:, generators] = values.T
-    defined = np.flatnonzero(defined_by >= 0)
+    # an edge defined before the first generator has the label 0, as every edge it depends on
+    first = int(step[generators].min()) if len(generators) else int(step.max()) + 1
+    defined = np.flatnonzero((defined_by >= 0) & (step > first))
     if len(defined):
         key = step[defined]  # round by round, then id (a stable sort; radix on 16 bits)
         order = defined[np.argsort(key.astype(np.uint16) if step.max() < 2 ** 16 else key,
@@ -445,20 +447,30 @@ def _cell_sums(ptr, cell_edge, cell_sign, lab, cells, gf2=False):
     return np.add.reduceat(terms, starts, axis=0)
 
 
+def _any_column(a):
+    """(F,) bool: the rows of a (F, c) with a non-zero entry (column by column: a reduction
+    along short rows is slow)."""
+    out = a[:, 0] != 0
+    for j in range(1, a.shape[1]):
+        out |= a[:, j] != 0
+    return out
+
+
 def _relations(ptr, cell_edge, cell_sign, lab, defined_by, gf2=False):
     """The non-zero boundary sums (R, c) of the cells that defined no label: the relations
     between the generators (the triangles' first, then the other cells', in cell order)."""
     unused = np.ones(len(ptr) - 1, bool)
     unused[defined_by[defined_by >= 0]] = False
+    # a cell whose edges all have the label 0 (most: every edge defined before the first
+    # stall) sums to 0; the gathers of the labels, the costly part, skip it
+    hot = _any_column(lab)[cell_edge]
+    unused &= np.logical_or.reduceat(hot, ptr[:-1]) if len(hot) else False
     tri = np.diff(ptr) == 3
     sums = _cell_sums(ptr, cell_edge, cell_sign, lab, np.flatnonzero(unused & tri), gf2)
     if not tri.all():
         sums = np.concatenate([sums, _cell_sums(ptr, cell_edge, cell_sign, lab,
                                                 np.flatnonzero(unused & ~tri), gf2)])
-    nonzero = sums[:, 0] != 0  # column by column: a reduction along short rows is slow
-    for j in range(1, sums.shape[1]):
-        nonzero |= sums[:, j] != 0
-    return sums[nonzero]
+    return sums[_any_column(sums)]
 
 
 def _words_to_int(words):
