@@ -364,10 +364,8 @@ def _replay(ptr, cell_edge, cell_sign, step, defined_by, generators, values, gf2
     Returns (E, c) labels, 0 on the tree edges.
     """
     ne = len(step)
-    # the labels transposed, (c, E + 1), column ne the pad edge (0): a round's gathers and
-    # sums then run along long rows instead of c-long ones
-    lab = np.zeros((values.shape[1], ne + 1), values.dtype)
-    lab[:, generators] = values.T
+    lab = np.zeros((ne + 1,) + values.shape[1:], values.dtype)  # row ne: the pad edge, 0
+    lab[generators] = values
     # an edge defined before the first generator has the label 0, as every edge it depends on
     first = int(step[generators].min()) if len(generators) else int(step.max()) + 1
     defined = np.flatnonzero((defined_by >= 0) & (step > first))
@@ -401,15 +399,15 @@ def _replay(ptr, cell_edge, cell_sign, step, defined_by, generators, values, gf2
             if b0 == b1:
                 continue
             if gf2:
-                acc = np.take(lab, others[0, b0:b1], axis=1)
+                acc = np.take(lab, others[0, b0:b1], axis=0)
                 for j in range(1, w - 1):
-                    acc ^= np.take(lab, others[j, b0:b1], axis=1)
+                    acc ^= np.take(lab, others[j, b0:b1], axis=0)
             else:
-                acc = coef[0, b0:b1] * np.take(lab, others[0, b0:b1], axis=1)
+                acc = coef[0, b0:b1, None] * np.take(lab, others[0, b0:b1], axis=0)
                 for j in range(1, w - 1):
-                    acc += coef[j, b0:b1] * np.take(lab, others[j, b0:b1], axis=1)
-            lab[:, order[b0:b1]] = acc
-    return np.ascontiguousarray(lab[:, :ne].T)
+                    acc += coef[j, b0:b1, None] * np.take(lab, others[j, b0:b1], axis=0)
+            lab[order[b0:b1]] = acc
+    return lab[:ne]
 
 
 def _scale_rows(a, s):
