@@ -246,12 +246,14 @@ def _eliminate(ne, ptr, cell_edge, known):
                              ptr.astype(np.int32)), shape=(ne, nc)).tocsr()
     e_ptr = by_edge.indptr.astype(np.int64)
     e_len = np.diff(e_ptr)
-    cells_of_edge = by_edge.indices.astype(np.int64)
+    cells_of_edge = by_edge.indices.astype(np.int64)  # (ufunc.at wants intp indices)
     # per cell: how many of its edges are unknown (low bits) and the sum of their ids
-    # (high bits), in one segmented sum
+    # (high bits), in one segmented sum (in place: fresh memory costs more than the sums)
     shift = int(np.diff(ptr).max()).bit_length() if nc else 1
-    packed = np.add.reduceat(np.where(known[cell_edge], 0, (cell_edge << shift) + 1), ptr[:-1]) \
-        if len(cell_edge) else np.zeros(nc, np.int64)
+    packed = np.left_shift(cell_edge, shift, dtype=np.int64)
+    packed += 1
+    packed[known[cell_edge]] = 0
+    packed = np.add.reduceat(packed, ptr[:-1]) if len(cell_edge) else np.zeros(nc, np.int64)
     unk, id_sum = packed & ((1 << shift) - 1), packed >> shift
     step = np.zeros(ne, np.int64)
     defined_by = np.full(ne, -1, np.int64)
