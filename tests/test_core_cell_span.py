@@ -315,6 +315,9 @@ def test_the_elimination_and_its_labels_are_the_reference_ones(kind, n, seed, mo
         assert elim.generators.tolist() == gens and elim.first_stall == first_stall
         assert elim.seam_ends.tolist() == seam_ends
         assert len(gens) >= 2 and elim.step.max() > 50  # many rounds, stalls after the first
+        # rounds of both kinds: scalar (small frontiers) and vectorised
+        per_round = np.bincount(elim.step)[1:]
+        assert per_round.min() <= cell_span_module.SCALAR_ROUND < per_round.max()
         gf2 = rkw.get("gf2", False)
         want = _reference_labels(cells, signs, step, by, gens, rargs[6], gf2)
         assert lab.dtype == want.dtype and np.array_equal(lab, want)

@@ -198,7 +198,7 @@ def _segment_positions(ptr, rows):
 
 def _padded(ptr, values, fill):
     """The segments of a CSR pointer array ``ptr`` (C + 1,) as the rows of a (C, L) table of
-    ``values``, L the longest segment, padded with ``fill``. The elimination's rounds are small
+    ``values``, L the longest segment, padded with ``fill``. The replay's rounds are small
     and many, so plain 2-D takes of a few rows replace ragged gathers (fewer numpy calls)."""
     lens = np.diff(ptr)
     if np.all(lens == lens[0]):
@@ -329,7 +329,7 @@ def _eliminate(ne, ptr, cell_edge, known):
             # cell (undirected: one direction suffices); only which edges share a component
             # matters
             stuck = np.flatnonzero(unk >= 2)
-            # (float64 data and int32 indices: what csgraph converts to anyway)
+            # (float64 data, int32 indices: what csgraph converts to anyway)
             node = np.empty(nc, np.int32)
             node[stuck] = np.arange(len(cand), len(cand) + len(stuck))
             indptr = np.zeros(len(cand) + len(stuck) + 1, np.int32)
