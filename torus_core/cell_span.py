@@ -239,11 +239,13 @@ def _eliminate(ne, ptr, cell_edge, known):
     such a round), larger ones vectorised.
     """
     nc = len(ptr) - 1
-    known = np.append(known, False)[:-1]  # a copy, C-contiguous
-    # the cells of every edge: the transpose of the cell-edge incidence (linear; int32
-    # indices halve its memory traffic)
-    by_edge = sp.csc_matrix((np.ones(len(cell_edge), np.int8), cell_edge.astype(np.int32),
-                             ptr.astype(np.int32)), shape=(ne, nc)).tocsr()
+    known = np.array(known, bool)  # a copy, C-contiguous
+    # 32-bit indices where they fit: half the memory traffic of the transpose and the stalls'
+    # graphs (and what csgraph converts to anyway)
+    itype = np.int32 if max(ne + nc, len(cell_edge)) < 2 ** 31 else np.int64
+    # the cells of every edge: the transpose of the cell-edge incidence (linear)
+    by_edge = sp.csc_matrix((np.ones(len(cell_edge), np.int8), cell_edge.astype(itype),
+                             ptr.astype(itype)), shape=(ne, nc)).tocsr()
     e_ptr = by_edge.indptr.astype(np.int64)
     e_len = np.diff(e_ptr)
     cells_of_edge = by_edge.indices.astype(np.int64)  # (ufunc.at wants intp indices)
@@ -329,10 +331,9 @@ def _eliminate(ne, ptr, cell_edge, known):
             # cell (undirected: one direction suffices); only which edges share a component
             # matters
             stuck = np.flatnonzero(unk >= 2)
-            # (float64 data, int32 indices: what csgraph converts to anyway)
-            node = np.empty(nc, np.int32)
+            node = np.empty(nc, itype)
             node[stuck] = np.arange(len(cand), len(cand) + len(stuck))
-            indptr = np.zeros(len(cand) + len(stuck) + 1, np.int32)
+            indptr = np.zeros(len(cand) + len(stuck) + 1, itype)
             np.cumsum(e_len[cand], out=indptr[1:len(cand) + 1])
             indptr[len(cand) + 1:] = indptr[len(cand)]
             link = sp.csr_matrix((np.ones(int(indptr[-1])),
