@@ -114,6 +114,8 @@ LOOP_SOURCES = 16
 MAX_GENERATORS = 1500
 #: With the hole cycles as cells, at most this many generators (two, plus stalls).
 MAX_FINAL_GENERATORS = 64
+#: Elimination rounds with at most this many frontier cells run in plain Python.
+SCALAR_ROUND = 32
 
 
 @dataclass(frozen=True)
@@ -191,17 +193,15 @@ def graph_triangles(g: CycleGraph):
             np.stack([owner, bc, ac], axis=1).astype(np.int64))
 
 
-def _ragged(ptr, rows):
-    """Flat positions of the segments ``rows`` of a CSR pointer array, and their owners."""
+def _segment_positions(ptr, rows):
+    """Flat positions (int64) of the segments ``rows`` of a CSR pointer array, in order."""
     lens = ptr[rows + 1] - ptr[rows]
-    owner = np.repeat(rows, lens)
-    at = np.repeat(ptr[rows] - (np.cumsum(lens) - lens), lens) + np.arange(int(lens.sum()))
-    return at, owner
+    return np.repeat(ptr[rows] - (np.cumsum(lens) - lens), lens) + np.arange(int(lens.sum()))
 
 
 def _padded(ptr, values, fill):
     """The segments of a CSR pointer array ``ptr`` (C + 1,) as the rows of a (C, L) table of
-    ``values``, L the longest segment, padded with ``fill``. The elimination's rounds are small
+    ``values``, L the longest segment, padded with ``fill``. The replay's rounds are small
     and many, so plain 2-D takes of a few rows replace ragged gathers (fewer numpy calls)."""
     lens = np.diff(ptr)
     if np.all(lens == lens[0]):
@@ -232,21 +232,40 @@ def _eliminate(ne, ptr, cell_edge, known):
     so every edge of an earlier round has the label 0; seam_ends: the unknown edges in at
     most one stuck cell at the first stall, on the boundaries of the holes), an
     :class:`Elimination`.
+
+    A round takes the frontier cells (exactly one unknown edge; a cell lists an edge once)
+    in increasing order; each defines its unknown edge unless a lower frontier cell of the
+    round did. Every cell keeps the count and the sum of the ids of its unknown edges, so a
+    frontier cell's sum is its unknown edge. Most rounds after the first stall are tiny (a
+    seam advancing a cell or two): a round of at most :data:`SCALAR_ROUND` cells or edges
+    runs in plain Python on memoryviews of the same arrays (a numpy call costs more than
+    such a round), larger ones vectorised.
     """
     nc = len(ptr) - 1
-    cell_of = np.repeat(np.arange(nc), np.diff(ptr))
-    # pad entries name the extra edge ne, which is always known
-    table = _padded(ptr, cell_edge, ne)
-    # the cells of every edge: a CSR by edge (a counting sort, linear)
-    by_edge = sp.csr_matrix((cell_of + 1, (cell_edge, np.arange(len(cell_edge)))),
-                            shape=(ne, len(cell_edge)))
+    known = np.array(known, bool)  # a copy, C-contiguous
+    # 32-bit indices where they fit: half the memory traffic of the transpose and the stalls'
+    # graphs (and what csgraph converts to anyway)
+    itype = np.int32 if max(ne + nc, len(cell_edge)) < 2 ** 31 else np.int64
+    # the cells of every edge: the transpose of the cell-edge incidence (linear)
+    by_edge = sp.csc_matrix((np.ones(len(cell_edge), np.int8), cell_edge.astype(itype),
+                             ptr.astype(itype)), shape=(ne, nc)).tocsr()
     e_ptr = by_edge.indptr.astype(np.int64)
     e_len = np.diff(e_ptr)
-    cells_of_edge = by_edge.data.astype(np.int64) - 1
-    known = np.append(known, True)
-    unk = np.bincount(cell_of, weights=~known[cell_edge], minlength=nc).astype(np.int64)
+    cells_of_edge = by_edge.indices.astype(np.int64)  # (ufunc.at wants intp indices)
+    # per cell: how many of its edges are unknown (low bits) and the sum of their ids
+    # (high bits), in one segmented sum (in place: fresh memory costs more than the sums)
+    shift = int(np.diff(ptr).max()).bit_length() if nc else 1
+    packed = np.left_shift(cell_edge, shift, dtype=np.int64)
+    packed += 1
+    packed[known[cell_edge]] = 0
+    packed = np.add.reduceat(packed, ptr[:-1]) if len(cell_edge) else np.zeros(nc, np.int64)
+    unk, id_sum = packed & ((1 << shift) - 1), packed >> shift
     step = np.zeros(ne, np.int64)
     defined_by = np.full(ne, -1, np.int64)
+    first_at = np.full(ne, np.iinfo(np.int64).max)  # scratch of the vectorised rounds
+    # the same memory for the scalar rounds (a memoryview's items are plain Python ints)
+    known_m, unk_m, sum_m, step_m, by_m, e_ptr_m, cells_m = (
+        memoryview(a) for a in (known, unk, id_sum, step, defined_by, e_ptr, cells_of_edge))
     generators = []
     t = 0
     first_stall = None
@@ -254,58 +273,81 @@ def _eliminate(ne, ptr, cell_edge, known):
     frontier = np.flatnonzero(unk == 1)
 
     def settle(new):
-        # only the cells of the new edges change: O(their size) per round, not O(cells)
-        cnt = e_len[new]
-        at = np.repeat(e_ptr[new] - (np.cumsum(cnt) - cnt), cnt) + np.arange(int(cnt.sum()))
-        touched, times = np.unique(cells_of_edge[at], return_counts=True)
-        unk[touched] -= times
-        return touched[unk[touched] == 1]
+        # only the cells of the new edges change: O(their size) per round, not O(cells);
+        # returns the next frontier, sorted
+        if len(new) <= SCALAR_ROUND:
+            once = []
+            for e in new:
+                for c in cells_m[e_ptr_m[e]:e_ptr_m[e + 1]]:
+                    left = unk_m[c] - 1
+                    unk_m[c] = left
+                    sum_m[c] -= e
+                    if left == 1:
+                        once.append(c)
+            return sorted({c for c in once if unk_m[c] == 1})
+        new = np.asarray(new, np.int64)
+        cells = cells_of_edge[_segment_positions(e_ptr, new)]
+        np.subtract.at(unk, cells, 1)
+        np.subtract.at(id_sum, cells, np.repeat(new, e_len[new]))
+        return np.unique(cells[unk[cells] == 1])
 
     while True:
         while len(frontier):
             t += 1
             # every frontier cell has exactly one unknown edge; a shared one is defined by
             # the first (lowest) of its cells
-            ed = np.take(table, frontier, axis=0)  # (take: faster row gathers, same values)
-            free = ed[~known[ed]]  # row-major: the one unknown edge of each frontier cell
-            new, first = np.unique(free, return_index=True)
-            known[new] = True
-            step[new] = t
-            defined_by[new] = frontier[first]
+            if len(frontier) <= SCALAR_ROUND:
+                new = []
+                for c in (frontier.tolist() if isinstance(frontier, np.ndarray) else frontier):
+                    e = sum_m[c]
+                    if not known_m[e]:  # else a lower cell defined it this round
+                        known_m[e] = True
+                        step_m[e] = t
+                        by_m[e] = c
+                        new.append(e)
+            else:
+                frontier = np.asarray(frontier, np.int64)
+                free = id_sum[frontier]  # the unknown edges of the frontier, cell by cell
+                at = np.arange(len(free))
+                np.minimum.at(first_at, free, at)
+                first = at[first_at[free] == at]  # a shared edge's first frontier cell
+                first_at[free] = np.iinfo(np.int64).max
+                new = free[first]  # distinct
+                known[new] = True
+                step[new] = t
+                defined_by[new] = frontier[first]
             frontier = settle(new)
-        rest = np.flatnonzero(~known[:ne])
+        rest = np.flatnonzero(~known)
         if not len(rest):
             break
-        # stuck: one generator per connected component of (unknown edges, stuck cells)
-        stuck = np.flatnonzero(unk >= 2)
-        ed = np.take(table, stuck, axis=0)
-        free = ~known[ed]
-        ed, owner = ed[free], np.broadcast_to(np.arange(len(stuck))[:, None], ed.shape)[free]
-        in_cells = np.bincount(ed, minlength=ne)
-        lonely = rest[in_cells[rest] == 0]  # in no cell at all: each is a generator
+        # stuck: one generator per connected component of (unknown edges, stuck cells); no
+        # frontier, so every cell of an unknown edge is stuck (two or more unknown edges)
+        in_cells = e_len[rest]
+        lonely = rest[in_cells == 0]  # in no cell at all: each is a generator
         if first_stall is None:  # seams end on the holes' boundaries (or in no cell)
-            seam_ends = rest[in_cells[rest] <= 1]
-        pick = list(lonely)
-        if len(ed):
-            # the components of the bipartite graph (unknown edges, stuck cells): only which
-            # edges share one matters (the picks do not depend on the components' numbering)
-            cand, node = np.unique(ed, return_inverse=True)
-            # one row per stuck cell (owner is sorted) listing its unknown edges' nodes: the
-            # CSR arrays directly (components are those of the undirected graph)
-            indptr = np.zeros(len(cand) + len(stuck) + 1, np.int64)
-            indptr[len(cand) + 1:] = np.cumsum(np.bincount(owner, minlength=len(stuck)))
-            link = sp.csr_matrix((np.ones(len(ed)), node, indptr),
-                                 shape=(len(cand) + len(stuck),) * 2)
-            _, comp_of_node = csgraph.connected_components(link, directed=False)
-            comp = np.zeros(ne, np.int64)
-            comp[cand] = comp_of_node[:len(cand)]
-            # per component the edge in the fewest stuck cells (a seam's end), lowest id
-            o = np.lexsort((cand, in_cells[cand], comp[cand]))
-            cand = cand[o]
-            firsts = np.ones(len(cand), bool)
-            firsts[1:] = comp[cand][1:] != comp[cand][:-1]
-            pick += list(cand[firsts])
-        pick = np.unique(np.asarray(pick, np.int64))
+            seam_ends = rest[in_cells <= 1]
+        pick = lonely
+        cand = rest[in_cells > 0]
+        if len(cand):
+            # the components of the bipartite graph (unknown edges, stuck cells): node i the
+            # i-th such edge, its row listing its cells, node len(cand) + j the j-th stuck
+            # cell (undirected: one direction suffices); only which edges share a component
+            # matters
+            stuck = np.flatnonzero(unk >= 2)
+            node = np.empty(nc, itype)
+            node[stuck] = np.arange(len(cand), len(cand) + len(stuck))
+            indptr = np.zeros(len(cand) + len(stuck) + 1, itype)
+            np.cumsum(e_len[cand], out=indptr[1:len(cand) + 1])
+            indptr[len(cand) + 1:] = indptr[len(cand)]
+            link = sp.csr_matrix((np.ones(int(indptr[-1])),
+                                  node[cells_of_edge[_segment_positions(e_ptr, cand)]], indptr),
+                                 shape=(len(indptr) - 1,) * 2)
+            n_comp, comp = csgraph.connected_components(link, directed=False)
+            # per component (each has an edge: a stuck cell has two) the edge in the fewest
+            # stuck cells (a seam's end), lowest id: the least key cells * E + id
+            best = np.full(n_comp, np.iinfo(np.int64).max)
+            np.minimum.at(best, comp[:len(cand)], e_len[cand] * ne + cand)
+            pick = np.sort(np.concatenate([lonely, best % ne]))
         t += 1
         first_stall = t if first_stall is None else first_stall
         known[pick] = True
@@ -313,7 +355,7 @@ def _eliminate(ne, ptr, cell_edge, known):
         generators += pick.tolist()
         if len(generators) > MAX_GENERATORS:
             return None
-        frontier = settle(pick)
+        frontier = settle(pick.tolist() if len(pick) <= SCALAR_ROUND else pick)
     return Elimination(step, defined_by, np.asarray(generators, np.int64),
                        t + 1 if first_stall is None else first_stall, seam_ends)
 
@@ -330,62 +372,109 @@ def _replay(ptr, cell_edge, cell_sign, step, defined_by, generators, values, gf2
     ne = len(step)
     lab = np.zeros((ne + 1,) + values.shape[1:], values.dtype)  # row ne: the pad edge, 0
     lab[generators] = values
-    order = np.argsort(step * ne + np.arange(ne))  # stable by step (distinct keys: quicksort)
-    order = order[np.take(defined_by, order) >= 0]  # the edges a cell defined, round by round
-    if not len(order):
-        return lab[:ne]
-    # their cells as the rows of a padded table in that order: a round is a slice of it
-    cells = np.take(defined_by, order)
-    at, _ = _ragged(ptr, cells)
-    sub_ptr = np.concatenate([[0], np.cumsum(ptr[cells + 1] - ptr[cells])])
-    edge_table = _padded(sub_ptr, cell_edge[at], ne)
-    sign_table = _padded(sub_ptr, cell_sign[at], 0)
-    bounds = np.searchsorted(np.take(step, order), np.arange(1, int(step.max()) + 2))
-    for b0, b1 in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
-        if b0 == b1:
-            continue
-        new, ed = order[b0:b1], edge_table[b0:b1]
-        terms = np.take(lab, ed, axis=0)  # (F, L, c); the new edges' own rows are still 0
-        if gf2:
-            lab[new] = np.bitwise_xor.reduce(terms, axis=1)
+    # an edge defined before the first generator has the label 0, as every edge it depends on
+    first = int(step[generators].min()) if len(generators) else int(step.max()) + 1
+    defined = np.flatnonzero((defined_by >= 0) & (step > first))
+    if len(defined):
+        key = step[defined]  # round by round, then id (a stable sort; radix on 16 bits)
+        order = defined[np.argsort(key.astype(np.uint16) if step.max() < 2 ** 16 else key,
+                                   kind="stable")]
+        cells = defined_by[order]
+        # the edges and signs of each defining cell as rows (padded with the pad edge)
+        lens = ptr[cells + 1] - ptr[cells]
+        if np.all(lens == lens[0]):  # e.g. all triangles: one gather
+            at = ptr[cells, None] + np.arange(lens[0])
+            table = cell_edge[at]
+            signs = None if gf2 else cell_sign[at]
         else:
-            sg = sign_table[b0:b1]
-            total = (sg[:, :, None] * terms).sum(axis=1)
-            own = np.where(ed == new[:, None], sg, 0).sum(axis=1)
-            lab[new] = -own[:, None] * total
+            at = _segment_positions(ptr, cells)
+            sub_ptr = np.concatenate([[0], np.cumsum(lens)])
+            table = _padded(sub_ptr, cell_edge[at], ne)
+            signs = None if gf2 else _padded(sub_ptr, cell_sign[at], 0)
+        # the other edges of each row (its own label is still 0 when it is defined), as
+        # columns: (L - 1, N)
+        mine = table == order[:, None]  # exactly once per row
+        others = table[~mine].reshape(len(order), -1).T.copy()
+        if not gf2:
+            own = signs[mine]  # the defining cell's sign of the edge, row by row
+            coef = (-own[:, None] * signs[~mine].reshape(len(order), -1)).T.copy()
+        bounds = np.searchsorted(step[order], np.arange(1, int(step.max()) + 2)).tolist()
+        # the widest row of each round: the rounds of triangles gather two columns
+        width = np.maximum.reduceat(lens, np.minimum(bounds[:-1], len(order) - 1)).tolist()
+        for b0, b1, w in zip(bounds[:-1], bounds[1:], width):
+            if b0 == b1:
+                continue
+            if gf2:
+                acc = np.take(lab, others[0, b0:b1], axis=0)
+                for j in range(1, w - 1):
+                    acc ^= np.take(lab, others[j, b0:b1], axis=0)
+            else:
+                acc = coef[0, b0:b1, None] * np.take(lab, others[0, b0:b1], axis=0)
+                for j in range(1, w - 1):
+                    acc += coef[j, b0:b1, None] * np.take(lab, others[j, b0:b1], axis=0)
+            lab[order[b0:b1]] = acc
     return lab[:ne]
+
+
+def _scale_rows(a, s):
+    """a[i] *= s[i] in place for a (F, c): column by column (a broadcast over short rows
+    loops row by row)."""
+    for j in range(a.shape[1]):
+        a[:, j] *= s
 
 
 def _cell_sums(ptr, cell_edge, cell_sign, lab, cells, gf2=False):
     """(len(cells), c) boundary sums (GF(2): XORs) of the labels around the given cells."""
-    if not len(cells):
-        return np.zeros((0,) + lab.shape[1:], lab.dtype)
-    if np.all(ptr[cells + 1] - ptr[cells] == 3):  # triangles: three gathers
-        at = ptr[cells]
-        a, b, c = (np.take(lab, cell_edge[at + i], axis=0) for i in range(3))
-        if gf2:
-            return a ^ b ^ c
-        sa, sb, sc = (cell_sign[at + i, None] for i in range(3))
-        return sa * a + sb * b + sc * c
-    at, _ = _ragged(ptr, cells)
     lens = ptr[cells + 1] - ptr[cells]
+    if len(cells) and np.all(lens == lens[0]):  # e.g. triangles: a gather per corner,
+        at = ptr[cells]  # summed in place (fresh memory costs more than the arithmetic)
+        out = np.take(lab, cell_edge[at], axis=0)
+        if not gf2:
+            _scale_rows(out, cell_sign[at])
+        term = np.empty_like(out)
+        for i in range(1, int(lens[0])):
+            np.take(lab, cell_edge[at + i], axis=0, out=term)
+            if gf2:
+                out ^= term
+            else:
+                _scale_rows(term, cell_sign[at + i])
+                out += term
+        return out
+    at = _segment_positions(ptr, cells)
+    if not len(at):
+        return np.zeros((len(cells),) + lab.shape[1:], lab.dtype)
     starts = np.cumsum(lens) - lens
+    terms = np.take(lab, cell_edge[at], axis=0)
     if gf2:
-        return np.bitwise_xor.reduceat(np.take(lab, cell_edge[at], axis=0), starts, axis=0)
-    return np.add.reduceat(cell_sign[at, None] * np.take(lab, cell_edge[at], axis=0), starts,
-                           axis=0)
+        return np.bitwise_xor.reduceat(terms, starts, axis=0)
+    _scale_rows(terms, cell_sign[at])
+    return np.add.reduceat(terms, starts, axis=0)
+
+
+def _any_column(a):
+    """(F,) bool: the rows of a (F, c) with a non-zero entry (column by column: a reduction
+    along short rows is slow)."""
+    out = a[:, 0] != 0
+    for j in range(1, a.shape[1]):
+        out |= a[:, j] != 0
+    return out
 
 
 def _relations(ptr, cell_edge, cell_sign, lab, defined_by, gf2=False):
     """The non-zero boundary sums (R, c) of the cells that defined no label: the relations
-    between the generators."""
-    used = np.zeros(len(ptr) - 1, bool)
-    used[defined_by[defined_by >= 0]] = True
-    rest = np.flatnonzero(~used)
-    tri = ptr[rest + 1] - ptr[rest] == 3
-    sums = np.concatenate([_cell_sums(ptr, cell_edge, cell_sign, lab, rest[tri], gf2),
-                           _cell_sums(ptr, cell_edge, cell_sign, lab, rest[~tri], gf2)])
-    return sums[np.any(sums != 0, axis=1)]
+    between the generators (the triangles' first, then the other cells', in cell order)."""
+    unused = np.ones(len(ptr) - 1, bool)
+    unused[defined_by[defined_by >= 0]] = False
+    # a cell whose edges all have the label 0 (most: every edge defined before the first
+    # stall) sums to 0; the gathers of the labels, the costly part, skip it
+    hot = _any_column(lab)[cell_edge]
+    unused &= np.logical_or.reduceat(hot, ptr[:-1]) if len(hot) else False
+    tri = np.diff(ptr) == 3
+    sums = _cell_sums(ptr, cell_edge, cell_sign, lab, np.flatnonzero(unused & tri), gf2)
+    if not tri.all():
+        sums = np.concatenate([sums, _cell_sums(ptr, cell_edge, cell_sign, lab,
+                                                np.flatnonzero(unused & ~tri), gf2)])
+    return sums[_any_column(sums)]
 
 
 def _words_to_int(words):
