@@ -158,23 +158,33 @@ def _duplicate_groups(points):
 def nn_spacing(points, sample=20000, seed=0, tree=None) -> float:
     """Median distance to the nearest other point (over at most ``sample`` random points).
     ``tree``: a cKDTree of ``points`` when the caller has one."""
+    return float(np.median(_nearest_distances(points, sample, seed, tree)))
+
+
+def _nearest_distances(points, sample=20000, seed=0, tree=None):
+    """Distances (s,) float64 from every point of ``points`` (n, D), or from ``sample``
+    random ones when n is larger, to its nearest other point (:func:`nn_spacing`)."""
     n = len(points)
     probe = points if n <= sample else points[np.random.default_rng(seed).choice(n, sample, False)]
     tree = cKDTree(points) if tree is None else tree
     d, _ = tree.query(probe, k=2, workers=min(2, os.cpu_count() or 1))
-    return float(np.median(d[:, 1]))
+    return d[:, 1]
 
 
-def _pairs_within(tree, points, radius):
+def _pairs_within(tree, points, radius, nearest=None):
     """(P, 2) int64 pairs i < j of rows at most ``radius`` apart (cKDTree.query_pairs).
 
     query_pairs walks the whole tree (7 s at 10^6 points); a point of such a pair has its
     nearest other point within the radius, so one bounded nearest-neighbour query (both
-    cores, pruned at the radius) finds the few candidates, and only they are searched."""
-    bound = np.nextafter(radius, np.inf)  # the query's bound is strict, the radius is not
-    d, _ = tree.query(points, k=2, distance_upper_bound=bound,
-                      workers=min(2, os.cpu_count() or 1))
-    close = np.flatnonzero(d[:, 1] <= radius)
+    cores, pruned at the radius) finds the few candidates, and only they are searched.
+    ``nearest``: (N,) float64 every row's distance to its nearest other row, when the caller
+    has them (then no query is needed to find the candidates)."""
+    if nearest is None:
+        bound = np.nextafter(radius, np.inf)  # the query's bound is strict, the radius is not
+        d, _ = tree.query(points, k=2, distance_upper_bound=bound,
+                          workers=min(2, os.cpu_count() or 1))
+        nearest = d[:, 1]
+    close = np.flatnonzero(nearest <= radius)
     if not len(close):
         return np.zeros((0, 2), np.int64)
     found = tree.query_ball_point(points[close], radius)
@@ -199,8 +209,12 @@ def merge_near_duplicates(points, tolerance=DUPLICATE_TOLERANCE,
     """
     n = len(points)
     tree = cKDTree(points) if tree is None else tree
-    radius = tolerance * nn_spacing(points, tree=tree)
-    pairs = _pairs_within(tree, points, radius) if radius > 0 else np.zeros((0, 2), np.int64)
+    nearest = _nearest_distances(points, tree=tree)
+    radius = tolerance * float(np.median(nearest))  # nn_spacing
+    # up to nn_spacing's sample size, its distances are every row's: the candidates of the
+    # pair search without a second query
+    pairs = _pairs_within(tree, points, radius, nearest if len(nearest) == n else None) \
+        if radius > 0 else np.zeros((0, 2), np.int64)
     if not len(pairs):
         return np.arange(n, dtype=np.int64), np.arange(n, dtype=np.int64), float(radius)
     g = sp.csr_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))

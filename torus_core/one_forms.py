@@ -49,7 +49,7 @@ from .topology import mesh_edges, sorted_distinct_edges
 
 __all__ = ["mean_value_weights", "spanning_tree", "graph_laplacian", "PARDISO_MIN_UNKNOWNS",
            "MULTIGRID_MIN_UNKNOWNS", "LaplacianSolution", "solve_laplacian",
-           "solve_graph_laplacian", "LaplacianAnalysis", "analyse_graph_laplacian",
+           "solve_graph_laplacian", "pinned_laplacian", "LaplacianAnalysis", "analyse_graph_laplacian",
            "EARLY_ANALYSIS_MIN_UNKNOWNS",
            "PARDISO_ORDERINGS", "MINIMUM_DEGREE_MAX_UNKNOWNS",
            "pardiso_ordering", "spd_lu", "pardiso_solver",
@@ -212,12 +212,53 @@ def solve_graph_laplacian(n, edges, weights, rhs, ordering=None,
             return LaplacianSolution(f, "pardiso")
         return _solve_without_pardiso(graph_laplacian(n, e, weights), rhs, error)
     solver = pardiso_solver() if n > PARDISO_MIN_UNKNOWNS else None
+    if solver is None and n < MULTIGRID_MIN_UNKNOWNS and n > 1 and sorted_distinct_edges(n, e):
+        # SuperLU: its pinned matrix written straight from the edge list
+        return _superlu_solution(pinned_laplacian(n, e, weights), rhs, None)
     if solver is None or not sorted_distinct_edges(n, e):
         return solve_laplacian(graph_laplacian(n, e, weights), rhs)
     f, error = _pardiso_values(solver, _upper_laplacian(n, e, weights), rhs, ordering)
     if f is not None:
         return LaplacianSolution(f, "pardiso")
     return _solve_without_pardiso(graph_laplacian(n, e, weights), rhs, error)
+
+
+def pinned_laplacian(n, edges, weights):
+    """``sp.csc_matrix(graph_laplacian(n, edges, weights)[1:, 1:])`` (the system with vertex 0
+    pinned, as SuperLU factorizes it: sorted indices), written straight from the edges (E, 2)
+    int64, sorted and distinct with a < b (:func:`torus_core.topology.sorted_distinct_edges`),
+    and the weights (E,) float64: the same arrays without the full matrix, its slice and the
+    conversion (three sparse passes).
+
+    The Laplacian is symmetric, so column v holds row v: the edges (u, v) by u, the diagonal,
+    then the edges (v, b) by b (the edge list's own order)."""
+    w = np.asarray(weights, dtype=np.float64)
+    a, b = edges[:, 0], edges[:, 1]
+    m = len(edges)
+    deg = np.bincount(a, w, minlength=n) + np.bincount(b, w, minlength=n)
+    # the edges (u, v) of column v, by u: a stable sort by v (a radix sort on 16-bit keys)
+    ending = np.argsort(b.astype(np.uint16) if n <= 1 << 16 else b, kind="stable")
+    n_before = np.bincount(b, minlength=n)  # entries above the diagonal in column v
+    n_after = np.bincount(a, minlength=n)
+    start = np.zeros(n + 1, np.int64)
+    np.cumsum(n_before + n_after + 1, out=start[1:])
+    first_of = lambda counts: np.r_[0, np.cumsum(counts)[:-1]]  # noqa: E731
+    at_before = start[b[ending]] + np.arange(m) - first_of(n_before)[b[ending]]
+    diagonal = start[:-1] + n_before
+    at_after = diagonal[a] + 1 + np.arange(m) - first_of(n_after)[a]
+    index = np.int32 if start[-1] < np.iinfo(np.int32).max else np.int64  # scipy's own choice
+    rows = np.empty(start[-1], index)
+    data = np.empty(start[-1])
+    rows[at_before], data[at_before] = a[ending], -w[ending]
+    rows[diagonal], data[diagonal] = np.arange(n), deg
+    rows[at_after], data[at_after] = b, -w
+    # pin vertex 0: drop its column (the first) and its row (first in the columns it is in)
+    keep = rows[start[1]:] != 0
+    size = np.diff(start)[1:] - np.bincount(b[a == 0], minlength=n)[1:]
+    indptr = np.zeros(n, index)
+    np.cumsum(size, out=indptr[1:])
+    return sp.csc_matrix((data[start[1]:][keep], rows[start[1]:][keep] - 1, indptr),
+                         shape=(n - 1, n - 1))
 
 
 def _upper_laplacian(n, edges, weights):
@@ -384,13 +425,22 @@ def _solve_without_pardiso(lap, rhs, error):
     """Multigrid CG from :data:`MULTIGRID_MIN_UNKNOWNS` unknowns on, else (or when CG does not
     converge) SuperLU; ``error`` why PARDISO failed, if it ran."""
     n = lap.shape[0]
-    f = np.zeros((n, rhs.shape[1]))
     a = lap[1:, 1:]
     if n >= MULTIGRID_MIN_UNKNOWNS:
         cg = multigrid_solve(a, rhs[1:])
         if cg.converged and np.isfinite(cg.values).all():
+            f = np.zeros((n, rhs.shape[1]))
             f[1:] = cg.values
             return LaplacianSolution(f, "multigrid-cg", error)
+    return _superlu_solution(a, rhs, error)
+
+
+def _superlu_solution(a, rhs, error):
+    """:class:`LaplacianSolution` of the pinned system ``a`` (n - 1, n - 1) (the Laplacian
+    without vertex 0's row and column) by SuperLU, ``rhs`` (n, k) float64; ``error`` why
+    PARDISO failed, if it ran."""
+    n = a.shape[0] + 1
+    f = np.zeros((n, rhs.shape[1]))
     name = "superlu"
     try:
         f[1:] = spd_lu(a).solve(rhs[1:])
@@ -625,7 +675,7 @@ def cotangent_weights(points, faces, mesh=None):
     return edges, np.maximum(w, 1e-3 * scale)
 
 
-def harmonic_on_mesh(points, faces, uv):
+def harmonic_on_mesh(points, faces, uv, edges=None):
     """Harmonic (u, v) on a torus mesh in the cohomology class of the given parameterization.
 
     The mesh's own one-form ``du`` (edge differences of ``uv``, wrapped to the nearest lattice
@@ -638,12 +688,14 @@ def harmonic_on_mesh(points, faces, uv):
     Parameters
     ----------
     points : (n, D) float64; faces : (F, 3) int64 closed torus mesh; uv : (n, 2) in [0, 1)
+    edges : optional :func:`torus_core.topology.mesh_edges` of ``faces``, when the caller has
+        it (e.g. from the mesh's :class:`torus_core.topology.Adjacency`)
 
     Returns (uv_harmonic (n, 2) in [0, 1), correction g (n, 2), the linear solver that ran
     (:attr:`LaplacianSolution.description`)).
     """
     n = len(points)
-    mesh = mesh_edges(np.asarray(faces, dtype=np.int64))
+    mesh = mesh_edges(np.asarray(faces, dtype=np.int64)) if edges is None else edges
     # PARDISO's ordering of the mesh Laplacian (most of its solve) needs the edges only: it
     # runs while the weights and the right-hand side are computed
     analysis = analyse_graph_laplacian(n, mesh.edges)

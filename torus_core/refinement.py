@@ -191,7 +191,8 @@ def refine(graph: CloudGraph, uv, method="periodic", seed=0, stage=None,
     solvers = []
     for _ in range(HARMONIC_ROUNDS):
         with stage("one_forms"):
-            uv, _, solver = harmonic_on_mesh(x, mesh.faces, uv)
+            uv, _, solver = harmonic_on_mesh(x, mesh.faces, uv,
+                                             edges=mesh.adjacency.mesh_edges(mesh.faces))
         if solver not in solvers:
             solvers.append(solver)
         with stage("triangulation"):
