@@ -8,6 +8,8 @@ stretched lattice would otherwise give slivers.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 import scipy.sparse as sp
@@ -19,7 +21,8 @@ from .errors import ParameterizationFoldError
 from .topology import mesh_edges
 
 __all__ = ["wrap", "wrapped_differences", "integrate_one_forms", "METRIC_EDGES", "parameter_metric",
-           "reduced_lattice", "lattice_frame", "relocate_folded", "local_affine_smoothing"]
+           "reduced_lattice", "lattice_frame", "relocate_folded", "AffineSmoothing",
+           "affine_smoothing", "local_affine_smoothing"]
 
 
 def wrap(d, period=1.0):
@@ -204,7 +207,42 @@ def relocate_folded(uv, points, faces, folded_pairs, face_pairs):
     return out, moved
 
 
-def local_affine_smoothing(uv, nbr, offsets2d, sweeps=3):
+@dataclass(frozen=True)
+class AffineSmoothing:
+    """The linear part of :func:`local_affine_smoothing`'s sweep on a neighbour table, which
+    depends on the tangent-plane offsets only (not on (u, v)): build it once per graph with
+    :func:`affine_smoothing` when (u, v) is smoothed more than once.
+
+    weights : (n, n) CSR, P_ij of the neighbours j of each row i (row by row, neighbours in
+    the table's order); p, col, row : (2E,) float64, int64, int64 each stored entry's value,
+    column and row; keep : (n, 1) float64, ``1 - sum_j P_ij`` (0 up to rounding)
+    """
+
+    weights: sp.csr_matrix
+    p: np.ndarray
+    col: np.ndarray
+    row: np.ndarray
+    keep: np.ndarray
+
+
+def affine_smoothing(nbr, offsets2d) -> AffineSmoothing:
+    """:class:`AffineSmoothing` of the neighbour table ``nbr`` (n, m) int64 padded with -1 and
+    its tangent-plane offsets ``offsets2d`` (n, m, 2) float64."""
+    n = len(nbr)
+    offset_row = np.empty(nbr.shape)
+    for_row_chunks(lambda rows: offset_row.__setitem__(rows, _offset_rows(offsets2d[rows],
+                                                                          nbr[rows] >= 0)), n)
+    valid = nbr >= 0
+    degree = valid.sum(axis=1)
+    row = np.repeat(np.arange(n), degree)
+    # row by row, neighbours in increasing order: CSR
+    col, p = np.compress(valid.ravel(), nbr), np.compress(valid.ravel(), offset_row)
+    weights = sp.csr_matrix((p, col, np.r_[0, np.cumsum(degree)]), shape=(n, n))
+    keep = (1.0 - np.bincount(row, p, minlength=n))[:, None]  # 0 up to rounding
+    return AffineSmoothing(weights=weights, p=p, col=col, row=row, keep=keep)
+
+
+def local_affine_smoothing(uv, nbr, offsets2d, sweeps=3, operator=None):
     """Remove the point-spacing-scale noise of a graph harmonic map, keeping its periods.
 
     On a random kNN graph the harmonic map is right at large scales but noisy from edge to
@@ -220,22 +258,17 @@ def local_affine_smoothing(uv, nbr, offsets2d, sweeps=3):
     ----------
     uv : (n, 2) float64 in [0, 1); nbr : (n, m) neighbour table padded with -1;
     offsets2d : (n, m, 2) float64 tangent-plane offsets (:func:`torus_core.graph.tangent_planes`)
+    operator : optional :func:`affine_smoothing` of ``nbr`` and ``offsets2d`` (the same
+        result; built here when omitted)
 
     Returns (uv (n, 2) in [0, 1), largest total displacement of a vertex).
     """
     n = len(uv)
-    offset_row = np.empty(nbr.shape)
-    for_row_chunks(lambda rows: offset_row.__setitem__(rows, _offset_rows(offsets2d[rows],
-                                                                          nbr[rows] >= 0)), n)
+    op = affine_smoothing(nbr, offsets2d) if operator is None else operator
     # a sweep is uv_i + sum_j P_ij wrap(uv_j - uv_i). Vertices move by far less than half a
     # period, so each edge's wrap is the same whole shift in every sweep: the sweep is linear,
     # one sparse product (n x n, no padding) plus a constant
-    valid = nbr >= 0
-    degree = valid.sum(axis=1)
-    row = np.repeat(np.arange(n), degree)
-    # row by row, neighbours in increasing order: CSR
-    col, p = np.compress(valid.ravel(), nbr), np.compress(valid.ravel(), offset_row)
-    weights = sp.csr_matrix((p, col, np.r_[0, np.cumsum(degree)]), shape=(n, n))
+    col, row, p = op.col, op.row, op.p
     const = np.zeros((n, 2))
     for c in range(2):
         # uv in [0, 1): an edge's whole shift -round(d) is -sign(d) where |d| > 1/2, else 0
@@ -245,10 +278,9 @@ def local_affine_smoothing(uv, nbr, offsets2d, sweeps=3):
         wraps = np.flatnonzero(np.abs(d) > 0.5)
         const[:, c] = np.bincount(np.take(row, wraps), np.take(p, wraps) * -np.sign(
             np.take(d, wraps)), minlength=n)
-    keep = (1.0 - np.bincount(row, p, minlength=n))[:, None]  # 0 up to rounding
     start = uv.copy()
     for _ in range(sweeps):
-        uv = weights @ uv + keep * uv + const
+        uv = op.weights @ uv + op.keep * uv + const
     moved = wrap(uv - start)
     return np.mod(uv, 1.0), float(np.abs(moved).max())
 

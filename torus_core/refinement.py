@@ -18,12 +18,13 @@ from __future__ import annotations
 
 from contextlib import nullcontext
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from .one_forms import harmonic_on_mesh
-from .parameterization import (METRIC_EDGES, lattice_frame, parameter_metric, relocate_folded,
-                               wrapped_differences)
+from .parameterization import (METRIC_EDGES, AffineSmoothing, affine_smoothing, lattice_frame,
+                               parameter_metric, relocate_folded, wrapped_differences)
 from .topology import Adjacency, fold_metric, folded_across
 from .triangulation import (ambient_delaunay_flips, embedded_orientation, patch_delaunay,
                             periodic_delaunay, planar_delaunay_flips, retriangulate_around)
@@ -62,6 +63,13 @@ class CloudGraph:
     tangent_offsets: np.ndarray
     tree: tuple
     fold_points: np.ndarray | None = None
+
+    @cached_property
+    def smoothing(self) -> AffineSmoothing:
+        """The :func:`torus_core.parameterization.affine_smoothing` of ``neighbours`` and
+        ``tangent_offsets``, built at the first use (every smoothing of this graph's (u, v)
+        shares it: ``local_affine_smoothing(uv, ..., operator=graph.smoothing)``)."""
+        return affine_smoothing(self.neighbours, self.tangent_offsets)
 
     def fold_metric_points(self) -> np.ndarray:
         """(n, D) float64 points for the fold test, already in its metric."""

@@ -1,0 +1,126 @@
+"""The shortcuts of the stages after the cycle stage (issue 15): each gives what the longer
+computation it replaces gives, on small inputs (bit for bit where the mesh depends on it)."""
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from scipy.spatial import cKDTree
+
+from torus_core.denoise import spd_solve
+from torus_core.graph import _pairs_within, knn_graph, merge_near_duplicates
+from torus_core.one_forms import (graph_laplacian, pinned_laplacian, solve_graph_laplacian,
+                                  solve_laplacian)
+from torus_core.parameterization import affine_smoothing, local_affine_smoothing
+from torus_core.topology import Adjacency, mesh_edges
+from torus_core.triangulation import ambient_delaunay_flips, periodic_delaunay
+
+BASIS = np.array([[1.0, 0.0], [0.3, 0.8]])
+
+
+def test_batched_cholesky_solve_agrees_with_lapack():
+    rng = np.random.default_rng(1)
+    a = rng.normal(size=(300, 20, 6))
+    ata = a.transpose(0, 2, 1) @ a + 1e-3 * np.eye(6)
+    b = rng.normal(size=(300, 6, 3))
+    want = np.linalg.solve(ata, b)
+    got = spd_solve(ata, b)
+    assert got.shape == want.shape
+    assert np.abs(got - want).max() < 1e-10 * np.abs(want).max()
+    assert np.abs(ata @ got - b).max() < 1e-10 * np.abs(b).max()
+    # not positive definite: LAPACK's LU solves it
+    indefinite = np.array([[[1.0, 2.0], [2.0, 1.0]]])
+    rhs = np.array([[[1.0], [0.0]]])
+    assert np.allclose(indefinite @ spd_solve(indefinite, rhs), rhs)
+
+
+def _graphs():
+    """(n, edges, weights): a kNN graph on a flat torus, one where vertex 0 is joined to every
+    other vertex, and a path."""
+    rng = np.random.default_rng(2)
+    t = rng.random((400, 2)) * 2 * np.pi
+    edges, lengths = knn_graph(np.c_[np.cos(t), np.sin(t)], 8)
+    yield 400, edges, 1.0 / lengths
+    n = 30
+    star = np.array([(0, j) for j in range(1, n)] + [(i, i + 1) for i in range(1, n - 1)])
+    yield n, star, rng.random(len(star))
+    path = np.array([(i, i + 1) for i in range(9)])
+    yield 10, path, rng.random(9)
+
+
+def test_pinned_laplacian_is_the_sliced_full_matrix():
+    for n, edges, w in _graphs():
+        want = sp.csc_matrix(graph_laplacian(n, edges, w)[1:, 1:])
+        got = pinned_laplacian(n, edges, w)
+        assert got.shape == want.shape == (n - 1, n - 1)
+        for name in ("indptr", "indices", "data"):
+            assert np.array_equal(getattr(got, name), getattr(want, name)), name
+
+
+def test_superlu_solve_from_the_edge_list_has_the_full_matrix_bits():
+    rng = np.random.default_rng(3)
+    for n, edges, w in _graphs():
+        rhs = rng.normal(size=(n, 2))
+        rhs -= rhs.mean(axis=0)
+        want = solve_laplacian(graph_laplacian(n, edges, w), rhs)
+        got = solve_graph_laplacian(n, edges, w, rhs)
+        assert got.solver == want.solver == "superlu"
+        assert np.array_equal(got.values, want.values)
+        assert np.abs(graph_laplacian(n, edges, w) @ got.values - rhs)[1:].max() < 1e-9
+
+
+def test_adjacency_after_flips_gives_the_mesh_edges_of_its_faces():
+    rng = np.random.default_rng(4)
+    q = rng.random((2000, 2))
+    faces = periodic_delaunay(q, BASIS)
+    pts = np.c_[np.cos(2 * np.pi * q), np.sin(2 * np.pi * q)] + 0.002 * rng.normal(size=(2000, 4))
+    adj = Adjacency(faces, len(q))
+    faces, flips = ambient_delaunay_flips(pts, faces, adjacency=adj, fold_points=pts)
+    assert flips > 0  # the twins and keys were updated in place
+    want, got = mesh_edges(faces), adj.mesh_edges(faces)
+    for name in ("edges", "edge_of_halfedge", "counts", "h1", "h2", "same_direction"):
+        a, b = getattr(want, name), getattr(got, name)
+        assert a.dtype == b.dtype and np.array_equal(a, b), name
+    # a mesh with a boundary: the sort itself
+    open_faces = faces[:-3]
+    got = Adjacency(open_faces, len(q)).mesh_edges(open_faces)
+    assert np.array_equal(got.counts, mesh_edges(open_faces).counts) and (got.counts == 1).any()
+
+
+def test_affine_smoothing_operator_gives_the_same_bits():
+    from torus_core.graph import neighbour_table, tangent_planes
+    from torus_core.refinement import CloudGraph
+
+    rng = np.random.default_rng(5)
+    q = rng.random((1500, 2))
+    p = np.c_[np.cos(2 * np.pi * q), np.sin(2 * np.pi * q)]
+    edges, _ = knn_graph(p, 8)
+    nbr, eid, sgn = neighbour_table(len(p), edges)
+    offsets2d = tangent_planes(p, nbr)[2]
+    uv = np.mod(q + 0.003 * rng.normal(size=q.shape), 1.0)
+    want = local_affine_smoothing(uv, nbr, offsets2d)
+    op = affine_smoothing(nbr, offsets2d)
+    got = local_affine_smoothing(uv, nbr, offsets2d, operator=op)
+    assert np.array_equal(got[0], want[0]) and got[1] == want[1] > 0
+    graph = CloudGraph(points=p, edges=edges, lengths=None, neighbours=nbr, edge_id=eid,
+                       edge_sign=sgn, tangent_offsets=offsets2d, tree=None)
+    assert graph.smoothing is graph.smoothing  # built once
+    again = local_affine_smoothing(uv, nbr, offsets2d, operator=graph.smoothing)
+    assert np.array_equal(again[0], want[0])
+
+
+def test_duplicate_merge_with_one_query_finds_the_pairs_within_the_radius():
+    rng = np.random.default_rng(6)
+    p = rng.random((2000, 3))
+    dup = rng.choice(2000, 40, replace=False)
+    p = np.r_[p, p[dup] + 1e-9 * rng.normal(size=(40, 3))]
+    tree = cKDTree(p)
+    kept, inverse, radius = merge_near_duplicates(p, tree=tree)
+    pairs = tree.query_pairs(radius, output_type="ndarray")
+    assert len(pairs) >= 40 and len(kept) == len(p) - len(pairs)
+    assert np.array_equal(inverse[pairs[:, 0]], inverse[pairs[:, 1]])
+    nearest = tree.query(p, k=2)[0][:, 1]
+    got = _pairs_within(tree, p, radius, nearest)
+    assert set(map(tuple, got.tolist())) == set(map(tuple, _pairs_within(tree, p, radius).tolist()))
+
+
+if __name__ == "__main__":
+    pytest.main([__file__, "-q"])
