@@ -304,6 +304,10 @@ def patch_delaunay(n, edges, omega, metric_transform, nbr, edge_id, sign, seed=0
 PER_FACE_FRACTION = 0.5
 
 
+#: :func:`_corner_angles` of all corners of a mesh of up to this many faces runs in one piece.
+SINGLE_CHUNK_FACES = 1 << 14
+
+
 def _corner_angles(points, faces, corners=None):
     """The angle at corners of triangles in R^D: (cos, sin, norms) (k,) float64 each, cosine
     and sine times ``norms`` = |u| |v| for the corner's two sides u, v.
@@ -334,7 +338,11 @@ def _corner_angles(points, faces, corners=None):
             out[0, k, r], out[2, k, r] = dot, norms
             out[1, k, r] = np.sqrt(np.maximum(norms ** 2 - dot ** 2, 0.0))
 
-    for_row_chunks(rows, len(faces), rows=1 << 13)
+    # up to SINGLE_CHUNK_FACES faces one piece: two chunks, the second partial, on two threads
+    # save less than the threads' start-up costs (10^4 faces, chunks of 8,192 and 1,808: 4.6 ms
+    # against 1.7 ms in one piece, on a loaded 2-core machine; from 10^5 faces the chunks win)
+    for_row_chunks(rows, len(faces), rows=1 << 13 if len(faces) > SINGLE_CHUNK_FACES else
+                   max(len(faces), 1))
     return out[0], out[1], out[2]
 
 
