@@ -29,8 +29,8 @@ from scipy.spatial import cKDTree
 
 from ._chunks import for_row_chunks
 
-__all__ = ["spd_solve", "NOISE_RESIDUAL", "NOISE_GROWTH", "NOISE_GROWTH_MIN", "FIT_NEIGHBOURS", "NoiseEstimate",
-           "WIDE_NEIGHBOURS", "WIDE_DEGREE", "estimate_noise", "denoised_points", "unrolled_chart",
+__all__ = ["NOISE_RESIDUAL", "NOISE_GROWTH", "NOISE_GROWTH_MIN", "FIT_NEIGHBOURS", "NoiseEstimate",
+           "spd_solve", "WIDE_NEIGHBOURS", "WIDE_DEGREE", "estimate_noise", "denoised_points", "unrolled_chart",
            "fold_positions"]
 
 #: A cloud is noisy when the median residual (per normal direction) of its points off the

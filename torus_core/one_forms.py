@@ -49,7 +49,8 @@ from .topology import mesh_edges, sorted_distinct_edges
 
 __all__ = ["mean_value_weights", "spanning_tree", "graph_laplacian", "PARDISO_MIN_UNKNOWNS",
            "MULTIGRID_MIN_UNKNOWNS", "LaplacianSolution", "solve_laplacian",
-           "solve_graph_laplacian", "pinned_laplacian", "LaplacianAnalysis", "analyse_graph_laplacian",
+           "solve_graph_laplacian", "pinned_laplacian", "LaplacianAnalysis",
+           "analyse_graph_laplacian",
            "EARLY_ANALYSIS_MIN_UNKNOWNS",
            "PARDISO_ORDERINGS", "MINIMUM_DEGREE_MAX_UNKNOWNS",
            "pardiso_ordering", "spd_lu", "pardiso_solver",

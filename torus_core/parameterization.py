@@ -214,12 +214,12 @@ class AffineSmoothing:
     :func:`affine_smoothing` when (u, v) is smoothed more than once.
 
     weights : (n, n) CSR, P_ij of the neighbours j of each row i (row by row, neighbours in
-    the table's order); p, col, row : (2E,) float64, int64, int64 each stored entry's value,
-    column and row; keep : (n, 1) float64, ``1 - sum_j P_ij`` (0 up to rounding)
+    the table's order); values, col, row : (2E,) float64, int64, int64 each stored entry's
+    value, column and row; keep : (n, 1) float64, ``1 - sum_j P_ij`` (0 up to rounding)
     """
 
     weights: sp.csr_matrix
-    p: np.ndarray
+    values: np.ndarray
     col: np.ndarray
     row: np.ndarray
     keep: np.ndarray
@@ -239,7 +239,7 @@ def affine_smoothing(nbr, offsets2d) -> AffineSmoothing:
     col, p = np.compress(valid.ravel(), nbr), np.compress(valid.ravel(), offset_row)
     weights = sp.csr_matrix((p, col, np.r_[0, np.cumsum(degree)]), shape=(n, n))
     keep = (1.0 - np.bincount(row, p, minlength=n))[:, None]  # 0 up to rounding
-    return AffineSmoothing(weights=weights, p=p, col=col, row=row, keep=keep)
+    return AffineSmoothing(weights=weights, values=p, col=col, row=row, keep=keep)
 
 
 def local_affine_smoothing(uv, nbr, offsets2d, sweeps=3, operator=None):
@@ -268,7 +268,7 @@ def local_affine_smoothing(uv, nbr, offsets2d, sweeps=3, operator=None):
     # a sweep is uv_i + sum_j P_ij wrap(uv_j - uv_i). Vertices move by far less than half a
     # period, so each edge's wrap is the same whole shift in every sweep: the sweep is linear,
     # one sparse product (n x n, no padding) plus a constant
-    col, row, p = op.col, op.row, op.p
+    col, row, p = op.col, op.row, op.values
     const = np.zeros((n, 2))
     for c in range(2):
         # uv in [0, 1): an edge's whole shift -round(d) is -sign(d) where |d| > 1/2, else 0
