@@ -476,7 +476,8 @@ def _mesh_cells(graph, edge_weights, span, info, triangulation, seed, stage, dia
             found = certified_loops(
                 span, omega, graph.tree, stats=info,
                 smooth=lambda uv: local_affine_smoothing(uv, graph.neighbours,
-                                                          graph.tangent_offsets)[0],
+                                                          graph.tangent_offsets,
+                                                          operator=graph.smoothing)[0],
                 hole_score=lambda v: hole_likeness(graph.points, graph.neighbours, v),
                 executor=executor)
     cells_diag = {k: v for k, v in info.items() if k != "hole_passes"}
@@ -595,7 +596,8 @@ def _mesh_from_forms(graph, omega, triangulation, seed, stage, fold_test=None) -
     with stage("parameterization"):
         parent, _, tree_edge = graph.tree
         uv = np.mod(integrate_one_forms(parent, tree_edge, graph.edges, omega), 1.0)
-        uv, smoothed = local_affine_smoothing(uv, graph.neighbours, graph.tangent_offsets)
+        uv, smoothed = local_affine_smoothing(uv, graph.neighbours, graph.tangent_offsets,
+                                              operator=graph.smoothing)
     diag["local_smoothing_max_shift"] = smoothed
     refined = refine(graph, uv, triangulation, seed, stage, fold_test=fold_test)
     mesh = refined.mesh
