@@ -124,3 +124,26 @@ def test_duplicate_merge_with_one_query_finds_the_pairs_within_the_radius():
 
 if __name__ == "__main__":
     pytest.main([__file__, "-q"])
+
+
+def test_a_prepared_laplacian_solves_as_solve_graph_laplacian():
+    """Factorized ahead of the right-hand side (SuperLU sizes) or not (a graph too small for
+    SuperLU's shortcut, an unsorted edge list): the same values and solver name."""
+    from torus_core.graph import knn_graph
+    from torus_core.one_forms import prepare_graph_laplacian, solve_graph_laplacian
+
+    rng = np.random.default_rng(4)
+    from torus_core.datasets import flat_torus
+
+    p = flat_torus(1500, dim=4, seed=4)[0]
+    edges, lengths = knn_graph(p, 10)
+    weights = rng.uniform(0.5, 2.0, len(edges))
+    rhs = rng.normal(size=(len(p), 2))
+    rhs -= rhs.mean(axis=0)
+    for e, w in ((edges, weights), (edges[::-1].copy(), weights[::-1].copy())):
+        prepared = prepare_graph_laplacian(len(p), e, w)
+        want = solve_graph_laplacian(len(p), e, w, rhs)
+        got = prepared.solve(rhs)
+        assert got.description == want.description
+        assert np.array_equal(got.values, want.values)
+    assert prepared._lu is None and prepare_graph_laplacian(len(p), edges, weights)._lu is not None

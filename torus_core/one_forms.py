@@ -50,6 +50,7 @@ from .topology import mesh_edges, sorted_distinct_edges
 __all__ = ["mean_value_weights", "spanning_tree", "graph_laplacian", "PARDISO_MIN_UNKNOWNS",
            "MULTIGRID_MIN_UNKNOWNS", "LaplacianSolution", "solve_laplacian",
            "solve_graph_laplacian", "pinned_laplacian", "LaplacianAnalysis",
+           "PreparedLaplacian", "prepare_graph_laplacian",
            "analyse_graph_laplacian",
            "EARLY_ANALYSIS_MIN_UNKNOWNS",
            "PARDISO_ORDERINGS", "MINIMUM_DEGREE_MAX_UNKNOWNS",
@@ -222,6 +223,37 @@ def solve_graph_laplacian(n, edges, weights, rhs, ordering=None,
     if f is not None:
         return LaplacianSolution(f, "pardiso")
     return _solve_without_pardiso(graph_laplacian(n, e, weights), rhs, error)
+
+
+class PreparedLaplacian:
+    """:func:`solve_graph_laplacian` of fixed n, edges and weights, factorized ahead of the
+    right-hand side where SuperLU would solve (a worker thread can do it while the right-hand
+    side is still being computed); other sizes and edge lists solve when asked. The same
+    solution either way."""
+
+    def __init__(self, n, edges, weights):
+        self.n, self.edges, self.weights = n, np.asarray(edges, dtype=np.int64), weights
+        self._lu = None
+        if n > PARDISO_MIN_UNKNOWNS and pardiso_solver() is not None:
+            return  # PARDISO solves when asked
+        if 1 < n < MULTIGRID_MIN_UNKNOWNS and sorted_distinct_edges(n, self.edges):
+            try:
+                self._lu = spd_lu(pinned_laplacian(n, self.edges, weights))
+            except RuntimeError:  # singular: the solve below adds the ridge
+                self._lu = None
+
+    def solve(self, rhs) -> LaplacianSolution:
+        """``solve_graph_laplacian(n, edges, weights, rhs)``, rhs (n, k) float64."""
+        if self._lu is None:
+            return solve_graph_laplacian(self.n, self.edges, self.weights, rhs)
+        f = np.zeros((self.n, rhs.shape[1]))
+        f[1:] = self._lu.solve(rhs[1:])
+        return LaplacianSolution(f, "superlu")
+
+
+def prepare_graph_laplacian(n, edges, weights) -> PreparedLaplacian:
+    """The :class:`PreparedLaplacian` of a graph: edges (E, 2) int64, weights (E,) float64."""
+    return PreparedLaplacian(n, edges, weights)
 
 
 def pinned_laplacian(n, edges, weights):
@@ -587,9 +619,10 @@ def _divergence(n, edges, edge_weights, omega):
     return out
 
 
-def coclosed_representative(n, edges, edge_weights, omega0, analysis=None):
+def coclosed_representative(n, edges, edge_weights, omega0, analysis=None, prepared=None):
     """The co-closed form ``omega0 + d f`` in the class of a closed form ``omega0``
-    (``analysis``: an :func:`analyse_graph_laplacian` of n and edges started earlier).
+    (``analysis``: an :func:`analyse_graph_laplacian` of n and edges started earlier;
+    ``prepared``: their :func:`prepare_graph_laplacian` with these weights).
 
     At every vertex i, ``sum_j s_ij (f_j - f_i + omega0(i->j)) = 0``: ``L f = r0`` with the
     weighted graph Laplacian (symmetric positive semi-definite; consistent, so this is the
@@ -601,8 +634,9 @@ def coclosed_representative(n, edges, edge_weights, omega0, analysis=None):
     ``info["linear_solver"]`` which solver ran (:attr:`LaplacianSolution.description`).
     """
     e = np.asarray(edges, dtype=np.int64)
-    solution = solve_graph_laplacian(n, e, edge_weights, _divergence(n, e, edge_weights, omega0),
-                                     analysis=analysis)
+    rhs = _divergence(n, e, edge_weights, omega0)
+    solution = prepared.solve(rhs) if prepared is not None else \
+        solve_graph_laplacian(n, e, edge_weights, rhs, analysis=analysis)
     f = solution.values
     omega = omega0 + (np.take(f, e[:, 1], axis=0) - np.take(f, e[:, 0], axis=0))
     div = _divergence(n, e, edge_weights, omega)

@@ -48,7 +48,8 @@ from .homology import (POINTS_AROUND_NEEDED, check_surface_dimension, hole_liken
                        loop_candidates,
                        not_a_torus_after_tries, thin_loop_estimate, under_sampled_error)
 from .one_forms import (analyse_graph_laplacian, coclosed_representative, harmonic_one_forms,
-                        mean_value_weights, spanning_tree, symmetric_edge_weights)
+                        mean_value_weights, prepare_graph_laplacian, spanning_tree,
+                        symmetric_edge_weights)
 from .orientation import orientation_flips
 from .parameterization import integrate_one_forms, local_affine_smoothing, wrapped_differences
 from .refinement import HARMONIC_ROUNDS, CloudGraph, FlatTorusMesh, refine
@@ -319,18 +320,21 @@ def _mesh_attempt(x, fold_x, setting, exact_mode, triangulation, seed, stage,
         pool.shutdown(wait=False)
     if not fast and exact_mode == "cells":
         # the cells path's parts that do not wait for each other share a worker thread: the
-        # cell span needs only the edges (it runs while the worker finds the tangent planes),
-        # the loops' lower bound only omega
+        # cell span needs only the edges (it runs while the worker finds the tangent planes
+        # and factorizes the Laplacian of their weights), the loops' lower bound only omega
         cells_info = {}
 
-        def beside(edges, lengths, executor):
-            return cell_span(len(x), edges, lengths, stats=cells_info, executor=executor)
+        def beside(edges, lengths, executor, weights):
+            laplacian = executor.submit(lambda: prepare_graph_laplacian(len(x), edges,
+                                                                        weights.result()))
+            return cell_span(len(x), edges, lengths, stats=cells_info,
+                             executor=executor), laplacian
 
         with ThreadPoolExecutor(1) as pool:
-            graph, edge_weights, _, span = _neighbour_graph(
+            graph, edge_weights, _, (span, laplacian) = _neighbour_graph(
                 x, k, stage, diag, fold_x, setting.graph, tree, beside=beside, executor=pool)
             done = _mesh_cells(graph, edge_weights, span, cells_info, triangulation, seed,
-                               stage, diag, pool)
+                               stage, diag, pool, laplacian.result)
         meshed, loops = done or _mesh_exact(graph, edge_weights, triangulation, seed, stage, diag)
         return AttemptResult(k, meshed, loops, graph.edges, diag)
     # 1. the neighbour graph and the co-closedness weights
@@ -393,10 +397,11 @@ def _neighbour_graph(x, k, stage, diag, fold_x=None, kind="knn", search_tree=Non
     ``analyse`` (it runs beside the tangent planes; None without PARDISO), the result of
     ``beside``).
 
-    ``beside``: optional callable (edges, lengths, executor) -> anything, timed as the
-    "cycles" stage; it runs in this thread while the one worker of ``executor`` (required
+    ``beside``: optional callable (edges, lengths, executor, weights) -> anything, timed as
+    the "cycles" stage; it runs in this thread while the one worker of ``executor`` (required
     with it) finds the tangent planes (it may give that worker more work: it is free once
-    they are done). A surface test failure is raised after it returns."""
+    they are done; ``weights`` is the future of the edge weights (E,) float64). A surface
+    test failure is raised after it returns."""
     with stage("graph"):
         edges, lengths = knn_graph(x, k, kind, tree=search_tree)
         nbr, eid, sgn = neighbour_table(len(x), edges)
@@ -411,8 +416,9 @@ def _neighbour_graph(x, k, stage, diag, fold_x=None, kind="knn", search_tree=Non
                 aspect, offsets2d, edge_weights = _tangent_step(x, nbr, eid, len(edges))
         else:
             planes = executor.submit(_tangent_step, x, nbr, eid, len(edges))
+            weights = executor.submit(lambda: planes.result()[2])  # runs once planes is done
             with stage("cycles"):
-                early = beside(edges, lengths, executor)
+                early = beside(edges, lengths, executor, weights)
             with stage("tangent_planes"):  # the wait for them, if any
                 aspect, offsets2d, edge_weights = planes.result()
         on_error.pop_all()  # success: the caller owns the analysis
@@ -460,18 +466,21 @@ def _mesh_fast(graph, edge_weights, coarse_result, triangulation, seed, stage, d
 
 
 def _mesh_cells(graph, edge_weights, span, info, triangulation, seed, stage, diag,
-                executor=None):
+                executor=None, prepared=None):
     """Steps 2-7 with the short cycles' span from triangles and hole cycles
     (:mod:`torus_core.cell_span`; ``span`` its :func:`cell_span` of the graph, found in step 1,
     ``info`` that call's stats), or None when that span is not proven to be the exact path's,
     or its mesh is refused (then the exact path decides, with its own messages).
-    ``executor``: one worker thread for :func:`certified_loops`.
-    ``diag["cycles"]`` says which path gave the mesh."""
+    ``executor``: one worker thread for :func:`certified_loops`; ``prepared``: optional
+    callable returning the graph Laplacian's :func:`prepare_graph_laplacian` with
+    ``edge_weights``. ``diag["cycles"]`` says which path gave the mesh."""
     n, edges = len(graph.points), graph.edges
     found = None
     if span is not None:
         with stage("one_forms"):
-            omega, residuals = coclosed_representative(n, edges, edge_weights, span.omega0)
+            omega, residuals = coclosed_representative(
+                n, edges, edge_weights, span.omega0,
+                prepared=None if prepared is None else prepared())
         with stage("cycles"):
             found = certified_loops(
                 span, omega, graph.tree, stats=info,
