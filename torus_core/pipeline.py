@@ -500,7 +500,9 @@ def _mesh_cells(graph, edge_weights, span, info, triangulation, seed, stage, dia
     residuals.update(closedness_max_abs=float(np.abs(span.cells @ omega).max()),
                      period_max_abs=float(np.abs(loops_inc @ omega - np.eye(2)).max()))
     try:
-        meshed = _mesh_from_forms(graph, omega, triangulation, seed, stage)
+        # the smoothing operator certified_loops built (a second use: no rebuild)
+        meshed = _mesh_from_forms(graph, omega, triangulation, seed, stage,
+                                  smoothing=graph.smoothing)
     except (ParameterizationFoldError, NotATorusError, NonManifoldError) as e:
         diag.update(cycles="exact", cells=dict(cells_diag, reason=f"refused: {e}"))
         return None
@@ -595,18 +597,20 @@ def _mesh_tube(graph, edge_weights, triangulation, seed, stage, diag, points_aro
     return meshed, Loops(tor.vertices, pol.vertices, float(tor.weight), float(pol.weight))
 
 
-def _mesh_from_forms(graph, omega, triangulation, seed, stage, fold_test=None) -> MeshedForms:
+def _mesh_from_forms(graph, omega, triangulation, seed, stage, fold_test=None,
+                     smoothing=None) -> MeshedForms:
     """Steps 4-7 from the one-forms (E, 2): (u, v) -> mesh -> sidedness -> validation.
     ``fold_test``: an edge-local fold test (faces, h1, h2) -> bool replacing the dihedral test
     in R^D (:func:`torus_core.tube_winding.tube_chart_fold_test`), for the refinement and the
-    validation. Raises ParameterizationFoldError / NotATorusError if the result is not a valid
-    torus."""
+    validation; ``smoothing``: the graph's affine smoothing operator when one exists already
+    (``graph.smoothing``; None: built and dropped here, so that a large cloud does not keep it).
+    Raises ParameterizationFoldError / NotATorusError if the result is not a valid torus."""
     diag = {}
     with stage("parameterization"):
         parent, _, tree_edge = graph.tree
         uv = np.mod(integrate_one_forms(parent, tree_edge, graph.edges, omega), 1.0)
         uv, smoothed = local_affine_smoothing(uv, graph.neighbours, graph.tangent_offsets,
-                                              operator=graph.smoothing)
+                                              operator=smoothing)
     diag["local_smoothing_max_shift"] = smoothed
     refined = refine(graph, uv, triangulation, seed, stage, fold_test=fold_test)
     mesh = refined.mesh
