@@ -6,6 +6,7 @@ import pytest
 
 from torus_core import NotATorusError, mesh_torus, validate
 from torus_core import cell_span as cell_span_module
+from torus_core._chunks import shared_map
 from torus_core.cell_span import cell_span, certified_loops, graph_triangles
 from torus_core.cycles import CycleGraph, GF2Echelon, cycle_incidence, minimum_cycle_basis
 from torus_core.datasets import flat_torus
@@ -208,13 +209,13 @@ def test_shared_map_keeps_the_order_and_never_waits_for_a_busy_worker():
 
     items = list(range(23))
     with ThreadPoolExecutor(1) as pool:
-        out = cell_span_module._shared_map(lambda x: x * x, items, pool)
+        out = shared_map(lambda x: x * x, items, pool)
         assert out == [x * x for x in items]
         # a worker still busy elsewhere: this thread does every item and returns at once
         release = threading.Event()
         busy = pool.submit(release.wait)
         t0 = time.perf_counter()
-        out = cell_span_module._shared_map(lambda x: -x, items, pool)
+        out = shared_map(lambda x: -x, items, pool)
         waited = time.perf_counter() - t0
         release.set()
         busy.result()
@@ -241,7 +242,7 @@ def test_shared_map_stops_the_worker_when_this_thread_fails():
 
     with ThreadPoolExecutor(1) as pool:
         with pytest.raises(KeyboardInterrupt):
-            cell_span_module._shared_map(work, list(range(200)), pool)
+            shared_map(work, list(range(200)), pool)
     assert 1 <= len(done) <= 3  # the item it held (and at most the next ones), not all 199
 
 

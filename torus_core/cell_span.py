@@ -72,7 +72,6 @@ loop search. The results do not depend on which thread computed what.
 from __future__ import annotations
 
 import math
-import threading
 import time
 from dataclasses import dataclass
 from fractions import Fraction
@@ -81,6 +80,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
+from ._chunks import Later, shared_map
 from ._tree import path_to_root_reduce
 from .cycles import (CHUNK_ENTRIES, CycleGraph, GF2Echelon, ShortestPathForests,
                      cycle_incidence, edge_ids_of_cycles, lightest_independent_classes,
@@ -687,7 +687,7 @@ def _hole_cycles(g: CycleGraph, sources, limit_weight, bits, echelon: GF2Echelon
     # candidates, and so the holes, do not depend on the chunking
     per = max(1, min(HOLE_CHUNK_SOURCES, CHUNK_ENTRIES // max(g.n, 1)))
     chunks = [sources[s0:s0 + per] for s0 in range(0, len(sources), per)]
-    parts = _shared_map(lambda chunk: _hole_candidates(g, chunk, limit_weight, bits), chunks,
+    parts = shared_map(lambda chunk: _hole_candidates(g, chunk, limit_weight, bits), chunks,
                         executor)
     if not parts:
         return []
@@ -724,62 +724,6 @@ def _hole_candidates(g: CycleGraph, sources, limit_weight, bits):
     i, j, e, w, cls = i[keep], j[keep], e[keep], w[keep], np.take(cls, keep, axis=0)
     flat, lengths, eids = f.cycles(i, j, e)
     return w, cls, flat, lengths, eids
-
-
-def _shared_map(fn, items, executor=None):
-    """``[fn(x) for x in items]``, with the items shared between this thread and the
-    ``executor``'s (one worker; None: this thread alone). Each thread takes the next item
-    when it is done with one, so a worker still busy with earlier work takes fewer (or none:
-    then its share is cancelled, never waited for). numpy and scipy's Dijkstra release the
-    GIL in their kernels, so the two threads overlap. The results are in the items' order,
-    whoever computed them."""
-    if executor is None or len(items) < 2:
-        return [fn(x) for x in items]
-    out = [None] * len(items)
-    todo = iter(range(len(items)))
-    lock = threading.Lock()
-    stop = threading.Event()  # this thread failed (or Ctrl-C): the worker takes no more
-
-    def drain():
-        while not stop.is_set():
-            with lock:
-                i = next(todo, None)
-            if i is None:
-                return
-            out[i] = fn(items[i])
-
-    other = executor.submit(drain)
-    try:
-        drain()
-    except BaseException:
-        stop.set()
-        other.cancel()
-        raise
-    if not other.cancel():  # it started: let it finish the item it holds (re-raises)
-        other.result()
-    return out
-
-
-class _Later:
-    """``fn(*args)`` on the executor's thread from now on, or, without an executor, on the
-    first :meth:`result` call (then in this thread); :attr:`computed` says whether it ran or
-    runs."""
-
-    def __init__(self, executor, fn, *args):
-        self._fn, self._args = fn, args
-        self._future = None if executor is None else executor.submit(fn, *args)
-        self._value = None
-
-    @property
-    def computed(self) -> bool:
-        return self._future is not None or self._value is not None
-
-    def result(self):
-        if self._future is not None:
-            return self._future.result()
-        if self._value is None:
-            self._value = self._fn(*self._args)
-        return self._value
 
 
 def _ext_gcd(a, b):
@@ -992,7 +936,7 @@ def cell_span(n, edges, weights, stats=None, executor=None) -> CellSpan | None:
         return None
     # the full trees of the loop sources, shared by the guess of the loop classes and the
     # loop search: they need only the graph
-    loop_trees = _Later(executor, ShortestPathForests, g, _loop_sources(g))
+    loop_trees = Later(executor, ShortestPathForests, g, _loop_sources(g))
     tri, tri_e = graph_triangles(g)
     n_tri = len(tri)
     info["triangles"] = n_tri
@@ -1151,7 +1095,7 @@ def certified_loops(span: CellSpan, omega, tree, smooth=None, hole_score=None,
             sigma = omega - (noise[e[:, 1]] - noise[e[:, 0]])
         return _shortest_loop_bound(sigma, w)
 
-    bound = _Later(executor, lower_bound)
+    bound = Later(executor, lower_bound)
     trees = span.loop_trees if span.loop_trees is not None else \
         ShortestPathForests(g, _loop_sources(g))
     loops, classes = _short_loops(g, kappa, trees)

@@ -325,8 +325,7 @@ def _mesh_attempt(x, fold_x, setting, exact_mode, triangulation, seed, stage,
         cells_info = {}
 
         def beside(edges, lengths, executor, weights):
-            laplacian = executor.submit(lambda: prepare_graph_laplacian(len(x), edges,
-                                                                        weights.result()))
+            laplacian = executor.submit(lambda: prepare_graph_laplacian(len(x), edges, weights()))
             return cell_span(len(x), edges, lengths, stats=cells_info,
                              executor=executor), laplacian
 
@@ -400,8 +399,9 @@ def _neighbour_graph(x, k, stage, diag, fold_x=None, kind="knn", search_tree=Non
     ``beside``: optional callable (edges, lengths, executor, weights) -> anything, timed as
     the "cycles" stage; it runs in this thread while the one worker of ``executor`` (required
     with it) finds the tangent planes (it may give that worker more work: it is free once
-    they are done; ``weights`` is the future of the edge weights (E,) float64). A surface
-    test failure is raised after it returns."""
+    they are done; ``weights()`` returns the edge weights (E,) float64, waiting for them: a
+    job it gives the worker may call it). A surface test failure is raised after it
+    returns."""
     with stage("graph"):
         edges, lengths = knn_graph(x, k, kind, tree=search_tree)
         nbr, eid, sgn = neighbour_table(len(x), edges)
@@ -416,9 +416,8 @@ def _neighbour_graph(x, k, stage, diag, fold_x=None, kind="knn", search_tree=Non
                 aspect, offsets2d, edge_weights = _tangent_step(x, nbr, eid, len(edges))
         else:
             planes = executor.submit(_tangent_step, x, nbr, eid, len(edges))
-            weights = executor.submit(lambda: planes.result()[2])  # runs once planes is done
             with stage("cycles"):
-                early = beside(edges, lengths, executor, weights)
+                early = beside(edges, lengths, executor, lambda: planes.result()[2])
             with stage("tangent_planes"):  # the wait for them, if any
                 aspect, offsets2d, edge_weights = planes.result()
         on_error.pop_all()  # success: the caller owns the analysis
