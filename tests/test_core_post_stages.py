@@ -5,7 +5,6 @@ import pytest
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
-from torus_core.denoise import spd_solve
 from torus_core.graph import _pairs_within, knn_graph, merge_near_duplicates
 from torus_core.one_forms import (graph_laplacian, pinned_laplacian, solve_graph_laplacian,
                                   solve_laplacian)
@@ -14,22 +13,6 @@ from torus_core.topology import Adjacency, mesh_edges
 from torus_core.triangulation import ambient_delaunay_flips, periodic_delaunay
 
 BASIS = np.array([[1.0, 0.0], [0.3, 0.8]])
-
-
-def test_batched_cholesky_solve_agrees_with_lapack():
-    rng = np.random.default_rng(1)
-    a = rng.normal(size=(300, 20, 6))
-    ata = a.transpose(0, 2, 1) @ a + 1e-3 * np.eye(6)
-    b = rng.normal(size=(300, 6, 3))
-    want = np.linalg.solve(ata, b)
-    got = spd_solve(ata, b)
-    assert got.shape == want.shape
-    assert np.abs(got - want).max() < 1e-10 * np.abs(want).max()
-    assert np.abs(ata @ got - b).max() < 1e-10 * np.abs(b).max()
-    # not positive definite: LAPACK's LU solves it
-    indefinite = np.array([[[1.0, 2.0], [2.0, 1.0]]])
-    rhs = np.array([[[1.0], [0.0]]])
-    assert np.allclose(indefinite @ spd_solve(indefinite, rhs), rhs)
 
 
 def _graphs():

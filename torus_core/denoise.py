@@ -31,7 +31,7 @@ from ._blas import with_one_openblas_thread
 from ._chunks import for_row_chunks
 
 __all__ = ["NOISE_RESIDUAL", "NOISE_GROWTH", "NOISE_GROWTH_MIN", "FIT_NEIGHBOURS", "NoiseEstimate",
-           "spd_solve", "WIDE_NEIGHBOURS", "WIDE_DEGREE", "estimate_noise", "denoised_points", "unrolled_chart",
+           "WIDE_NEIGHBOURS", "WIDE_DEGREE", "estimate_noise", "denoised_points", "unrolled_chart",
            "fold_positions"]
 
 #: A cloud is noisy when the median residual (per normal direction) of its points off the
@@ -108,32 +108,6 @@ class NoiseEstimate:
                 "denoised": self.noisy}
 
 
-def spd_solve(a, b):
-    """Solutions x (r, m, c) float64 of the r small symmetric positive definite systems
-    ``a[i] @ x[i] = b[i]`` (a (r, m, m), b (r, m, c) float64): one batched Cholesky
-    factorization, then forward and back substitution, vectorised over the systems.
-
-    numpy's batched ``linalg.solve`` calls LAPACK once per system, and the OpenBLAS that
-    numpy 1.26 ships wakes its threads for each call: on 500 systems of 6 unknowns it takes
-    2.5-5.8 ms, this 0.3 ms (numpy 2's newer OpenBLAS: 0.25 ms for both). Agrees with it to
-    rounding (not bit for bit)."""
-    try:
-        low = np.linalg.cholesky(a)
-    except np.linalg.LinAlgError:  # not numerically positive definite: LAPACK's LU decides
-        return np.linalg.solve(a, b)
-    m = a.shape[-1]
-    y = np.empty(np.broadcast_shapes(a.shape[:-1], b.shape[:-1]) + b.shape[-1:])
-    for i in range(m):  # L y = b
-        s = b[:, i] - np.einsum("rj,rjc->rc", low[:, i, :i], y[:, :i]) if i else b[:, i]
-        y[:, i] = s / low[:, i, i, None]
-    x = np.empty_like(y)
-    for i in range(m - 1, -1, -1):  # L^T x = y
-        s = y[:, i] - np.einsum("rj,rjc->rc", low[:, i + 1:, i], x[:, i + 1:]) \
-            if i < m - 1 else y[:, i]
-        x[:, i] = s / low[:, i, i, None]
-    return x
-
-
 def _quadric_fit(points, own_points, nbr, foot=True):
     """Project ``own_points`` (r, D) onto the quadrics of ``points[nbr]`` ((r, k) neighbours).
 
@@ -155,10 +129,7 @@ def _quadric_fit(points, own_points, nbr, foot=True):
     a = design(np.matmul(off, tangent))  # (r, k, 6)
     ata = np.matmul(a.transpose(0, 2, 1), a)
     ridge = 1e-12 * np.trace(ata, axis1=1, axis2=2)[:, None, None] * np.eye(6)
-    # the feet are the positions every later step works on: they keep LAPACK's solve (its
-    # bits); the residual alone (the noise test) takes the faster Cholesky solve
-    coef = (np.linalg.solve if foot else spd_solve)(
-        ata + ridge, np.matmul(a.transpose(0, 2, 1), np.matmul(off, normal)))
+    coef = np.linalg.solve(ata + ridge, np.matmul(a.transpose(0, 2, 1), np.matmul(off, normal)))
     own = own_points - mean
     t_own = np.einsum("rd,rda->ra", own, tangent)
     h_own = np.einsum("rd,rda->ra", own, normal)

@@ -214,7 +214,7 @@ def solve_graph_laplacian(n, edges, weights, rhs, ordering=None,
             return LaplacianSolution(f, "pardiso")
         return _solve_without_pardiso(graph_laplacian(n, e, weights), rhs, error)
     solver = pardiso_solver() if n > PARDISO_MIN_UNKNOWNS else None
-    if solver is None and n < MULTIGRID_MIN_UNKNOWNS and n > 1 and sorted_distinct_edges(n, e):
+    if solver is None and _superlu_from_edges(n, e):
         # SuperLU: its pinned matrix written straight from the edge list
         return _superlu_solution(pinned_laplacian(n, e, weights), rhs, None)
     if solver is None or not sorted_distinct_edges(n, e):
@@ -223,6 +223,12 @@ def solve_graph_laplacian(n, edges, weights, rhs, ordering=None,
     if f is not None:
         return LaplacianSolution(f, "pardiso")
     return _solve_without_pardiso(graph_laplacian(n, e, weights), rhs, error)
+
+
+def _superlu_from_edges(n, edges):
+    """Does :func:`solve_graph_laplacian` (without PARDISO) factorize SuperLU's pinned matrix
+    written from these edges (E, 2) int64: a small graph with sorted, distinct edges."""
+    return 1 < n < MULTIGRID_MIN_UNKNOWNS and sorted_distinct_edges(n, edges)
 
 
 class PreparedLaplacian:
@@ -234,9 +240,8 @@ class PreparedLaplacian:
     def __init__(self, n, edges, weights):
         self.n, self.edges, self.weights = n, np.asarray(edges, dtype=np.int64), weights
         self._lu = None
-        if n > PARDISO_MIN_UNKNOWNS and pardiso_solver() is not None:
-            return  # PARDISO solves when asked
-        if 1 < n < MULTIGRID_MIN_UNKNOWNS and sorted_distinct_edges(n, self.edges):
+        pardiso = n > PARDISO_MIN_UNKNOWNS and pardiso_solver() is not None
+        if not pardiso and _superlu_from_edges(n, self.edges):  # else solved when asked
             try:
                 self._lu = spd_lu(pinned_laplacian(n, self.edges, weights))
             except RuntimeError:  # singular: the solve below adds the ridge
