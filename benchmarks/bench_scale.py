@@ -6,7 +6,8 @@ times, peak memory, folded triangles against the true angles, and the bare build
 measured in the same process on the same data: the cKDTree k-NN query alone, one sparse
 solve of the kNN graph Laplacian alone (by ``solve_laplacian``: PARDISO if installed, else
 multigrid CG from 10^5 unknowns, else SuperLU), and scipy's Delaunay of the tiled parameter
-points alone. ``--no-pardiso`` hides PARDISO from both (the default install, without the
+points alone (with the memory settings ``mesh_torus`` holds for a large cloud,
+``torus_core._memory``). ``--no-pardiso`` hides PARDISO from both (the default install, without the
 ``fast`` extra).
 
     python benchmarks/bench_scale.py                    # 10^4 and 10^5, median of 3
@@ -26,6 +27,7 @@ import json, resource, sys, time
 import numpy as np
 from scipy.spatial import cKDTree, Delaunay
 from torus_core import mesh_torus
+from torus_core._memory import LARGE_ARRAY_POINTS, large_array_memory
 from torus_core.datasets import flat_torus
 from torus_core.graph import knn_graph
 from torus_core.one_forms import graph_laplacian, solve_laplacian
@@ -42,19 +44,21 @@ total, cpu = time.perf_counter() - t0, time.process_time() - c0
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 folds = count_parameter_folds(mesh.faces, angles)
 rep = mesh.validate()
-# building blocks, same data
-t = time.perf_counter(); cKDTree(pts).query(pts, k=mesh.diagnostics["k"] + 1, workers=2)
-t_knn = time.perf_counter() - t
-edges, lengths = knn_graph(pts, mesh.diagnostics["k"])
-lap = graph_laplacian(n, edges, 1.0 / lengths)
-rhs = np.random.default_rng(0).normal(size=(n, 2)); rhs -= rhs.mean(axis=0)
-t = time.perf_counter(); solver = solve_laplacian(lap, rhs).solver; t_solve = time.perf_counter() - t
-du = mesh.uv[edges[:, 1]] - mesh.uv[edges[:, 0]]; du -= np.round(du)
-q, lattice, _ = lattice_frame(mesh.uv, parameter_metric(du, lengths))
-m = min(1.0, 8 * np.sqrt(abs(np.linalg.det(lattice)) / n) / (abs(np.linalg.det(lattice)) / np.linalg.norm(lattice, axis=1).max()))
-tiles = [q + [i, j] for i in (-1, 0, 1) for j in (-1, 0, 1)]
-tiled = np.concatenate([s[np.all((s >= -m) & (s < 1 + m), axis=1)] for s in tiles]) @ lattice
-t = time.perf_counter(); Delaunay(tiled); t_delaunay = time.perf_counter() - t
+# building blocks, same data, with the memory settings mesh_torus holds for a large cloud
+# (torus_core._memory), so that a ratio compares the stage with its block, not the settings
+with large_array_memory(n >= LARGE_ARRAY_POINTS):
+    t = time.perf_counter(); cKDTree(pts).query(pts, k=mesh.diagnostics["k"] + 1, workers=2)
+    t_knn = time.perf_counter() - t
+    edges, lengths = knn_graph(pts, mesh.diagnostics["k"])
+    lap = graph_laplacian(n, edges, 1.0 / lengths)
+    rhs = np.random.default_rng(0).normal(size=(n, 2)); rhs -= rhs.mean(axis=0)
+    t = time.perf_counter(); solver = solve_laplacian(lap, rhs).solver; t_solve = time.perf_counter() - t
+    du = mesh.uv[edges[:, 1]] - mesh.uv[edges[:, 0]]; du -= np.round(du)
+    q, lattice, _ = lattice_frame(mesh.uv, parameter_metric(du, lengths))
+    m = min(1.0, 8 * np.sqrt(abs(np.linalg.det(lattice)) / n) / (abs(np.linalg.det(lattice)) / np.linalg.norm(lattice, axis=1).max()))
+    tiles = [q + [i, j] for i in (-1, 0, 1) for j in (-1, 0, 1)]
+    tiled = np.concatenate([s[np.all((s >= -m) & (s < 1 + m), axis=1)] for s in tiles]) @ lattice
+    t = time.perf_counter(); Delaunay(tiled); t_delaunay = time.perf_counter() - t
 print(json.dumps({"total": total, "cpu": cpu, "stages": mesh.diagnostics["stage_seconds"], "peak_mib": peak,
                   "folds": folds, "is_torus": rep.is_torus, "knn": t_knn, "solve": t_solve,
                   "delaunay": t_delaunay, "n_tiled": int(len(tiled)), "solver": solver}))

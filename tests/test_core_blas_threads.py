@@ -56,7 +56,7 @@ def test_concurrent_users_restore_only_when_the_last_leaves(two_openblas_threads
 
         def short_user():
             with _blas.one_openblas_thread():
-                done.append(_blas._users)
+                done.append(_blas.one_openblas_thread.users)
 
         t = threading.Thread(target=short_user)
         t.start()

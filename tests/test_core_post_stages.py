@@ -50,7 +50,7 @@ def test_superlu_solve_from_the_edge_list_has_the_full_matrix_bits():
         assert np.abs(graph_laplacian(n, edges, w) @ got.values - rhs)[1:].max() < 1e-9
 
 
-def test_adjacency_after_flips_gives_the_mesh_edges_of_its_faces():
+def test_adjacency_after_flips_is_the_adjacency_of_its_faces():
     rng = np.random.default_rng(4)
     q = rng.random((2000, 2))
     faces = periodic_delaunay(q, BASIS)
@@ -58,14 +58,11 @@ def test_adjacency_after_flips_gives_the_mesh_edges_of_its_faces():
     adj = Adjacency(faces, len(q))
     faces, flips = ambient_delaunay_flips(pts, faces, adjacency=adj, fold_points=pts)
     assert flips > 0  # the twins and keys were updated in place
-    want, got = mesh_edges(faces), adj.mesh_edges(faces)
-    for name in ("edges", "edge_of_halfedge", "counts", "h1", "h2", "same_direction"):
-        a, b = getattr(want, name), getattr(got, name)
-        assert a.dtype == b.dtype and np.array_equal(a, b), name
-    # a mesh with a boundary: the sort itself
-    open_faces = faces[:-3]
-    got = Adjacency(open_faces, len(q)).mesh_edges(open_faces)
-    assert np.array_equal(got.counts, mesh_edges(open_faces).counts) and (got.counts == 1).any()
+    fresh = Adjacency(faces, len(q))
+    assert np.array_equal(adj.twin, fresh.twin)
+    assert np.array_equal(adj.ekey, fresh.ekey)
+    edges = mesh_edges(faces)
+    assert np.array_equal(adj.ekey, edges.edges[:, 0] * len(q) + edges.edges[:, 1])
 
 
 def test_affine_smoothing_operator_gives_the_same_bits():

@@ -85,6 +85,16 @@ def test_spanning_tree_edges_join_each_vertex_to_its_parent():
     rest = np.arange(1, 500)
     assert np.all(np.sort(edges[tree_edge[rest]], axis=1)
                   == np.sort(np.c_[rest, parent[rest]], axis=1))
+    # the same tree when the tree edges are read from the neighbour table
+    nbr, eid, _ = neighbour_table(500, edges)
+    for got, want in zip(spanning_tree(500, edges, table=(nbr, eid)), (parent, order, tree_edge)):
+        assert np.array_equal(got, want)
+    # edges in no particular order, each stored b -> a: still a tree of the graph
+    mixed = edges[np.random.default_rng(4).permutation(len(edges))][:, ::-1]
+    parent, order, tree_edge = spanning_tree(500, mixed)
+    assert parent[0] == 0 and tree_edge[0] == -1 and sorted(order) == list(range(500))
+    assert np.all(np.sort(mixed[tree_edge[rest]], axis=1)
+                  == np.sort(np.c_[rest, parent[rest]], axis=1))
 
 
 def test_metric_fit_ignores_a_few_wild_edges():

@@ -13,51 +13,33 @@ only ever compete with it.
 :func:`one_openblas_thread` sets every loaded OpenBLAS (numpy's and scipy's) to one thread
 for the duration of a call and restores the previous count afterwards. It needs
 ``threadpoolctl`` and is a no-op without it (then only the speed differs). Nested and
-concurrent uses share one setting: the first to enter saves and limits, the last to leave
-restores. The limit holds for every thread (our workers included); OpenBLAS 0.3.23 ignores a
+concurrent uses share one setting (:class:`torus_core._shared_setting.SharedSetting`): the
+first to enter saves and limits, the last to leave restores. The limit holds for every thread (our workers included); OpenBLAS 0.3.23 ignores a
 new count set from another thread than the one that set it last, so a call from a thread
 other than the main one may run unlimited (only slower).
 """
 from __future__ import annotations
 
 import functools
-import threading
-from contextlib import contextmanager
+
+from ._shared_setting import SharedSetting
 
 __all__ = ["one_openblas_thread", "with_one_openblas_thread"]
 
-_lock = threading.Lock()
-_users = 0
-_limit = None  # threadpoolctl's limit object of the first user (its exit restores)
-
-
-@contextmanager
-def one_openblas_thread():
-    """Context manager: OpenBLAS at one thread inside (see the module docstring)."""
-    global _users, _limit
-    with _lock:
-        if _users == 0:
-            _limit = _start_limit()
-        _users += 1
-    try:
-        yield
-    finally:
-        with _lock:
-            _users -= 1
-            if _users == 0 and _limit is not None:
-                _limit.restore_original_limits()
-                _limit = None
-
 
 def _start_limit():
-    """threadpoolctl's limit of the loaded OpenBLAS libraries to one thread, or None."""
+    """Limit the loaded OpenBLAS libraries to one thread; returns the undo, or None."""
     try:
         from threadpoolctl import ThreadpoolController
     except ImportError:
         return None
     # a new controller each time: it lists the libraries loaded by now (0.5 ms)
     openblas = ThreadpoolController().select(internal_api="openblas")
-    return openblas.limit(limits=1) if openblas.lib_controllers else None
+    return openblas.limit(limits=1).restore_original_limits if openblas.lib_controllers else None
+
+
+#: Context manager: OpenBLAS at one thread inside (see the module docstring).
+one_openblas_thread = SharedSetting(_start_limit)
 
 
 def with_one_openblas_thread(fn):

@@ -104,19 +104,36 @@ def _mvc_rows(offsets2d, nbr):
     return w / np.where(s > 0, s, 1.0)
 
 
-def spanning_tree(n, edges, root=0):
+def spanning_tree(n, edges, root=0, table=None):
     """BFS spanning tree. Returns (parent (n,) int64 with parent[root] == root, order (n,)
-    int64 BFS order, tree_edge (n,) int64 edge id of x -> parent[x], -1 at the root)."""
+    int64 BFS order, tree_edge (n,) int64 edge id of x -> parent[x], -1 at the root).
+
+    ``table``: the graph's (neighbours, edge ids), each (n, m) int64 padded with -1
+    (:func:`torus_core.graph.neighbour_table`), when the caller has it: each vertex's tree
+    edge is then read from its own row (a scan of the table, where a binary search of all
+    edge keys missed the cache: 0.5 s at 10^6 points).
+    """
     e = np.asarray(edges, dtype=np.int64)
-    g = sp.csr_matrix((np.ones(len(e), np.int8), (e[:, 0], e[:, 1])), shape=(n, n))
+    ordered = sorted_distinct_edges(n, e)
+    if ordered:  # a kNN graph's edges: each in row a, in order, is the CSR itself
+        indptr = np.zeros(n + 1, np.int64)
+        np.cumsum(np.bincount(e[:, 0], minlength=n), out=indptr[1:])
+        g = sp.csr_matrix((np.ones(len(e), np.int8), e[:, 1], indptr), shape=(n, n))
+    else:
+        g = sp.csr_matrix((np.ones(len(e), np.int8), (e[:, 0], e[:, 1])), shape=(n, n))
     order, pred = breadth_first_order(g, root, directed=False, return_predecessors=True)
     parent = pred.astype(np.int64)
     parent[root] = root
-    # edge id of (x, parent[x]) by binary search in the sorted undirected edge keys
     nz = np.arange(n) != root
-    want = np.minimum(np.arange(n), parent) * n + np.maximum(np.arange(n), parent)
     tree_edge = np.full(n, -1, np.int64)
-    if sorted_distinct_edges(n, e):  # a kNN graph's edges: the keys are sorted already
+    if table is not None:
+        nbr, edge_id = table
+        at = np.argmax(nbr == parent[:, None], axis=1)  # the parent's column in each row
+        tree_edge[nz] = edge_id[np.arange(n), at][nz]
+        return parent, order.astype(np.int64), tree_edge
+    # edge id of (x, parent[x]) by binary search in the sorted undirected edge keys
+    want = np.minimum(np.arange(n), parent) * n + np.maximum(np.arange(n), parent)
+    if ordered:
         tree_edge[nz] = np.searchsorted(e[:, 0] * n + e[:, 1], want[nz])
     else:
         key = np.minimum(e[:, 0], e[:, 1]) * n + np.maximum(e[:, 0], e[:, 1])

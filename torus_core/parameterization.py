@@ -173,7 +173,14 @@ def relocate_folded(uv, points, faces, folded_pairs, face_pairs):
     bad[faces[bad_faces].reshape(-1)] = True
     if not bad.any():
         return uv, 0
-    edges = mesh_edges(faces).edges
+    # the clusters and their two rings need only the faces within two rings of a bad vertex:
+    # their edges hold every edge at the first ring (a large mesh's own edges took 1.7 s at
+    # 10^6 points, for a few dozen moved vertices)
+    near = bad.copy()
+    for _ in range(2):
+        touching = np.flatnonzero(near[faces].any(axis=1))
+        near[faces[touching].reshape(-1)] = True
+    edges = mesh_edges(faces[touching]).edges
     n = len(uv)
     adj = sp.csr_matrix((np.ones(2 * len(edges)), (np.r_[edges[:, 0], edges[:, 1]],
                                                    np.r_[edges[:, 1], edges[:, 0]])), shape=(n, n))

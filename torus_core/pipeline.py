@@ -34,6 +34,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ._blas import with_one_openblas_thread
+from ._memory import LARGE_ARRAY_POINTS, large_array_memory, release_freed
 from .cell_span import cell_span, certified_loops
 from .coarse import extend_parameterization, graph_loop, loop_region, subsample
 from .cycles import cycle_incidence, minimum_cycle_basis
@@ -88,10 +89,13 @@ STAGES = ("graph", "tangent_planes", "cycles", "one_forms", "parameterization", 
 
 
 class StageTimer:
-    """Per-stage wall times and progress reporting: ``with timer("graph"): ...``."""
+    """Per-stage wall times and progress reporting: ``with timer("graph"): ...``;
+    ``release_memory``: the timer of a whole run (not of a subsample's run beside it) calls
+    :func:`torus_core._memory.release_freed` as each stage starts for the first time."""
 
-    def __init__(self, progress=None):
+    def __init__(self, progress=None, release_memory=False):
         self.progress = progress
+        self.release_memory = release_memory
         self.times = {}
         self.fraction = 0.0
 
@@ -101,6 +105,11 @@ class StageTimer:
         self.fraction = max(self.fraction, i / len(STAGES))
         if self.progress:  # monotone even when stages repeat for another pair of loops
             self.progress(name, self.fraction)
+        if self.release_memory and name not in self.times:
+            # a large cloud, a stage's first start: what the stages before it left free goes
+            # back to the kernel (torus_core._memory; at every start the harmonic rounds
+            # would fault their memory in again each time)
+            release_freed()
         t0 = time.perf_counter()
         yield
         self.times[name] = self.times.get(name, 0.0) + time.perf_counter() - t0
@@ -172,10 +181,18 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
     (``input_index`` maps vertices to input rows, ``diagnostics["merged_duplicates"]`` says
     how many, ``diagnostics["duplicate_radius"]`` within which distance).
     """
-    stage = StageTimer(progress)
+    stage = StageTimer(progress, release_memory=True)
     _check_options(k, triangulation, cycles, seed)
     # 0. the input
     raw, cols = check_points(points, columns)
+    # a large cloud's temporaries reuse the heap instead of fresh pages (torus_core._memory)
+    with large_array_memory(len(raw) >= LARGE_ARRAY_POINTS):
+        return _mesh_points(raw, cols, k, scale, triangulation, cycles, seed, stage, progress)
+
+
+def _mesh_points(raw, cols, k, scale, triangulation, cycles, seed, stage, progress):
+    """:func:`mesh_torus` on its checked points ``raw`` (N, D) float64 with their column
+    names, the options checked too."""
     unique, kept, _ = merge_duplicates(raw)
     check_points(unique, cols)
     # folds are judged in the metric auto_scale picks, whatever ``scale`` is: a change of
@@ -405,7 +422,7 @@ def _neighbour_graph(x, k, stage, diag, fold_x=None, kind="knn", search_tree=Non
     with stage("graph"):
         edges, lengths = knn_graph(x, k, kind, tree=search_tree)
         nbr, eid, sgn = neighbour_table(len(x), edges)
-        tree = spanning_tree(len(x), edges)
+        tree = spanning_tree(len(x), edges, table=(nbr, eid))
     analysis = analyse_graph_laplacian(len(x), edges) if analyse else None
     early = None
     with ExitStack() as on_error:  # the analysis is closed here only if this step fails
@@ -448,15 +465,25 @@ def _mesh_fast(graph, edge_weights, coarse_result, triangulation, seed, stage, d
         sub, coarse = coarse_result()
         uv0, nearest = extend_parameterization(x, sub, coarse.meshed.faces, coarse.meshed.uv)
         omega0 = wrapped_differences(uv0, edges)
-        loop_vertices = [graph_loop(x, edges, graph.lengths, sub[c],
-                                    loop_region(coarse.meshed.faces, c, nearest), graph.edge_id)
-                         for c in (coarse.loops.toroidal, coarse.loops.poloidal)]
     diag.update(subsample_size=int(len(sub)),
                 subsample_stage_seconds=coarse.diagnostics["stage_seconds"])
     with stage("one_forms"):
         omega, diag["residuals"] = coclosed_representative(len(x), edges, edge_weights, omega0,
                                                            analysis)
-    meshed = _mesh_from_forms(graph, omega, triangulation, seed, stage)
+    # the two loops in the graph (1.3-1.7 s at 10^6 points, mostly Dijkstra, which releases
+    # the GIL) are needed only in the result: a worker finds them while (u, v) is smoothed
+    # and triangulated
+    with ThreadPoolExecutor(1) as pool:
+        loops = pool.submit(lambda: [
+            graph_loop(x, edges, graph.lengths, sub[c],
+                       loop_region(coarse.meshed.faces, c, nearest), graph.edge_id)
+            for c in (coarse.loops.toroidal, coarse.loops.poloidal)])
+        try:
+            meshed = _mesh_from_forms(graph, omega, triangulation, seed, stage)
+        except BaseException:
+            loops.cancel()
+            raise
+        loop_vertices = loops.result()
     diag.update(meshed.diagnostics)
     lens = [float(lengths_of_loop(x, c)) for c in loop_vertices]
     tor, pol = (loop_vertices[i] for i in np.argsort(lens)[::-1])

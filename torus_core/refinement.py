@@ -199,8 +199,7 @@ def refine(graph: CloudGraph, uv, method="periodic", seed=0, stage=None,
     solvers = []
     for _ in range(HARMONIC_ROUNDS):
         with stage("one_forms"):
-            uv, _, solver = harmonic_on_mesh(x, mesh.faces, uv,
-                                             edges=mesh.adjacency.mesh_edges(mesh.faces))
+            uv, _, solver = harmonic_on_mesh(x, mesh.faces, uv)
         if solver not in solvers:
             solvers.append(solver)
         with stage("triangulation"):

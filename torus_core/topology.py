@@ -152,27 +152,6 @@ class Adjacency:
         self._n = n  # the keys' multiplier
         self._pending = {}  # criterion key -> list of (k,) int64 half-edge arrays
 
-    def mesh_edges(self, faces) -> MeshEdges:
-        """``mesh_edges(faces)`` of the current ``faces`` (F, 3) int64 (the ones this adjacency
-        is of), from the twins and the sorted edge keys instead of a sort of the 3F
-        half-edges; a mesh with a boundary edge takes :func:`mesh_edges` itself."""
-        h1 = np.flatnonzero(self.twin > np.arange(len(self.twin)))
-        if 2 * len(h1) != len(self.twin) or len(h1) != len(self.ekey):
-            return mesh_edges(faces)
-        src, dst, _ = half_edge_vertices(faces, h1)
-        # every edge is one of the sorted keys: its index there is its row of ``edges``
-        at = np.searchsorted(self.ekey, np.minimum(src, dst) * self._n + np.maximum(src, dst))
-        first = np.empty(len(h1), np.int64)
-        first[at] = h1
-        second = self.twin[first]
-        e_of_h = np.empty(len(self.twin), np.int64)
-        e_of_h[first] = e_of_h[second] = np.arange(len(h1))
-        flat = np.ascontiguousarray(faces).reshape(-1)
-        return MeshEdges(edges=np.stack(np.divmod(self.ekey, self._n), axis=1),
-                         edge_of_halfedge=e_of_h, counts=np.full(len(h1), 2, np.int64),
-                         h1=first, h2=second,
-                         same_direction=np.take(flat, first) == np.take(flat, second))
-
     def pairs(self):
         """(h1, h2) the two half-edges of every interior edge, h1 < h2."""
         h1 = np.flatnonzero(self.twin > np.arange(len(self.twin)))

@@ -1,0 +1,125 @@
+"""Memory settings for the large temporaries of a large cloud, held while torus_core meshes it.
+
+The stages of a million-point cloud make and drop hundreds of arrays of 10-500 MB. Two
+process-wide defaults make the kernel page-fault and zero every one of them again:
+
+* glibc's malloc serves an allocation above its mmap threshold (128 KiB at first, rising with
+  use to at most 32 MiB) with fresh pages from the kernel and gives them back at ``free``;
+* numpy advises the kernel to back every array of 4 MiB and more with transparent huge pages
+  (``MADV_HUGEPAGE``). Where the kernel honours that advice only (``transparent_hugepage`` set
+  to ``madvise``, the usual default), a fault in such an array zeroes a whole 2 MiB page and
+  may stall in a synchronous compaction first (numpy/numpy#31590); the advice also stays on
+  heap memory after the array is freed.
+
+At 10^6 points on the development machine (2 cores, ``madvise``) a run took 64-67 s with both
+defaults, 31-34 s of it system time; 46-48 s without the huge-page advice; 41-46 s without it
+and with the heap kept (5.7-13 s of system time), at the same peak RSS (about 3.0 GiB).
+docs/speed.md has the runs.
+
+:func:`large_array_memory` therefore, while held (:class:`torus_core._shared_setting.SharedSetting`):
+
+* raises glibc's M_MMAP_THRESHOLD and M_TRIM_THRESHOLD (``mallopt``), so freed arrays stay in
+  the heap and the next ones reuse them; :func:`release_freed` hands the free memory back to
+  the kernel (``malloc_trim``) when the pipeline starts a stage for the first time, so one
+  stage's leftovers do not add to the next one's peak;
+* turns numpy's huge-page advice off.
+
+When the last user leaves, both thresholds go back to glibc's initial 128 KiB (glibc's dynamic
+threshold is not restored: no call does that; later large allocations are mapped, as in a
+fresh process), the free memory goes back to the kernel, and numpy's advice to what it was, so
+a long-lived process (Blender, a notebook) neither keeps the peak nor changes its behaviour.
+
+The heap part is a no-op where the C library is not glibc (macOS, Windows, musl) and when the
+user set malloc's own environment variables (``MALLOC_*_``, ``GLIBC_TUNABLES``); the huge-page
+part when numpy has no such switch or the user set ``NUMPY_MADVISE_HUGEPAGE``: their choice
+stands. Only the speed depends on any of this, never a result.
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+from contextlib import nullcontext
+
+from ._shared_setting import SharedSetting
+
+__all__ = ["LARGE_ARRAY_POINTS", "large_array_memory", "release_freed"]
+
+#: From this many points on, :func:`torus_core.mesh_torus` holds :func:`large_array_memory`:
+#: its arrays are then tens of MB and more (at 10^5 points the run takes the same time either
+#: way).
+LARGE_ARRAY_POINTS = 100_000
+
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's <malloc.h>
+_GLIBC_INITIAL_THRESHOLD = 128 * 1024
+_KEPT = 2 ** 31 - 1  # mallopt takes an int: allocations up to 2 GiB come from the heap
+_held = []  # the glibc handle while the heap part holds
+
+
+def _glibc():
+    """The process's glibc (ctypes), or None: another C library, or malloc tuned by the user."""
+    if "GLIBC_TUNABLES" in os.environ or any(
+            name.startswith("MALLOC_") and name.endswith("_") for name in os.environ):
+        return None
+    try:
+        libc = ctypes.CDLL(None)
+        libc.gnu_get_libc_version  # noqa: B018 (only glibc has it)
+        mallopt, malloc_trim = libc.mallopt, libc.malloc_trim
+    except (OSError, AttributeError):
+        return None
+    mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
+    malloc_trim.argtypes, malloc_trim.restype = [ctypes.c_size_t], ctypes.c_int
+    return libc
+
+
+def _hugepage_switch():
+    """numpy's ``_set_madvise_hugepage(bool) -> previous``, or None (absent, or the user's
+    ``NUMPY_MADVISE_HUGEPAGE`` stands)."""
+    if "NUMPY_MADVISE_HUGEPAGE" in os.environ:
+        return None
+    try:
+        from numpy._core import multiarray  # numpy >= 1.26 (numpy.core warns on numpy 2)
+    except ImportError:
+        return None
+    return getattr(multiarray, "_set_madvise_hugepage", None)
+
+
+def _start():
+    """Both parts of the setting; returns their undo, or None when neither applies."""
+    undo = []
+    switch = _hugepage_switch()
+    if switch is not None:
+        before = bool(switch(False))
+        undo.append(lambda: switch(before))
+    libc = _glibc()
+    if libc is not None:
+        def restore_heap():
+            _held.clear()
+            libc.mallopt(_M_MMAP_THRESHOLD, _GLIBC_INITIAL_THRESHOLD)
+            libc.mallopt(_M_TRIM_THRESHOLD, _GLIBC_INITIAL_THRESHOLD)
+            libc.malloc_trim(0)
+
+        if libc.mallopt(_M_MMAP_THRESHOLD, _KEPT) and libc.mallopt(_M_TRIM_THRESHOLD, _KEPT):
+            _held.append(libc)
+        undo.append(restore_heap)  # also after a refusal: the first value may have been set
+    if not undo:
+        return None
+    return lambda: [u() for u in undo[::-1]]
+
+
+_setting = SharedSetting(_start)
+
+
+def release_freed():
+    """While :func:`large_array_memory` holds: hand the memory freed so far back to the kernel
+    (``malloc_trim``; else nothing). At every stage start rather than at each stage's first,
+    the harmonic rounds would fault their memory in again each round; never releasing, the
+    peak at 10^6 points rose from 3.0 to 3.8 GiB (docs/speed.md)."""
+    for libc in list(_held):
+        libc.malloc_trim(0)
+
+
+def large_array_memory(active=True):
+    """Context manager: freed large arrays stay in the heap for the next ones, and numpy does
+    not ask for huge pages, inside (see the module docstring); ``active`` False: nothing
+    changes."""
+    return _setting() if active else nullcontext()
