@@ -11,10 +11,10 @@ process-wide defaults make the kernel page-fault and zero every one of them agai
   may stall in a synchronous compaction first (numpy/numpy#31590); the advice also stays on
   heap memory after the array is freed.
 
-At 10^6 points on the development machine (2 cores, ``madvise``) a run took 64-67 s with both
-defaults, 31-34 s of it system time; 46-48 s without the huge-page advice; 41-46 s without it
-and with the heap kept (5.7-13 s of system time), at the same peak RSS (about 3.0 GiB).
-docs/speed.md has the runs.
+At 10^6 points on the development machine (2 cores, ``madvise``; this code, runs interleaved):
+64-67 s with numpy's advice on and the heap kept (31-34 s of it system time); 51-55 s with the
+advice off and glibc's default heap (18-20 s); 41-49 s with the advice off and the heap kept
+(6-17 s). The peak RSS was 3.0-3.3 GiB in each case. docs/speed.md has the runs.
 
 :func:`large_array_memory` therefore, while held (:class:`torus_core._shared_setting.SharedSetting`):
 
