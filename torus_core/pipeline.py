@@ -478,11 +478,8 @@ def _mesh_fast(graph, edge_weights, coarse_result, triangulation, seed, stage, d
             graph_loop(x, edges, graph.lengths, sub[c],
                        loop_region(coarse.meshed.faces, c, nearest), graph.edge_id)
             for c in (coarse.loops.toroidal, coarse.loops.poloidal)])
-        try:
-            meshed = _mesh_from_forms(graph, omega, triangulation, seed, stage)
-        except BaseException:
-            loops.cancel()
-            raise
+        # a refusal (or Ctrl-C) waits for a search already running: under 2 s at 10^6 points
+        meshed = _mesh_from_forms(graph, omega, triangulation, seed, stage)
         loop_vertices = loops.result()
     diag.update(meshed.diagnostics)
     lens = [float(lengths_of_loop(x, c)) for c in loop_vertices]
