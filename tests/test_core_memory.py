@@ -155,3 +155,10 @@ def test_release_freed_gives_memory_back_only_while_the_setting_holds():
         del b
     assert kept - released > 200 * MB
     assert not _memory._held
+
+
+def test_off_linux_the_heap_part_is_a_no_op(monkeypatch):
+    monkeypatch.setattr(_memory.sys, "platform", "win32")
+    assert _memory._glibc() is None
+    with _memory.large_array_memory():  # still usable: numpy's advice alone
+        assert not _memory._held

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import ctypes
 import os
+import sys
 from contextlib import nullcontext
 
 from ._shared_setting import SharedSetting
@@ -57,7 +58,7 @@ _held = []  # the glibc handle while the heap part holds
 
 def _glibc():
     """The process's glibc (ctypes), or None: another C library, or malloc tuned by the user."""
-    if "GLIBC_TUNABLES" in os.environ or any(
+    if not sys.platform.startswith("linux") or "GLIBC_TUNABLES" in os.environ or any(
             name.startswith("MALLOC_") and name.endswith("_") for name in os.environ):
         return None
     try:
