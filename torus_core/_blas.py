@@ -14,9 +14,10 @@ only ever compete with it.
 for the duration of a call and restores the previous count afterwards. It needs
 ``threadpoolctl`` and is a no-op without it (then only the speed differs). Nested and
 concurrent uses share one setting (:class:`torus_core._shared_setting.SharedSetting`): the
-first to enter saves and limits, the last to leave restores. The limit holds for every thread (our workers included); OpenBLAS 0.3.23 ignores a
-new count set from another thread than the one that set it last, so a call from a thread
-other than the main one may run unlimited (only slower).
+first to enter saves and limits, the last to leave restores. The limit holds for every thread
+(our workers included); OpenBLAS 0.3.23 ignores a new count set from another thread than the
+one that set it last, so a call from a thread other than the main one may run unlimited (only
+slower).
 """
 from __future__ import annotations
 
