@@ -19,6 +19,9 @@ The driver is this one script. Every measurement runs in a fresh child process (
 ``--worker``) under a timeout, so a slow peer cannot hang the run and the peak memory of one run
 is not hidden by an earlier, bigger one. Peak memory = the child's ``ru_maxrss`` (peak resident
 set of the whole child: interpreter, imports, the cloud, the graph and the measured call).
+On each cloud the sizes run in turn, and at each size the methods' runs alternate (the first
+run of every method, then the repeats in the same order), so that a change in the machine's
+speed during the run falls on all methods alike and the ratio compares like with like.
 A method stops growing on a cloud after its first timeout, or when the running-time trend of its
 last two sizes predicts more than twice the timeout.
 
@@ -392,14 +395,26 @@ def run_child(method, cloud, n, seed, timeout, gudhi_time_limit):
     return json.loads(lines[-1])
 
 
-def measure(method, cloud, n, args):
-    """Median-of-3 (or single) measurement; returns a row dict."""
+def measure(methods, cloud, n, args):
+    """Median-of-3 (or single) measurements of several methods on one cloud and size; returns
+    their row dicts in the order of ``methods``. The runs alternate between the methods
+    (first runs of all, then the repeats in turn), so that a change in the machine's speed
+    during the measurement (other jobs, a noisy neighbour) falls on all of them alike."""
     timeout = args.million_timeout if n >= MILLION else args.timeout
-    first = run_child(method, cloud, n, args.seed, timeout, args.gudhi_time_limit)
-    runs = [first]
-    if "seconds" in first and "failed" not in first and first["seconds"] < args.repeat_below:
-        runs += [run_child(method, cloud, n, args.seed, timeout, args.gudhi_time_limit)
-                 for _ in range(REPEATS - 1)]
+    runs = {m: [run_child(m, cloud, n, args.seed, timeout, args.gudhi_time_limit)]
+            for m in methods}
+    again = [m for m in methods if "seconds" in runs[m][0] and "failed" not in runs[m][0]
+             and runs[m][0]["seconds"] < args.repeat_below]
+    for _ in range(REPEATS - 1):
+        for m in again:
+            runs[m].append(run_child(m, cloud, n, args.seed, timeout, args.gudhi_time_limit))
+    return [_row(m, cloud, n, runs[m]) for m in methods]
+
+
+def _row(method, cloud, n, runs):
+    """The row dict of one method's runs on one cloud and size (medians over the runs that
+    did not fail)."""
+    first = runs[0]
     ok = [r for r in runs if "failed" not in r and "skipped" not in r]
     row = {"method": method, "cloud": cloud, "n": n, "runs": runs}
     if "skipped" in first:
@@ -482,7 +497,7 @@ def code_version() -> str:
     git; the benchmark measures the working tree, which may hold uncommitted changes)."""
     def git(*cmd):
         res = subprocess.run(["git", *cmd], capture_output=True, text=True, cwd=ROOT)
-        return res.stdout.strip() if res.returncode == 0 else None
+        return res.stdout.rstrip() if res.returncode == 0 else None  # (porcelain lines start with a space)
 
     try:
         head = git("log", "-1", "--format=%h %ad %s", "--date=iso")
@@ -586,26 +601,37 @@ def main(argv=None):
     print(TABLE_HEAD, flush=True)
     rows = []
     for cloud in clouds:
-        for method in methods:
-            history = []
-            million = (args.million and method == "fast"
-                       and cloud in args.million_clouds.split(","))
-            method_sizes = sizes + ([MILLION] if million else [])
-            for n in method_sizes:
-                guess = predicted_seconds(history, method, n)
+        # size by size, the methods' runs alternating (measure); a method stops growing after
+        # its first failure, or when its trend predicts too long a run
+        history = {m: [] for m in methods}
+        stopped = set()
+        million = args.million and "fast" in methods and cloud in args.million_clouds.split(",")
+        for n in sizes + ([MILLION] if million else []):
+            here, skipped = [], {}
+            for method in methods:
+                if method in stopped or (n >= MILLION and method != "fast"):
+                    continue
+                guess = predicted_seconds(history[method], method, n)
                 limit = args.million_timeout if n >= MILLION else args.timeout
                 if guess > SKIP_ABOVE_TIMEOUTS * limit:
-                    row = {"method": method, "cloud": cloud, "n": n, "seconds": None,
-                           "peak_mib": None, "torus": "-",
-                           "notes": [f"not run: predicted ~{guess:.0f} s from the smaller "
-                                     f"sizes, > {SKIP_ABOVE_TIMEOUTS:g} x the {limit:g} s limit"]}
+                    skipped[method] = {
+                        "method": method, "cloud": cloud, "n": n, "seconds": None,
+                        "peak_mib": None, "torus": "-",
+                        "notes": [f"not run: predicted ~{guess:.0f} s from the smaller sizes, "
+                                  f"> {SKIP_ABOVE_TIMEOUTS:g} x the {limit:g} s limit"]}
                 else:
-                    row = measure(method, cloud, n, args)
+                    here.append(method)
+            measured = dict(zip(here, measure(here, cloud, n, args))) if here else {}
+            for method in methods:
+                row = measured.get(method) or skipped.get(method)
+                if row is None:
+                    continue
                 rows.append(row)
                 print(fmt_row(row), flush=True)
                 if row["seconds"] is None:
-                    break  # timed out, failed, skipped or predicted too slow: no larger sizes
-                history.append((n, row["seconds"]))
+                    stopped.add(method)  # timed out, failed, skipped or predicted too slow
+                else:
+                    history[method].append((n, row["seconds"]))
     table = "\n".join([TABLE_HEAD] + [fmt_row(r) for r in rows])
     ratios = ratio_table(rows)
     if ratios:

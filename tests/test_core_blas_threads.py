@@ -1,5 +1,7 @@
 """OpenBLAS is held at one thread while torus_core computes, and restored afterwards."""
 import builtins
+import os
+import sys
 import threading
 
 import numpy as np
@@ -66,7 +68,8 @@ def test_concurrent_users_restore_only_when_the_last_leaves(two_openblas_threads
     assert set(_openblas_threads()) == {2}
 
 
-def test_without_threadpoolctl_it_is_a_no_op(two_openblas_threads, monkeypatch):
+def _blocked_threadpoolctl(monkeypatch):
+    """Make ``import threadpoolctl`` fail until the returned undo is called."""
     real_import = builtins.__import__
 
     def no_threadpoolctl(name, *args, **kwargs):
@@ -75,7 +78,44 @@ def test_without_threadpoolctl_it_is_a_no_op(two_openblas_threads, monkeypatch):
         return real_import(name, *args, **kwargs)
 
     monkeypatch.setattr(builtins, "__import__", no_threadpoolctl)
+    return lambda: monkeypatch.setattr(builtins, "__import__", real_import)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the direct route reads "
+                    "/proc/self/maps (elsewhere threadpoolctl sets the count)")
+def test_the_direct_route_finds_the_libraries_threadpoolctl_sees(two_openblas_threads):
+    theirs = {os.path.realpath(i["filepath"]) for i in threadpoolctl.threadpool_info()
+              if i["internal_api"] == "openblas"}
+    assert {os.path.realpath(p) for p in _blas._loaded_openblas_paths()} == theirs
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the direct route reads "
+                    "/proc/self/maps (elsewhere threadpoolctl sets the count)")
+def test_the_direct_route_limits_without_threadpoolctl(two_openblas_threads, monkeypatch):
+    undo_block = _blocked_threadpoolctl(monkeypatch)
     with _blas.one_openblas_thread():
-        monkeypatch.setattr(builtins, "__import__", real_import)
+        undo_block()  # only the setting had to do without it; the check uses it
+        assert set(_openblas_threads()) == {1}
+    assert set(_openblas_threads()) == {2}
+
+
+def test_where_the_direct_route_cannot_threadpoolctl_limits(two_openblas_threads, monkeypatch):
+    def unhandled():
+        raise _blas._Unhandled("an OpenMP build")
+
+    monkeypatch.setattr(_blas, "_limit_directly", unhandled)
+    with _blas.one_openblas_thread():
+        assert set(_openblas_threads()) == {1}
+    assert set(_openblas_threads()) == {2}
+
+
+def test_without_either_route_it_is_a_no_op(two_openblas_threads, monkeypatch):
+    def unhandled():
+        raise _blas._Unhandled("an OpenMP build")
+
+    monkeypatch.setattr(_blas, "_limit_directly", unhandled)
+    undo_block = _blocked_threadpoolctl(monkeypatch)
+    with _blas.one_openblas_thread():
+        undo_block()
         assert set(_openblas_threads()) == {2}
     assert set(_openblas_threads()) == {2}

@@ -81,6 +81,7 @@ import scipy.sparse as sp
 from scipy.sparse import csgraph
 
 from ._chunks import Later, shared_map
+from ._select import select
 from ._tree import path_to_root_reduce
 from .cycles import (CHUNK_ENTRIES, CycleGraph, GF2Echelon, ShortestPathForests,
                      cycle_incidence, edge_ids_of_cycles, lightest_independent_classes,
@@ -116,6 +117,8 @@ MAX_GENERATORS = 1500
 MAX_FINAL_GENERATORS = 64
 #: Elimination rounds with at most this many frontier cells run in plain Python.
 SCALAR_ROUND = 32
+#: (np.iinfo builds an object per call: the elimination's rounds took it hundreds of times)
+_INT64_MAX = int(np.iinfo(np.int64).max)
 
 
 @dataclass(frozen=True)
@@ -187,7 +190,7 @@ def graph_triangles(g: CycleGraph):
     c = g.adj.indices[at].astype(np.int64)
     bc = g.find_edge(b[owner], c)
     hit = bc >= 0
-    owner, c, bc = owner[hit], c[hit], bc[hit]
+    owner, c, bc = select(hit, owner, c, bc)
     ac = g.edge_id(a[owner], c)
     return (np.stack([a[owner], b[owner], c], axis=1),
             np.stack([owner, bc, ac], axis=1).astype(np.int64))
@@ -262,7 +265,7 @@ def _eliminate(ne, ptr, cell_edge, known):
     unk, id_sum = packed & ((1 << shift) - 1), packed >> shift
     step = np.zeros(ne, np.int64)
     defined_by = np.full(ne, -1, np.int64)
-    first_at = np.full(ne, np.iinfo(np.int64).max)  # scratch of the vectorised rounds
+    first_at = np.full(ne, _INT64_MAX)  # scratch of the vectorised rounds
     # the same memory for the scalar rounds (a memoryview's items are plain Python ints)
     known_m, unk_m, sum_m, step_m, by_m, e_ptr_m, cells_m = (
         memoryview(a) for a in (known, unk, id_sum, step, defined_by, e_ptr, cells_of_edge))
@@ -311,7 +314,7 @@ def _eliminate(ne, ptr, cell_edge, known):
                 at = np.arange(len(free))
                 np.minimum.at(first_at, free, at)
                 first = at[first_at[free] == at]  # a shared edge's first frontier cell
-                first_at[free] = np.iinfo(np.int64).max
+                first_at[free] = _INT64_MAX
                 new = free[first]  # distinct
                 known[new] = True
                 step[new] = t
@@ -345,7 +348,7 @@ def _eliminate(ne, ptr, cell_edge, known):
             n_comp, comp = csgraph.connected_components(link, directed=False)
             # per component (each has an edge: a stuck cell has two) the edge in the fewest
             # stuck cells (a seam's end), lowest id: the least key cells * E + id
-            best = np.full(n_comp, np.iinfo(np.int64).max)
+            best = np.full(n_comp, _INT64_MAX)
             np.minimum.at(best, comp[:len(cand)], e_len[cand] * ne + cand)
             pick = np.sort(np.concatenate([lonely, best % ne]))
         t += 1
@@ -718,10 +721,10 @@ def _hole_candidates(g: CycleGraph, sources, limit_weight, bits):
     par = f.path_xor(bits)  # all words in one pass over the trees
     cls = np.take(par, i, axis=0) ^ np.take(par, j, axis=0) ^ np.take(bits, e, axis=0)
     nz = np.any(cls != 0, axis=1)
-    i, j, e, w, cls = i[nz], j[nz], e[nz], w[nz], np.compress(nz, cls, axis=0)
+    i, j, e, w, cls = select(nz, i, j, e, w, cls)
     # only the lightest candidate of each class can enter the greedy
     keep = _lightest_per_class(w, cls)
-    i, j, e, w, cls = i[keep], j[keep], e[keep], w[keep], np.take(cls, keep, axis=0)
+    i, j, e, w, cls = (np.take(a, keep, axis=0) for a in (i, j, e, w, cls))
     flat, lengths, eids = f.cycles(i, j, e)
     return w, cls, flat, lengths, eids
 
@@ -844,10 +847,9 @@ def _winding_candidates(f: ShortestPathForests, g: CycleGraph, kappa):
     width = f.index.shape[1]
     i, j = np.take(f.index, rows * width + x[cols]), np.take(f.index, rows * width + y[cols])
     e = up[cols]
-    ok = (i >= 0) & (j >= 0)
-    i, j, e = i[ok], j[ok], e[ok]
-    ok = (f.parent[j] != i) & (f.parent[i] != j) & (f.branch[i] != f.branch[j])
-    i, j, e = i[ok], j[ok], e[ok]
+    i, j, e = select((i >= 0) & (j >= 0), i, j, e)
+    i, j, e = select((f.parent[j] != i) & (f.parent[i] != j) & (f.branch[i] != f.branch[j]),
+                     i, j, e)
     cls = (np.take(par, i, axis=0).astype(np.int64) + np.take(kappa, e, axis=0)
            - np.take(par, j, axis=0))
     return i, j, e, f.dist[i] + g.weights[e] + f.dist[j], cls

@@ -72,6 +72,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
+from ._select import select
 from ._tree import path_to_root_reduce, pointer_jump
 from .errors import InputError, TorusMeshError
 
@@ -336,13 +337,14 @@ class ShortestPathForests:
         width = self.index.shape[1]
         j = np.take(self.index, np.repeat(self.row * width, cnt) + ly)  # flat (S, m) index
         ok = (ly >= 0) & (j >= 0)  # ly = -1 (not searched) read some entry: masked
-        i, j, pos = owner[ok], j[ok], pos[ok]
+        i, j, pos = select(ok, owner, j, pos)
         w = np.take(self.dist, i) + np.take(g.up_weight, pos) + np.take(self.dist, j)
         ok = (w > w_lo) & (w <= w_hi)
-        i, j, pos, w = i[ok], j[ok], pos[ok], w[ok]
+        i, j, pos, w = select(ok, i, j, pos, w)
         ok = ((np.take(self.parent, j) != i) & (np.take(self.parent, i) != j)
               & (np.take(self.branch, i) != np.take(self.branch, j)))
-        return i[ok], j[ok], g.up_eid[pos[ok]], w[ok]
+        i, j, pos, w = select(ok, i, j, pos, w)
+        return i, j, np.take(g.up_eid, pos), w
 
     def labelled_candidates(self, g: CycleGraph, label):
         """The candidates of :meth:`candidates` whose class ``phi(C)`` is not zero, in the same
@@ -371,11 +373,11 @@ class ShortestPathForests:
         i = np.take(self.index, rows * width + np.take(x, cols))
         j = np.take(self.index, rows * width + np.take(y, cols))
         seen = i >= 0  # the edge lies in the source's component
-        flat, cols, i, j = flat[seen], cols[seen], i[seen], j[seen]
+        flat, cols, i, j = select(seen, flat, cols, i, j)
         e, cls = np.take(up, cols), np.take(cls, flat)
         ok = ((np.take(self.parent, j) != i) & (np.take(self.parent, i) != j)
               & (np.take(self.branch, i) != np.take(self.branch, j)))
-        i, j, e, cls = i[ok], j[ok], e[ok], cls[ok]
+        i, j, e, cls = select(ok, i, j, e, cls)
         return i, j, e, np.take(self.dist, i) + np.take(g.weights, e) + np.take(self.dist, j), cls
 
     def cycles(self, i, j, e=None):
