@@ -229,6 +229,22 @@ def test_clean_clouds_are_not_denoised(seed):
     assert estimate_noise(noisy).noisy
 
 
+@pytest.mark.parametrize("seed", SEEDS)
+def test_the_noise_test_skips_the_second_fit_only_where_the_first_says_clean(seed):
+    from torus_core.denoise import NOISE_RESIDUAL, estimate_noise
+
+    p, _, _ = standard_torus(2000, sampling="area", seed=seed)
+    spacing = np.median(cKDTree(p).query(p, 2)[0][:, 1])
+    clean = estimate_noise(p)
+    assert clean.residual <= NOISE_RESIDUAL and clean.growth is None and not clean.noisy
+    # a residual above the threshold needs the growth (noise keeps it between 0.7 and 1.15)
+    for sigma in (0.05, 0.2):
+        q = p + np.random.default_rng(seed).normal(scale=sigma * spacing, size=p.shape)
+        est = estimate_noise(q)
+        assert est.residual > NOISE_RESIDUAL and est.noisy
+        assert 0.7 < est.growth < 1.15
+
+
 # --------------------------------------------------------------------------- sparse, thin, grids
 
 @pytest.mark.parametrize("seed", SEEDS)

@@ -95,12 +95,14 @@ class NoiseEstimate:
     """What :func:`estimate_noise` measured.
 
     residual : median residual off the 12-neighbour quadric / median spacing
-    growth : residual at 24 neighbours / residual at 12
+    growth : residual at 24 neighbours / residual at 12; None when the residual at 12 is at
+        most :data:`NOISE_RESIDUAL` (such a cloud is clean whatever the growth: the second fit
+        is skipped)
     noisy : whether the cloud is taken to be noisy (then its folds are judged denoised)
     """
 
     residual: float
-    growth: float
+    growth: float | None
     noisy: bool
 
     def as_dict(self) -> dict:
@@ -167,12 +169,18 @@ def estimate_noise(points, seed=0, tree=None) -> NoiseEstimate:
     spacing = float(np.median(dist[:, 1]))
     if spacing <= 0:
         return NoiseEstimate(0.0, float("nan"), False)
-    r = [float(np.median(np.linalg.norm(_quadric_fit(points, points[rows], nb[:, 1:k + 1],
-                                                       foot=False)[1], axis=1)))
-         / np.sqrt(d - 2) / spacing for k in (small, large)]
-    growth = r[1] / r[0] if r[0] > 0 else float("inf")
-    noisy = r[0] > NOISE_RESIDUAL and NOISE_GROWTH_MIN < growth < NOISE_GROWTH
-    return NoiseEstimate(r[0], growth, bool(noisy))
+
+    def residual(k):
+        fit = _quadric_fit(points, points[rows], nb[:, 1:k + 1], foot=False)[1]
+        return float(np.median(np.linalg.norm(fit, axis=1))) / np.sqrt(d - 2) / spacing
+
+    r_small = residual(small)
+    if r_small <= NOISE_RESIDUAL:  # clean whatever the growth: the second fit is not needed
+        return NoiseEstimate(r_small, None, False)
+    r_large = residual(large)
+    growth = r_large / r_small
+    noisy = NOISE_GROWTH_MIN < growth < NOISE_GROWTH
+    return NoiseEstimate(r_small, growth, bool(noisy))
 
 
 def _monomials(degree):
