@@ -12,9 +12,9 @@ only ever compete with it.
 
 :func:`one_openblas_thread` sets every loaded OpenBLAS (numpy's and scipy's) to one thread
 for the duration of a call and restores the previous count afterwards. On Linux it finds them
-in ``/proc/self/maps`` and calls their ``openblas_set_num_threads`` itself: a fresh process
-(every CLI run) then pays about 0.3 ms, where threadpoolctl's import and first scan of all
-loaded libraries took 6-10 ms, 5-7 % of meshing 2,000 points. Elsewhere, and for an OpenBLAS
+in ``/proc/self/maps`` and calls their ``openblas_set_num_threads`` itself: under 1 ms per
+call, where threadpoolctl's import and first scan of all loaded libraries took 6-10 ms in a
+fresh process (every CLI run), 5-7 % of meshing 2,000 points. Elsewhere, and for an OpenBLAS
 built on OpenMP (whose count is per thread), ``threadpoolctl`` does it; without it that case
 is a no-op (then only the speed differs). Nested and concurrent uses share one setting
 (:class:`torus_core._shared_setting.SharedSetting`): the first to enter saves and limits, the
