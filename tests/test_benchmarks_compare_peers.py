@@ -1,19 +1,14 @@
 """benchmarks/compare_peers.py: the order of its runs and the rows it makes of them (the
 children are replaced by a recorder; nothing is meshed)."""
 import argparse
-import importlib.util
-from pathlib import Path
 
 import pytest
+from _benchmark_scripts import load_benchmark
 
 
 @pytest.fixture
 def peers():
-    path = Path(__file__).resolve().parent.parent / "benchmarks" / "compare_peers.py"
-    spec = importlib.util.spec_from_file_location("compare_peers_benchmark", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("compare_peers")
 
 
 def _args(repeat_below=30.0):

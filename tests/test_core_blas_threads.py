@@ -99,21 +99,23 @@ def test_the_direct_route_limits_without_threadpoolctl(two_openblas_threads, mon
     assert set(_openblas_threads()) == {2}
 
 
-def test_where_the_direct_route_cannot_threadpoolctl_limits(two_openblas_threads, monkeypatch):
+@pytest.fixture
+def no_direct_route(monkeypatch):
+    """The direct route declines, as for an OpenBLAS built on OpenMP."""
     def unhandled():
         raise _blas._Unhandled("an OpenMP build")
 
     monkeypatch.setattr(_blas, "_limit_directly", unhandled)
+
+
+def test_where_the_direct_route_cannot_threadpoolctl_limits(two_openblas_threads,
+                                                            no_direct_route):
     with _blas.one_openblas_thread():
         assert set(_openblas_threads()) == {1}
     assert set(_openblas_threads()) == {2}
 
 
-def test_without_either_route_it_is_a_no_op(two_openblas_threads, monkeypatch):
-    def unhandled():
-        raise _blas._Unhandled("an OpenMP build")
-
-    monkeypatch.setattr(_blas, "_limit_directly", unhandled)
+def test_without_either_route_it_is_a_no_op(two_openblas_threads, no_direct_route, monkeypatch):
     undo_block = _blocked_threadpoolctl(monkeypatch)
     with _blas.one_openblas_thread():
         undo_block()

@@ -97,14 +97,9 @@ def test_standard_map_angles_are_torus_coordinates():
 
 
 def _benchmark_module():
-    import importlib.util
-    from pathlib import Path
+    from _benchmark_scripts import load_benchmark
 
-    path = Path(__file__).resolve().parent.parent / "benchmarks" / "robustness.py"
-    spec = importlib.util.spec_from_file_location("robustness_benchmark", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("robustness")
 
 
 def test_offgrid_cells_lie_between_the_grid_values():

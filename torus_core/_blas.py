@@ -60,6 +60,7 @@ def _loaded_openblas_paths():
     return sorted(paths)
 
 
+@functools.lru_cache(maxsize=None)  # a mapped library stays mapped: look it up once
 def _thread_count_functions(path):
     """(get, set) of the OpenBLAS at ``path``, or None when it runs sequentially."""
     lib = ctypes.CDLL(path)  # already mapped: this only finds the handle

@@ -95,9 +95,9 @@ class NoiseEstimate:
     """What :func:`estimate_noise` measured.
 
     residual : median residual off the 12-neighbour quadric / median spacing
-    growth : residual at 24 neighbours / residual at 12; None when the residual at 12 is at
-        most :data:`NOISE_RESIDUAL` (such a cloud is clean whatever the growth: the second fit
-        is skipped)
+    growth : residual at 24 neighbours / residual at 12; None when not measured: the residual
+        at 12 is at most :data:`NOISE_RESIDUAL` (such a cloud is clean whatever the growth,
+        so the second fit is skipped), or the cloud is too small or has no spacing
     noisy : whether the cloud is taken to be noisy (then its folds are judged denoised)
     """
 
@@ -161,14 +161,14 @@ def estimate_noise(points, seed=0, tree=None) -> NoiseEstimate:
     n, d = points.shape
     small, large = FIT_NEIGHBOURS
     if n <= large + 1 or d < 3:
-        return NoiseEstimate(0.0, float("nan"), False)
+        return NoiseEstimate(0.0, None, False)
     tree = cKDTree(points) if tree is None else tree
     rows = np.arange(n) if n <= NOISE_SAMPLE else \
         np.sort(np.random.default_rng(seed).choice(n, NOISE_SAMPLE, replace=False))
     dist, nb = tree.query(points[rows], large + 1)
     spacing = float(np.median(dist[:, 1]))
     if spacing <= 0:
-        return NoiseEstimate(0.0, float("nan"), False)
+        return NoiseEstimate(0.0, None, False)
 
     def residual(k):
         fit = _quadric_fit(points, points[rows], nb[:, 1:k + 1], foot=False)[1]
