@@ -497,7 +497,8 @@ def code_version() -> str:
     git; the benchmark measures the working tree, which may hold uncommitted changes)."""
     def git(*cmd):
         res = subprocess.run(["git", *cmd], capture_output=True, text=True, cwd=ROOT)
-        return res.stdout.rstrip() if res.returncode == 0 else None  # (porcelain lines start with a space)
+        # rstrip only: a porcelain line starts with a space, which strip() would eat
+        return res.stdout.rstrip() if res.returncode == 0 else None
 
     try:
         head = git("log", "-1", "--format=%h %ad %s", "--date=iso")

@@ -35,7 +35,8 @@ from ._shared_setting import SharedSetting
 __all__ = ["one_openblas_thread", "with_one_openblas_thread"]
 
 #: File names of OpenBLAS builds (numpy's and scipy's wheels, distributions' packages), and
-#: the affixes of their symbols (``scipy_openblas_set_num_threads64_``, ...): threadpoolctl's
+#: the affixes of their symbols (``scipy_openblas_set_num_threads64_``, ...), as threadpoolctl
+#: lists them
 _OPENBLAS_FILES = ("libopenblas", "libscipy_openblas")
 _SYMBOL_AFFIXES = tuple(itertools.product(("", "scipy_"), ("", "64_", "_64")))
 _OPENMP_LAYER = 2  # openblas_get_parallel(): 0 sequential, 1 pthreads, 2 OpenMP
