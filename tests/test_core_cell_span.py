@@ -202,6 +202,35 @@ def test_a_worker_thread_gives_the_same_span(make):
         assert np.array_equal(alone.loop_trees.parent, shared.loop_trees.parent)
 
 
+def test_the_worker_shares_the_hole_search_only_on_large_enough_graphs():
+    """Below SHARED_HOLE_CHUNK_ENTRIES per chunk the worker builds the loop trees but takes no
+    hole-search chunk; above, it is offered them (the span is the same either way: above)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from torus_core.cell_span import HOLE_CHUNK_SOURCES, SHARED_HOLE_CHUNK_ENTRIES
+
+    class Recording(ThreadPoolExecutor):
+        def __init__(self):
+            super().__init__(1)
+            self.jobs = []
+
+        def submit(self, fn, *args, **kwargs):
+            self.jobs.append(getattr(fn, "__name__", "?"))
+            return super().submit(fn, *args, **kwargs)
+
+    small = SHARED_HOLE_CHUNK_ENTRIES // HOLE_CHUNK_SOURCES - 500  # 2,000 points
+    large = SHARED_HOLE_CHUNK_ENTRIES // HOLE_CHUNK_SOURCES + 500  # 3,000 points
+    for n, shared in ((small, False), (large, True)):
+        p = flat_torus(n, dim=6, seed=6)[0]
+        edges, lengths = knn_graph(p, 10)
+        info = {}
+        with Recording() as pool:
+            span = cell_span(len(p), edges, lengths, stats=info, executor=pool)
+        assert span is not None and info["holes"] > 50
+        assert pool.jobs[0] == "ShortestPathForests"
+        assert ("drain" in pool.jobs) == shared, (n, pool.jobs)
+
+
 def test_shared_map_keeps_the_order_and_never_waits_for_a_busy_worker():
     import threading
     import time

@@ -162,3 +162,42 @@ def test_off_linux_the_heap_part_is_a_no_op(monkeypatch):
     assert _memory._glibc() is None
     with _memory.large_array_memory():  # still usable: numpy's advice alone
         assert not _memory._held
+
+
+_SMALL_ARRAYS_CHILD = """
+import ctypes, sys
+import numpy as np
+from torus_core import _memory
+
+
+class Mallinfo2(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_size_t) for name in (
+        "arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks",
+        "fordblks", "keepcost")]
+
+
+libc = ctypes.CDLL(None)
+libc.mallinfo2.restype = Mallinfo2
+if sys.argv[1] == "raise":
+    _memory.keep_small_arrays()
+    _memory.keep_small_arrays()  # once per process: the second call does nothing
+before = libc.mallinfo2().hblkhd
+a = np.ones(8 * 2 ** 20 // 8)
+print(libc.mallinfo2().hblkhd - before)
+"""
+
+
+@pytest.mark.parametrize("how,env,mapped", [("raise", {}, False), ("no", {}, True),
+                                            ("raise", {"MALLOC_PERTURB_": "0"}, True)])
+def test_keep_small_arrays_serves_arrays_up_to_16_mib_from_the_heap(how, env, mapped):
+    """In a fresh process glibc maps an 8 MiB array to fresh pages; after keep_small_arrays
+    its heap serves it; with malloc tuned by the user nothing changes (a fresh process each:
+    glibc's threshold only rises, and mallopt in other tests ends its dynamic threshold)."""
+    import os
+    import subprocess
+    import sys
+
+    _glibc_mapped_bytes()  # skips where it does not apply
+    out = subprocess.run([sys.executable, "-c", _SMALL_ARRAYS_CHILD, how], check=True,
+                         capture_output=True, text=True, env={**os.environ, **env}).stdout
+    assert (int(out) >= 8 * MB) == mapped, out

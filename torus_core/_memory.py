@@ -43,7 +43,7 @@ from contextlib import nullcontext
 
 from ._shared_setting import SharedSetting
 
-__all__ = ["LARGE_ARRAY_POINTS", "large_array_memory", "release_freed"]
+__all__ = ["LARGE_ARRAY_POINTS", "large_array_memory", "release_freed", "keep_small_arrays"]
 
 #: From this many points on, :func:`torus_core.mesh_torus` holds :func:`large_array_memory`:
 #: its arrays are then tens of MB and more (at 10^5 points the run takes the same time either
@@ -124,3 +124,37 @@ def large_array_memory(active=True):
     not ask for huge pages, inside (see the module docstring); ``active`` False: nothing
     changes."""
     return _setting() if active else nullcontext()
+
+
+#: :func:`keep_small_arrays` raises glibc's dynamic mmap threshold to this (glibc's own ceiling
+#: is 32 MiB on 64-bit systems; a chunk must stay below it to move the threshold).
+_DYNAMIC_THRESHOLD = 16 * 2 ** 20
+_raised = []
+
+
+def keep_small_arrays():
+    """Let glibc serve the arrays of a small cloud (up to 16 MiB each) from its heap.
+
+    A fresh process maps every allocation above glibc's initial mmap threshold (128 KiB) to
+    fresh pages and unmaps it at ``free``: at 2,000 points a first mesh page-faulted about
+    9,000 times (28 MB), while its numpy arrays peak at 12-16 MB. glibc raises the threshold
+    by itself to the size of a mapped chunk that is freed (its *dynamic* threshold, up to
+    32 MiB, with a trim threshold of twice that). This frees one unused 16 MiB chunk (mapped,
+    never touched: a few microseconds), once per process, so that glibc does that at the start
+    rather than after the run: the same heuristic glibc applies whenever any program frees
+    such a chunk, and nothing is switched off (unlike ``mallopt``, which ends the dynamic
+    threshold for the rest of the process, :func:`large_array_memory`). The free heap kept
+    afterwards is at most glibc's trim threshold (32 MiB). A no-op outside glibc, when the
+    user tuned malloc (:func:`_glibc`), and after ``mallopt`` fixed the threshold.
+    """
+    if _raised:
+        return
+    _raised.append(True)
+    libc = _glibc()
+    if libc is None:
+        return
+    libc.malloc.argtypes, libc.malloc.restype = [ctypes.c_size_t], ctypes.c_void_p
+    libc.free.argtypes, libc.free.restype = [ctypes.c_void_p], None
+    chunk = libc.malloc(_DYNAMIC_THRESHOLD)
+    if chunk:
+        libc.free(chunk)

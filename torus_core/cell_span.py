@@ -65,9 +65,10 @@ Cost: the triangles (about n k^2 / 6) at large k, a few vectorised elimination r
 hole search (truncated trees from a few hundred sources at 5,000 points), one Laplacian
 solve (the pipeline's), 16 full trees for the loops (built once: the guess of the loop
 classes uses them too). With an executor (the pipeline's cells path gives one worker thread)
-the loop trees are built on its thread while this one eliminates, and the two threads share
-the hole searches' chunks; the lower bound of :func:`certified_loops` runs there beside the
-loop search. The results do not depend on which thread computed what.
+the loop trees are built on its thread while this one eliminates, the two threads share
+the hole searches' chunks on graphs large enough for it (:data:`SHARED_HOLE_CHUNK_ENTRIES`),
+and the lower bound of :func:`certified_loops` runs there beside the loop search. The results
+do not depend on which thread computed what.
 """
 from __future__ import annotations
 
@@ -109,6 +110,12 @@ HOLE_SEARCHES = ((2.5, "generators"), (1.6, "open holes"), (3.0, "open holes"),
 #: Sources per chunk of the hole search's truncated trees (the sources are in the graph's
 #: bandwidth order, so a chunk's balls overlap; its dense arrays are sources x their union).
 HOLE_CHUNK_SOURCES = 40
+#: The executor's worker takes a share of the hole search's chunks when a chunk's dense
+#: arrays (sources x graph vertices) have at least this many entries. With smaller ones, most
+#: numpy calls of a chunk hold the GIL, and the two threads slow each other down. At 2,000
+#: points (80,000 entries) sharing gave the same wall time for 5-10 % more CPU; at 5,000
+#: (200,000) it saved 0-7 % of the wall time (fresh processes, medians of 8-14 runs).
+SHARED_HOLE_CHUNK_ENTRIES = 100_000
 #: Sources of the loop search (full shortest-path trees) on a k = 10 graph, spread along it.
 LOOP_SOURCES = 16
 #: More generators than this (a very holey or noisy graph): leave it to the exact MCB.
@@ -690,8 +697,10 @@ def _hole_cycles(g: CycleGraph, sources, limit_weight, bits, echelon: GF2Echelon
     # candidates, and so the holes, do not depend on the chunking
     per = max(1, min(HOLE_CHUNK_SOURCES, CHUNK_ENTRIES // max(g.n, 1)))
     chunks = [sources[s0:s0 + per] for s0 in range(0, len(sources), per)]
+    # the worker's share pays only with long numpy kernels (which release the GIL)
+    share = executor if per * g.n >= SHARED_HOLE_CHUNK_ENTRIES else None
     parts = shared_map(lambda chunk: _hole_candidates(g, chunk, limit_weight, bits), chunks,
-                        executor)
+                       share)
     if not parts:
         return []
     w = np.concatenate([p[0] for p in parts])
@@ -910,6 +919,35 @@ def _shortest_loop_bound(sigma, lengths, box=6, directions=8):
     return unit * float(min(best.min(), outside))
 
 
+@dataclass(frozen=True)
+class _HoleIncidence:
+    """The hole cycles as cells: CSR rows (indptr (H + 1,), edge ids sorted per row,
+    signs float64), and their weights (H,) float64."""
+
+    indptr: np.ndarray
+    indices: np.ndarray
+    data: np.ndarray
+    weights: np.ndarray
+
+
+def _hole_incidence(g: CycleGraph, holes):
+    """:func:`torus_core.cycles.cycle_incidence` and the weights of the hole cycles
+    ``holes`` ((weight, vertices, edge ids) each, :func:`_hole_cycles`), without a Cycle
+    object per hole: the same rows and the same sums (one ``reduceat`` over the edges)."""
+    if not holes:
+        empty = np.zeros(0, np.int64)
+        return _HoleIncidence(np.zeros(1, np.int64), empty, np.zeros(0), np.zeros(0))
+    flat = np.concatenate([h[1] for h in holes])
+    eids = np.concatenate([h[2] for h in holes])
+    lens = np.array([len(h[1]) for h in holes], np.int64)
+    indptr = np.concatenate([[0], np.cumsum(lens)])
+    signs = np.where(g.edges[eids, 0] == flat, 1.0, -1.0)
+    inc = sp.csr_matrix((signs, eids, indptr), shape=(len(holes), len(g.edges)))
+    inc.sum_duplicates()  # edge ids sorted within each row, as cycle_incidence gives them
+    return _HoleIncidence(inc.indptr, inc.indices, inc.data,
+                          np.add.reduceat(g.weights[eids], indptr[:-1]))
+
+
 def cell_span(n, edges, weights, stats=None, executor=None) -> CellSpan | None:
     """The short-cycle span of the kNN graph from triangles and hole cycles, certified.
 
@@ -1003,14 +1041,10 @@ def cell_span(n, edges, weights, stats=None, executor=None) -> CellSpan | None:
         info["reason"] = (f"first Betti number of the triangles and hole cycles "
                           f"{ng - len(echelon.rows)}, not 2")
         return None
-    hole_cycles = []
+    hole_inc = _hole_incidence(g, holes)
     if holes:
-        flat = np.concatenate([h[1] for h in holes])
-        lens = np.array([len(h[1]) for h in holes], np.int64)
-        hole_cycles = make_cycles(g, flat, lens, np.concatenate([h[2] for h in holes]))
-        heaviest = max(heaviest, max(c.weight for c in hole_cycles))
+        heaviest = max(heaviest, float(hole_inc.weights.max()))
     # 2. triangles + holes: integer homology, now with (about) two generators
-    hole_inc = cycle_incidence(hole_cycles, ne)
     ptr2 = np.concatenate([ptr, 3 * n_tri + hole_inc.indptr[1:]])
     cell_edge2 = np.concatenate([cell_edge, hole_inc.indices.astype(np.int64)])
     cell_sign2 = np.concatenate([cell_sign, hole_inc.data.astype(np.int64)])
@@ -1041,7 +1075,7 @@ def cell_span(n, edges, weights, stats=None, executor=None) -> CellSpan | None:
     info["heaviest_cell"] = heaviest
     clock("seconds_ranks")
     return CellSpan(omega0=omega0, cells=cells, heaviest_cell=heaviest, n_triangles=n_tri,
-                    n_holes=len(hole_cycles), n_generators=ng, cell_lengths=np.diff(ptr2),
+                    n_holes=len(holes), n_generators=ng, cell_lengths=np.diff(ptr2),
                     graph=g, loop_trees=loop_trees.result() if loop_trees.computed else None)
 
 

@@ -93,6 +93,9 @@ CHUNK_ENTRIES = 500_000
 WHOLE_GRAPH_ENTRIES = 250_000
 #: :meth:`CycleGraph.edge_id` scans a padded neighbour table up to this maximum degree.
 _TABLE_MAX_DEGREE = 64
+#: :meth:`CycleGraph.edge_id` scans the neighbour rows of at most this many pairs at a time
+#: (as fast as one scan of all, with a bounded temporary).
+_EDGE_ID_ROWS = 4096
 #: Relative slack on distance / weight thresholds against floating-point rounding.
 _SLACK = 1e-9
 #: The triangle test below uses a dense (n + 1)^2 float32 weight matrix up to this many vertices.
@@ -193,8 +196,16 @@ class CycleGraph:
         a, b = np.asarray(a), np.asarray(b)
         if self._nbr is None or a.ndim != 1:
             return self._key_eid[np.searchsorted(self._keys, a * self.n + b)]
-        col = np.argmax(np.take(self._nbr, a, axis=0) == b.astype(np.int32)[:, None], axis=1)
-        return np.take(self._nbr_eid, a * self._width + col)
+        if len(a) <= _EDGE_ID_ROWS:
+            col = np.argmax(np.take(self._nbr, a, axis=0) == b.astype(np.int32)[:, None], axis=1)
+            return np.take(self._nbr_eid, a * self._width + col)
+        # in row blocks: the (pairs, width) scan of 16 full trees at 2,000 points was the
+        # cell span's largest temporary (3 MB), and fresh memory costs page faults
+        out = np.empty(len(a), np.int64)
+        for s0 in range(0, len(a), _EDGE_ID_ROWS):
+            out[s0:s0 + _EDGE_ID_ROWS] = self.edge_id(a[s0:s0 + _EDGE_ID_ROWS],
+                                                      b[s0:s0 + _EDGE_ID_ROWS])
+        return out
 
     def adjacency_position(self, a, b):
         """Positions (int64) of the pairs (a, b) in ``adj.indices`` / ``adj.data`` (rows sorted

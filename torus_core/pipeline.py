@@ -34,7 +34,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ._blas import with_one_openblas_thread
-from ._memory import LARGE_ARRAY_POINTS, large_array_memory, release_freed
+from ._memory import LARGE_ARRAY_POINTS, keep_small_arrays, large_array_memory, release_freed
 from .cell_span import cell_span, certified_loops
 from .coarse import extend_parameterization, graph_loop, loop_region, subsample
 from .cycles import cycle_incidence, minimum_cycle_basis
@@ -186,6 +186,7 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
     # 0. the input
     raw, cols = check_points(points, columns)
     # a large cloud's temporaries reuse the heap instead of fresh pages (torus_core._memory)
+    keep_small_arrays()
     with large_array_memory(len(raw) >= LARGE_ARRAY_POINTS):
         return _mesh_points(raw, cols, k, scale, triangulation, cycles, seed, stage, progress)
 

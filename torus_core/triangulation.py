@@ -88,6 +88,12 @@ def _delaunay(y):
 #: triangulation stage from about 10^5 points on. The halves give the same triangles, in
 #: another order (the flip passes after it pick the same flips in either order).
 PARALLEL_DELAUNAY_POINTS = 50_000
+#: :func:`periodic_delaunay` copies this many point spacings around the domain at first (more
+#: where a kept triangle's circumdisk reaches out of the copies). Qhull's time grows with the
+#: copies: at 2,000 points 8 spacings meant 3,640 points and 9.5 ms, 5 spacings 2,900 and 7.8
+#: ms; on the quick robustness grid's clouds 5 spacings needed no more Qhull runs in all
+#: than 8 (fewer: 706 against 753), below 5 the retries outweigh the saving.
+MARGIN_SPACINGS = 5
 
 
 def periodic_delaunay(q, basis, margin=None, windows=None):
@@ -112,7 +118,7 @@ def periodic_delaunay(q, basis, margin=None, windows=None):
     area = abs(np.linalg.det(basis))
     h = np.sqrt(area / n)  # typical spacing
     heights = area / np.linalg.norm(basis, axis=1)[::-1]  # width of the domain across each side
-    m = np.full(2, 8 * h) / heights if margin is None else np.full(2, float(margin))
+    m = np.full(2, MARGIN_SPACINGS * h) / heights if margin is None else np.full(2, float(margin))
     if windows is None:
         windows = 2 if n >= PARALLEL_DELAUNAY_POINTS and (os.cpu_count() or 1) > 1 else 1
     cuts = np.linspace(0.0, 1.0, int(windows) + 1)
