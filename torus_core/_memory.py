@@ -33,6 +33,9 @@ The heap part is a no-op where the C library is not glibc (macOS, Windows, musl)
 user set malloc's own environment variables (``MALLOC_*_``, ``GLIBC_TUNABLES``); the huge-page
 part when numpy has no such switch or the user set ``NUMPY_MADVISE_HUGEPAGE``: their choice
 stands. Only the speed depends on any of this, never a result.
+
+Below that size :func:`keep_small_arrays` only moves glibc's own dynamic threshold up, once per
+process (see there).
 """
 from __future__ import annotations
 
@@ -137,9 +140,10 @@ def keep_small_arrays():
 
     A fresh process maps every allocation above glibc's initial mmap threshold (128 KiB) to
     fresh pages and unmaps it at ``free``: at 2,000 points a first mesh page-faulted about
-    9,000 times (28 MB), while its numpy arrays peak at 12-16 MB. glibc raises the threshold
-    by itself to the size of a mapped chunk that is freed (its *dynamic* threshold, up to
-    32 MiB, with a trim threshold of twice that). This frees one unused 16 MiB chunk (mapped,
+    9,500 times (its resident set grew by 26-29 MB), while its numpy arrays peak at 12-16 MB.
+    glibc raises the threshold by itself to the size of a mapped chunk that is freed (its
+    *dynamic* threshold, up to 32 MiB), and its trim threshold to twice that. This frees one
+    unused 16 MiB chunk (mapped,
     never touched: a few microseconds), once per process, so that glibc does that at the start
     rather than after the run: the same heuristic glibc applies whenever any program frees
     such a chunk, and nothing is switched off (unlike ``mallopt``, which ends the dynamic
