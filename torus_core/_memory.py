@@ -143,13 +143,13 @@ def keep_small_arrays():
     9,500 times (its resident set grew by 26-29 MB), while its numpy arrays peak at 12-16 MB.
     glibc raises the threshold by itself to the size of a mapped chunk that is freed (its
     *dynamic* threshold, up to 32 MiB), and its trim threshold to twice that. This frees one
-    unused 16 MiB chunk (mapped,
-    never touched: a few microseconds), once per process, so that glibc does that at the start
-    rather than after the run: the same heuristic glibc applies whenever any program frees
-    such a chunk, and nothing is switched off (unlike ``mallopt``, which ends the dynamic
-    threshold for the rest of the process, :func:`large_array_memory`). The free heap kept
-    afterwards is at most glibc's trim threshold (32 MiB). A no-op outside glibc, when the
-    user tuned malloc (:func:`_glibc`), and after ``mallopt`` fixed the threshold.
+    unused 16 MiB chunk (mapped, never touched: a few microseconds), once per process, so
+    that glibc does so at the start rather than after the run. It is the heuristic glibc
+    applies whenever any program frees such a chunk, and nothing is switched off (unlike
+    ``mallopt``, which ends the dynamic threshold for the rest of the process,
+    :func:`large_array_memory`). The free heap kept afterwards is at most glibc's trim
+    threshold (32 MiB). A no-op outside glibc, when the user tuned malloc (:func:`_glibc`),
+    and after ``mallopt`` fixed the threshold.
     """
     if _raised:
         return

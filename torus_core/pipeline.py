@@ -185,7 +185,8 @@ def mesh_torus(points, *, k=None, scale="auto", columns=None, triangulation="per
     _check_options(k, triangulation, cycles, seed)
     # 0. the input
     raw, cols = check_points(points, columns)
-    # a large cloud's temporaries reuse the heap instead of fresh pages (torus_core._memory)
+    # temporaries reuse the heap instead of fresh pages (torus_core._memory): a small cloud's
+    # through glibc's own dynamic threshold, a large cloud's while the setting holds
     keep_small_arrays()
     with large_array_memory(len(raw) >= LARGE_ARRAY_POINTS):
         return _mesh_points(raw, cols, k, scale, triangulation, cycles, seed, stage, progress)

@@ -90,9 +90,9 @@ def _delaunay(y):
 PARALLEL_DELAUNAY_POINTS = 50_000
 #: :func:`periodic_delaunay` copies this many point spacings around the domain at first (more
 #: where a kept triangle's circumdisk reaches out of the copies). Qhull's time grows with the
-#: copies: at 2,000 points 8 spacings meant 3,640 points and 9.5 ms, 5 spacings 2,900 and 7.8
-#: ms; on the quick robustness grid's clouds 5 spacings needed no more Qhull runs in all
-#: than 8 (fewer: 706 against 753), below 5 the retries outweigh the saving.
+#: copies: at 2,000 points 8 spacings meant 3,639 points and 9.5 ms, 5 spacings 2,957 and
+#: 7.8 ms. On the quick robustness grid's clouds 5 spacings needed fewer Qhull runs in all
+#: than 8 (706 against 753); at 4 and 3 some clean clouds needed a second run.
 MARGIN_SPACINGS = 5
 
 
