@@ -263,3 +263,33 @@ def test_export_meshlab_files_follow_the_umask(files, tmp_path):
         os.umask(old)
     modes = {p.name: p.stat().st_mode & 0o777 for p in tmp_path.iterdir()}
     assert modes == {"e.ply": 0o640, "e.mlx": 0o640, "v.html": 0o640}, modes
+
+
+@pytest.mark.parametrize("make", ["mesh", "generate"])
+def test_progress_lines_are_written_whole(monkeypatch, make):
+    """Each progress line goes out in one write with its newline: a Ctrl-C between print()'s
+    two writes (text, then newline) glued the interruption's line onto the stage's line."""
+    import argparse
+
+    from torus_core.commands import generate, mesh
+
+    writes = []
+
+    class Recorder:
+        def write(self, text):
+            writes.append(text)
+            return len(text)
+
+        def flush(self):
+            pass
+
+    monkeypatch.setattr(sys, "stderr", Recorder())
+    if make == "mesh":
+        report = mesh._Progress("lines")
+        for stage in ("graph", "cycles", "done"):
+            report(stage, 0.5)
+    else:
+        report = generate._progress(argparse.Namespace(progress=True))
+        report("propagating", 0.25)
+        report("sampling", 0.75)
+    assert len(writes) == 2 and all(w.endswith("\n") and w.count("\n") == 1 for w in writes), writes

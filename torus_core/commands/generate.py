@@ -215,7 +215,8 @@ def _progress(args):
         return None
 
     def report(stage, fraction):
-        print(f"torus-mesh generate: {stage} {100 * fraction:5.1f} %", file=sys.stderr)
+        # one write with its newline (a Ctrl-C between print's two writes glues lines)
+        sys.stderr.write(f"torus-mesh generate: {stage} {100 * fraction:5.1f} %\n")
 
     return report
 

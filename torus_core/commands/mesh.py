@@ -45,7 +45,9 @@ class _Progress:
     def __call__(self, stage, fraction):
         now = time.perf_counter()
         if self.mode == "lines" and self.stage is not None:
-            print(f"torus-mesh: {self.stage} took {now - self.t_stage:.1f} s", file=sys.stderr)
+            # one write with its newline: print() writes the newline separately, and a Ctrl-C
+            # between the two glued the next line (the interruption's) onto this one
+            sys.stderr.write(f"torus-mesh: {self.stage} took {now - self.t_stage:.1f} s\n")
         self.stage, self.t_stage = (None if stage == "done" else stage), now
         if self.bar is not None:
             self.bar.n = int(100 * fraction)
