@@ -32,6 +32,7 @@ from torus_core.datasets import flat_torus
 from torus_core.graph import knn_graph
 from torus_core.one_forms import graph_laplacian, solve_laplacian
 from torus_core.parameterization import lattice_frame, parameter_metric
+from torus_core.triangulation import MARGIN_SPACINGS
 from torus_core.validation import count_parameter_folds
 import torus_core.one_forms
 n, seed = int(sys.argv[1]), int(sys.argv[2])
@@ -55,7 +56,7 @@ with large_array_memory(n >= LARGE_ARRAY_POINTS):
     t = time.perf_counter(); solver = solve_laplacian(lap, rhs).solver; t_solve = time.perf_counter() - t
     du = mesh.uv[edges[:, 1]] - mesh.uv[edges[:, 0]]; du -= np.round(du)
     q, lattice, _ = lattice_frame(mesh.uv, parameter_metric(du, lengths))
-    m = min(1.0, 8 * np.sqrt(abs(np.linalg.det(lattice)) / n) / (abs(np.linalg.det(lattice)) / np.linalg.norm(lattice, axis=1).max()))
+    m = min(1.0, MARGIN_SPACINGS * np.sqrt(abs(np.linalg.det(lattice)) / n) / (abs(np.linalg.det(lattice)) / np.linalg.norm(lattice, axis=1).max()))
     tiles = [q + [i, j] for i in (-1, 0, 1) for j in (-1, 0, 1)]
     tiled = np.concatenate([s[np.all((s >= -m) & (s < 1 + m), axis=1)] for s in tiles]) @ lattice
     t = time.perf_counter(); Delaunay(tiled); t_delaunay = time.perf_counter() - t
