@@ -291,6 +291,37 @@ def test_cycle_incidence_is_a_signed_closed_chain():
     assert cycle_incidence([], 4).shape == (0, 4)
 
 
+def test_ragged_cycle_incidence_is_that_of_the_cycle_objects():
+    """On the 9 x 9 periodic grid (closed form: unit squares of weight 4 and straight loops of
+    weight 9, given by hand) the array route gives cycle_incidence's rows and the weights."""
+    from torus_core.cycles import CycleGraph, edge_ids_of_cycles, make_cycles, ragged_cycle_incidence
+
+    m = 9
+    idx = np.arange(m * m).reshape(m, m)
+    pairs = np.concatenate([np.stack([idx.ravel(), np.roll(idx, -1, 0).ravel()], 1),
+                            np.stack([idx.ravel(), np.roll(idx, -1, 1).ravel()], 1)])
+    edges = np.sort(pairs, axis=1)
+    g = CycleGraph(m * m, edges, np.ones(len(edges)))
+    square = [idx[2, 3], idx[2, 4], idx[3, 4], idx[3, 3]]  # counter-clockwise
+    wrapped = [idx[8, 8], idx[8, 0], idx[0, 0], idx[0, 8]]  # across both seams
+    loop = list(idx[4])  # a row: around the torus once
+    cycles = [square, wrapped, loop]
+    flat = np.array([v for c in cycles for v in c], np.int64)
+    lengths = np.array([len(c) for c in cycles], np.int64)
+    eids = edge_ids_of_cycles(g, flat, lengths)
+    inc, weights = ragged_cycle_incidence(g, flat, lengths, eids)
+    ref = cycle_incidence(make_cycles(g, flat, lengths, eids), len(edges))
+    np.testing.assert_array_equal(weights, [4.0, 4.0, 9.0])
+    assert np.array_equal(inc.indptr, ref.indptr) and np.array_equal(inc.indices, ref.indices)
+    assert np.array_equal(inc.data, ref.data) and inc.data.dtype == np.float64
+    assert np.all(np.diff(inc.indices[:4]) > 0)  # edge ids sorted within a row
+    # the square's signs follow its traversal: +1 from the smaller vertex id to the larger
+    a, b = flat[:4], np.roll(flat[:4], -1)
+    np.testing.assert_array_equal(inc[0, eids[:4]].toarray().ravel(), np.where(a < b, 1.0, -1.0))
+    empty, no_weights = ragged_cycle_incidence(g, flat[:0], lengths[:0], eids[:0])
+    assert empty.shape == (0, len(edges)) and len(no_weights) == 0
+
+
 @pytest.mark.parametrize("edges,weights,message", [
     (np.array([[1, 0], [1, 2]]), np.ones(2), "edges\\[:, 0\\] < edges\\[:, 1\\]"),
     (np.array([[0, 1], [1, 5]]), np.ones(2), "endpoints"),

@@ -86,7 +86,7 @@ from ._select import select
 from ._tree import path_to_root_reduce
 from .cycles import (CHUNK_ENTRIES, CycleGraph, GF2Echelon, ShortestPathForests,
                      cycle_incidence, edge_ids_of_cycles, lightest_independent_classes,
-                     make_cycles, vertex_cover)
+                     make_cycles, ragged_cycle_incidence, vertex_cover)
 from .homology import GAP_RATIO, HOLE_LIKE
 from .parameterization import integrate_one_forms, wrap
 
@@ -919,35 +919,6 @@ def _shortest_loop_bound(sigma, lengths, box=6, directions=8):
     return unit * float(min(best.min(), outside))
 
 
-@dataclass(frozen=True)
-class _HoleIncidence:
-    """The hole cycles as cells: CSR rows (indptr (H + 1,), edge ids sorted per row,
-    signs float64), and their weights (H,) float64."""
-
-    indptr: np.ndarray
-    indices: np.ndarray
-    data: np.ndarray
-    weights: np.ndarray
-
-
-def _hole_incidence(g: CycleGraph, holes):
-    """:func:`torus_core.cycles.cycle_incidence` and the weights of the hole cycles
-    ``holes`` ((weight, vertices, edge ids) each, :func:`_hole_cycles`), without a Cycle
-    object per hole: the same rows and the same sums (one ``reduceat`` over the edges)."""
-    if not holes:
-        empty = np.zeros(0, np.int64)
-        return _HoleIncidence(np.zeros(1, np.int64), empty, np.zeros(0), np.zeros(0))
-    flat = np.concatenate([h[1] for h in holes])
-    eids = np.concatenate([h[2] for h in holes])
-    lens = np.array([len(h[1]) for h in holes], np.int64)
-    indptr = np.concatenate([[0], np.cumsum(lens)])
-    signs = np.where(g.edges[eids, 0] == flat, 1.0, -1.0)
-    inc = sp.csr_matrix((signs, eids, indptr), shape=(len(holes), len(g.edges)))
-    inc.sum_duplicates()  # edge ids sorted within each row, as cycle_incidence gives them
-    return _HoleIncidence(inc.indptr, inc.indices, inc.data,
-                          np.add.reduceat(g.weights[eids], indptr[:-1]))
-
-
 def cell_span(n, edges, weights, stats=None, executor=None) -> CellSpan | None:
     """The short-cycle span of the kNN graph from triangles and hole cycles, certified.
 
@@ -1041,9 +1012,12 @@ def cell_span(n, edges, weights, stats=None, executor=None) -> CellSpan | None:
         info["reason"] = (f"first Betti number of the triangles and hole cycles "
                           f"{ng - len(echelon.rows)}, not 2")
         return None
-    hole_inc = _hole_incidence(g, holes)
+    none = [np.zeros(0, np.int64)]
+    hole_inc, hole_weights = ragged_cycle_incidence(
+        g, np.concatenate([h[1] for h in holes] or none),
+        np.array([len(h[1]) for h in holes], np.int64), np.concatenate([h[2] for h in holes] or none))
     if holes:
-        heaviest = max(heaviest, float(hole_inc.weights.max()))
+        heaviest = max(heaviest, float(hole_weights.max()))
     # 2. triangles + holes: integer homology, now with (about) two generators
     ptr2 = np.concatenate([ptr, 3 * n_tri + hole_inc.indptr[1:]])
     cell_edge2 = np.concatenate([cell_edge, hole_inc.indices.astype(np.int64)])

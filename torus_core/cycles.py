@@ -78,7 +78,7 @@ from .errors import InputError, TorusMeshError
 
 __all__ = ["Cycle", "CycleGraph", "ShortestPathForests", "GF2Echelon", "minimum_cycle_basis",
            "lightest_independent_classes", "make_cycles", "edge_ids_of_cycles", "vertex_cover",
-           "cycle_incidence"]
+           "cycle_incidence", "ragged_cycle_incidence"]
 
 #: Phase 1 starts with cycles up to this many median edge weights.
 LOCAL_WEIGHT_FACTOR = 4.0
@@ -753,16 +753,40 @@ def _coordinate_rows(coords, lengths):
     return rows, low.tolist()
 
 
+def _traversal_signs(g, flat, eids):
+    """(sum L,) int8: +1 where a cycle runs along its edge ``eids[i]`` from
+    ``g.edges[e, 0]`` (the vertex ``flat[i]``), else -1."""
+    return np.where(g.edges[eids, 0] == flat, 1, -1).astype(np.int8)
+
+
 def make_cycles(g, flat, lengths, eids) -> list[Cycle]:
     """Cycle objects of ragged vertex sequences (flat, lengths) with their edge ids."""
     flat = np.asarray(flat, np.int64)
     eids = np.asarray(eids, np.int64)
-    signs = np.where(g.edges[eids, 0] == flat, 1, -1).astype(np.int8)
+    signs = _traversal_signs(g, flat, eids)
     ends = np.cumsum(lengths)[:-1]
     starts = np.concatenate([[0], ends]).astype(np.int64)
     weights = np.add.reduceat(g.weights[eids], starts) if len(flat) else np.zeros(0)
     return [Cycle(vertices=v, edges=e, signs=s, weight=float(w)) for v, e, s, w in
             zip(np.split(flat, ends), np.split(eids, ends), np.split(signs, ends), weights)]
+
+
+def ragged_cycle_incidence(g, flat, lengths, eids):
+    """``cycle_incidence(make_cycles(g, flat, lengths, eids), E)`` and the cycles' weights,
+    without a :class:`Cycle` object per cycle (hundreds of hole cycles at 2,000 points).
+
+    Returns (incidence (C, E) float64 csr_matrix, weights (C,) float64): the same rows (edge
+    ids sorted within each) and the same sums as the Cycle objects hold.
+    """
+    flat = np.asarray(flat, np.int64)
+    eids = np.asarray(eids, np.int64)
+    if len(lengths) == 0:
+        return sp.csr_matrix((0, len(g.edges))), np.zeros(0)
+    indptr = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
+    inc = sp.csr_matrix((_traversal_signs(g, flat, eids).astype(np.float64), eids, indptr),
+                        shape=(len(lengths), len(g.edges)))
+    inc.sum_duplicates()  # as cycle_incidence
+    return inc, np.add.reduceat(g.weights[eids], indptr[:-1])
 
 
 def minimum_cycle_basis(n: int, edges: np.ndarray, weights: np.ndarray, progress=None, *,
