@@ -189,7 +189,8 @@ def work_mesh(points, mode):
     elif "cycles" not in kwargs and "cycles" in diag:
         notes.append(f"ran cycles={diag['cycles']!r}")
     if diag.get("subsample_size"):
-        notes.append(f"exact path on a {diag['subsample_size']}-point subsample")
+        notes.append(f"{diag.get('subsample_cycles', 'exact')} path on a "
+                     f"{diag['subsample_size']}-point subsample")
     cyc = diag.get("stage_seconds", {}).get("cycles")
     if cyc is not None:
         notes.append(f"cycles stage {cyc:.2f} s")

@@ -30,6 +30,8 @@ def test_fast_and_exact_give_the_same_mesh(kind, n):
     exact = mesh_torus(p, cycles="exact", **kw)
     fast = mesh_torus(p, cycles="fast", **kw)
     assert exact.diagnostics["cycles"] == "exact" and fast.diagnostics["cycles"] == "fast"
+    # the subsample ran the cells path (the basis's span, proven equal), not the basis itself
+    assert fast.diagnostics["subsample_cycles"] == "cells"
     a, err = _align(fast.uv, exact.uv, exact.graph_edges)
     assert abs(round(np.linalg.det(a))) == 1
     assert err < 1e-6

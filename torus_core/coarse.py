@@ -8,8 +8,9 @@ the nearest lattice vector, sum to an integer vector around any cycle, and to ze
 cycle along which U does not jump by half a period, i.e. every short or contractible one, while
 the sum around a non-trivial loop is its winding number. So
 
-1. run the exact method (minimum cycle basis, one-forms, harmonic map on the mesh) on a well-spaced
-   subsample of ``SUBSAMPLE`` points;
+1. run the exact method (the minimum cycle basis's span, here from the graph's cells where
+   :mod:`torus_core.cell_span` proves it equal; one-forms, harmonic map on the mesh) on a
+   well-spaced subsample of ``SUBSAMPLE`` points;
 2. extend its (u, v) to every point: nearest subsample point plus that point's local linear map
    (least-squares Jacobian from tangent-plane offsets to (u, v) over its mesh neighbours);
 3. omega0 = wrapped differences of the extension on the full graph's edges

@@ -380,9 +380,14 @@ def _subsample_run(x, fold_x, size, k, triangulation, seed):
 
 def _subsample_attempt(x, fold_x, k, triangulation, seed) -> AttemptResult:
     """The fast path's exact run on the subsample x (s, D): one attempt at exactly k (the
-    caller's attempts vary k and the subsample), its stage times in its diagnostics."""
+    caller's attempts vary k and the subsample), its stage times in its diagnostics.
+
+    The run is the cells path (:mod:`torus_core.cell_span`, the exact path's span where it is
+    proven equal, else the minimum cycle basis): the same mesh and class as the minimum cycle
+    basis, 3-4x faster at 1,500 points (docs/speed.md), the wait that dominated the fast path
+    at 10^4 points. Its loops may differ from the basis's by a change of lattice basis."""
     stage = StageTimer()
-    out = _mesh_attempt(x, fold_x, Attempt(k), "exact", triangulation, seed, stage)
+    out = _mesh_attempt(x, fold_x, Attempt(k), "cells", triangulation, seed, stage)
     out.diagnostics["stage_seconds"] = stage.times
     return out
 
@@ -468,6 +473,7 @@ def _mesh_fast(graph, edge_weights, coarse_result, triangulation, seed, stage, d
         uv0, nearest = extend_parameterization(x, sub, coarse.meshed.faces, coarse.meshed.uv)
         omega0 = wrapped_differences(uv0, edges)
     diag.update(subsample_size=int(len(sub)),
+                subsample_cycles=coarse.diagnostics.get("cycles", "exact"),
                 subsample_stage_seconds=coarse.diagnostics["stage_seconds"])
     with stage("one_forms"):
         omega, diag["residuals"] = coclosed_representative(len(x), edges, edge_weights, omega0,
