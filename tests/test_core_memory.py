@@ -142,8 +142,9 @@ def test_a_setting_that_is_not_available_is_a_no_op_and_starts_again_next_time()
     assert calls == [1, 1] and setting.users == 0
 
 
-def test_release_freed_gives_memory_back_only_while_the_setting_holds():
+def test_release_freed_gives_memory_back_only_while_the_setting_holds(monkeypatch):
     before = _glibc_mapped_bytes()  # skips where it does not apply
+    monkeypatch.setattr(_memory, "RELEASE_MIN_FREE", 128 * MB)  # below the 256 MB freed here
     with _memory.large_array_memory():
         a = np.ones(256 * MB // 8)
         del a
@@ -155,6 +156,27 @@ def test_release_freed_gives_memory_back_only_while_the_setting_holds():
         del b
     assert kept - released > 200 * MB
     assert not _memory._held
+
+
+def test_release_freed_keeps_a_free_heap_below_its_threshold(monkeypatch):
+    """Less than RELEASE_MIN_FREE free: the pages stay for the next arrays (no faults to
+    take them back); from it on they go back to the kernel."""
+    _glibc_mapped_bytes()  # skips where it does not apply
+    with _memory.large_array_memory():
+        a = np.ones(256 * MB // 8)
+        del a
+        libc = _memory._held[0]
+        free = _memory._free_heap_bytes(libc)
+        assert free >= 256 * MB
+        kept = _resident_bytes()
+        monkeypatch.setattr(_memory, "RELEASE_MIN_FREE", free + 1)
+        _memory.release_freed()
+        still = _resident_bytes()
+        monkeypatch.setattr(_memory, "RELEASE_MIN_FREE", free)
+        _memory.release_freed()
+        released = _resident_bytes()
+    assert abs(kept - still) < 16 * MB
+    assert still - released > 200 * MB
 
 
 def test_off_linux_the_heap_part_is_a_no_op(monkeypatch):

@@ -20,8 +20,9 @@ advice off and glibc's default heap (18-20 s); 41-49 s with the advice off and t
 
 * raises glibc's M_MMAP_THRESHOLD and M_TRIM_THRESHOLD (``mallopt``), so freed arrays stay in
   the heap and the next ones reuse them; :func:`release_freed` hands the free memory back to
-  the kernel (``malloc_trim``) when the pipeline starts a stage for the first time, so one
-  stage's leftovers do not add to the next one's peak;
+  the kernel (``malloc_trim``) when the pipeline starts a stage for the first time and at
+  least :data:`RELEASE_MIN_FREE` is free, so one stage's leftovers do not add to the next
+  one's peak;
 * turns numpy's huge-page advice off.
 
 When the last user leaves, both thresholds go back to glibc's initial 128 KiB (glibc's dynamic
@@ -46,7 +47,8 @@ from contextlib import nullcontext
 
 from ._shared_setting import SharedSetting
 
-__all__ = ["LARGE_ARRAY_POINTS", "large_array_memory", "release_freed", "keep_small_arrays"]
+__all__ = ["LARGE_ARRAY_POINTS", "RELEASE_MIN_FREE", "large_array_memory", "release_freed",
+           "keep_small_arrays"]
 
 #: From this many points on, :func:`torus_core.mesh_torus` holds :func:`large_array_memory`:
 #: its arrays are then tens of MB and more (at 10^5 points the run takes the same time either
@@ -113,13 +115,39 @@ def _start():
 _setting = SharedSetting(_start)
 
 
+#: :func:`release_freed` hands the heap's free memory back only from this much on. A stage of
+#: a 10^6-point cloud leaves gigabytes free, and never releasing them raised the peak from 3.0
+#: to 3.8 GiB; at 10^5 points the stages leave 3-260 MiB, which the next stages' arrays
+#: reuse, and releasing them made the run fault those pages in again: 205,000 page faults
+#: instead of 108,000 (docs/speed.md).
+RELEASE_MIN_FREE = 512 * 2 ** 20
+
+
+class _Mallinfo2(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_size_t) for name in (
+        "arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks",
+        "fordblks", "keepcost")]
+
+
+def _free_heap_bytes(libc):
+    """Bytes in glibc's free heap chunks (``mallinfo2().fordblks``, glibc >= 2.33), or None."""
+    mallinfo2 = getattr(libc, "mallinfo2", None)
+    if mallinfo2 is None:
+        return None
+    mallinfo2.argtypes, mallinfo2.restype = [], _Mallinfo2
+    return mallinfo2().fordblks
+
+
 def release_freed():
     """While :func:`large_array_memory` holds: hand the memory freed so far back to the kernel
-    (``malloc_trim``; else nothing). At every stage start rather than at each stage's first,
-    the harmonic rounds would fault their memory in again each round; never releasing, the
-    peak at 10^6 points rose from 3.0 to 3.8 GiB (docs/speed.md)."""
+    (``malloc_trim``) when the heap holds at least :data:`RELEASE_MIN_FREE` of it free (or
+    glibc cannot say how much); else nothing. At every stage start rather than at each
+    stage's first, the harmonic rounds would fault their memory in again each round; never
+    releasing, the peak at 10^6 points rose from 3.0 to 3.8 GiB (docs/speed.md)."""
     for libc in list(_held):
-        libc.malloc_trim(0)
+        free = _free_heap_bytes(libc)
+        if free is None or free >= RELEASE_MIN_FREE:
+            libc.malloc_trim(0)
 
 
 def large_array_memory(active=True):
