@@ -1,7 +1,6 @@
 """A large cloud's temporaries reuse glibc's heap and numpy asks for no huge pages while
 torus_core meshes it; the memory and numpy's advice are handed back afterwards
 (torus_core._memory); the shared-setting counter both process settings use."""
-import ctypes
 import threading
 
 import numpy as np
@@ -13,18 +12,12 @@ from torus_core.datasets import clifford_torus
 import torus_core.pipeline as pipeline
 
 
-class _Mallinfo2(ctypes.Structure):
-    _fields_ = [(name, ctypes.c_size_t) for name in (
-        "arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks",
-        "fordblks", "keepcost")]
-
-
 def _glibc_mapped_bytes():
     """Bytes glibc's malloc holds in separately mapped blocks (mallinfo2's hblkhd)."""
     libc = _memory._glibc()
     if libc is None or not hasattr(libc, "mallinfo2"):
         pytest.skip("not glibc >= 2.33 (mallinfo2), or malloc tuned through the environment")
-    libc.mallinfo2.restype = _Mallinfo2
+    libc.mallinfo2.restype = _memory._Mallinfo2
     return libc.mallinfo2().hblkhd
 
 
@@ -191,15 +184,8 @@ import ctypes, sys
 import numpy as np
 from torus_core import _memory
 
-
-class Mallinfo2(ctypes.Structure):
-    _fields_ = [(name, ctypes.c_size_t) for name in (
-        "arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks",
-        "fordblks", "keepcost")]
-
-
 libc = ctypes.CDLL(None)
-libc.mallinfo2.restype = Mallinfo2
+libc.mallinfo2.restype = _memory._Mallinfo2
 if sys.argv[1] == "raise":
     _memory.keep_small_arrays()
     _memory.keep_small_arrays()  # once per process: the second call does nothing
