@@ -17,7 +17,6 @@ def _glibc_mapped_bytes():
     libc = _memory._glibc()
     if libc is None or not hasattr(libc, "mallinfo2"):
         pytest.skip("not glibc >= 2.33 (mallinfo2), or malloc tuned through the environment")
-    libc.mallinfo2.restype = _memory._Mallinfo2
     return libc.mallinfo2().hblkhd
 
 

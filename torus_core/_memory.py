@@ -61,6 +61,12 @@ _KEPT = 2 ** 31 - 1  # mallopt takes an int: allocations up to 2 GiB come from t
 _held = []  # the glibc handle while the heap part holds
 
 
+class _Mallinfo2(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_size_t) for name in (
+        "arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks",
+        "fordblks", "keepcost")]
+
+
 def _glibc():
     """The process's glibc (ctypes), or None: another C library, or malloc tuned by the user."""
     if not sys.platform.startswith("linux") or "GLIBC_TUNABLES" in os.environ or any(
@@ -74,6 +80,8 @@ def _glibc():
         return None
     mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
     malloc_trim.argtypes, malloc_trim.restype = [ctypes.c_size_t], ctypes.c_int
+    if hasattr(libc, "mallinfo2"):  # glibc >= 2.33
+        libc.mallinfo2.argtypes, libc.mallinfo2.restype = [], _Mallinfo2
     return libc
 
 
@@ -123,19 +131,10 @@ _setting = SharedSetting(_start)
 RELEASE_MIN_FREE = 512 * 2 ** 20
 
 
-class _Mallinfo2(ctypes.Structure):
-    _fields_ = [(name, ctypes.c_size_t) for name in (
-        "arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks",
-        "fordblks", "keepcost")]
-
-
 def _free_heap_bytes(libc):
-    """Bytes in glibc's free heap chunks (``mallinfo2().fordblks``, glibc >= 2.33), or None."""
-    mallinfo2 = getattr(libc, "mallinfo2", None)
-    if mallinfo2 is None:
-        return None
-    mallinfo2.argtypes, mallinfo2.restype = [], _Mallinfo2
-    return mallinfo2().fordblks
+    """Bytes in glibc's free heap chunks (``mallinfo2().fordblks``, glibc >= 2.33), or None;
+    ``libc`` from :func:`_glibc` (which declares ``mallinfo2``)."""
+    return libc.mallinfo2().fordblks if hasattr(libc, "mallinfo2") else None
 
 
 def release_freed():
